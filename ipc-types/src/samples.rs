@@ -1,0 +1,293 @@
+//! The samples of the stack: `#[repr(C)]`, fixed-size, pointer-free, zero-copy over iceoryx2.
+//!
+//! Every field is 8 bytes wide (f64, u64, or two u32 packed in order) so that the layouts have no
+//! padding and read the same from C, Python ctypes or any other language; `docs/INTERFACES.md`
+//! lists each field's offset, size and unit, and a test pins those offsets.
+//!
+//! Joint arrays are indexed 0 and 1 for joints 1 and 2 of the paper.
+
+use iceoryx2::prelude::*;
+
+/// Common first fields of every sample.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[repr(C)]
+pub struct Header {
+    /// [`crate::LAYOUT_VERSION`] of the producer.
+    pub layout_version: u32,
+    /// Producer-specific instance id (the fdi instance during a swap; 0 elsewhere).
+    pub instance: u32,
+    /// The tick this sample belongs to.
+    pub tick: u64,
+    /// CLOCK_MONOTONIC ns at which the producer published it.
+    pub stamp_ns: u64,
+}
+
+impl Header {
+    pub fn new(tick: u64, instance: u32) -> Self {
+        Self {
+            layout_version: crate::LAYOUT_VERSION,
+            instance,
+            tick,
+            stamp_ns: 0,
+        }
+    }
+}
+
+/// Plant → all, once per tick: the measured state at the tick's deadline.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ftc.StateSample.v1")]
+#[repr(C)]
+pub struct StateSample {
+    pub header: Header,
+    /// Absolute deadline of this tick (CLOCK_MONOTONIC ns; in lockstep the wake time).
+    pub deadline_ns: u64,
+    /// When the plant actually woke for this tick (CLOCK_MONOTONIC ns).
+    pub wake_ns: u64,
+    /// Simulated time t_k = k · 10 ms (s).
+    pub t: f64,
+    /// Joint positions q(t_k) (rad).
+    pub q: [f64; 2],
+    /// Joint velocities q̇(t_k) (rad/s).
+    pub qd: [f64; 2],
+    /// Torque commanded over the previous interval [t_{k-1}, t_k] as the plant received it (N·m).
+    pub tau_cmd_prev: [f64; 2],
+    /// Torque actually applied over the previous interval, after faults (N·m).
+    pub tau_applied_prev: [f64; 2],
+    /// Ground truth: the joint-fault factor α active at t_k (0 = healthy), for recording only;
+    /// an fdi must not read it.
+    pub fault_alpha: [f64; 2],
+    /// Tick of the torque sample used over the previous interval (u64::MAX: none arrived).
+    pub torque_tick_prev: u64,
+    /// Deadline misses since the plant started.
+    pub deadline_misses: u64,
+    /// 0 = normal, 1 = holding the last torque, 2 = braking (safe state).
+    pub safety_mode: u64,
+    /// Plant compute time of the previous tick's integration (ns).
+    pub compute_ns: u64,
+    /// The previous tick's state→torque round trip as the plant saw it (ns; 0 if none).
+    pub rtt_prev_ns: u64,
+}
+
+/// Controller → plant (and fdi, supervisor), once per tick: the torque command for tick k.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ftc.TorqueSample.v1")]
+#[repr(C)]
+pub struct TorqueSample {
+    pub header: Header,
+    /// `stamp_ns` of the state sample this torque answers.
+    pub state_stamp_ns: u64,
+    /// Commanded joint torque τ_k (N·m).
+    pub tau: [f64; 2],
+    /// Reference position q_d(t_k) (rad).
+    pub q_ref: [f64; 2],
+    /// Reference velocity q̇_d(t_k) (rad/s).
+    pub qd_ref: [f64; 2],
+    /// Gains in force for this tick: proportional (1/s²), integral (1/s³), derivative (1/s).
+    pub kp: [f64; 2],
+    pub ki: [f64; 2],
+    pub kv: [f64; 2],
+    /// Torque-loss compensation factor in force (1 = none).
+    pub comp: [f64; 2],
+    /// Sequence number of the gains sample in force (0 = the start-up gains).
+    pub gains_seq: u64,
+    /// Controller compute time for this tick (ns).
+    pub compute_ns: u64,
+}
+
+/// fdi → supervisor, once per tick: residuals, alarm and the fault-function estimate.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ftc.FdiSample.v1")]
+#[repr(C)]
+pub struct FdiSample {
+    pub header: Header,
+    /// `stamp_ns` of the state sample this output answers.
+    pub state_stamp_ns: u64,
+    /// Position residual r_q = q − q̂ (rad).
+    pub r_q: [f64; 2],
+    /// Velocity residual r_q̇ = q̇ − q̂̇ (rad/s).
+    pub r_qd: [f64; 2],
+    /// Derivative of the position residual (rad/s).
+    pub r_q_dot: [f64; 2],
+    /// Fault function estimate f̂ (torque lost, N·m) per joint, after the continuity filter.
+    pub f_hat: [f64; 2],
+    /// Estimated fault factor α̂ = f̂ / τ of the isolated joint (0 where not isolated).
+    pub alpha_hat: [f64; 2],
+    /// 1 once any residual crossed its threshold (latched until the fault clears).
+    pub alarm: u32,
+    /// Isolated joint: 0 = none yet, 1 or 2.
+    pub isolated_joint: u32,
+    /// Tick at which the alarm was raised (u64::MAX: no alarm).
+    pub detection_tick: u64,
+    /// 1 when this output is valid (warmed up, finite); a candidate must publish valid outputs for
+    /// a number of consecutive ticks before a swap selects it.
+    pub valid: u32,
+    /// Method id: 1 = M-ANFIS, 2 = momentum observer, other = external.
+    pub method: u32,
+    /// fdi compute time for this tick (ns).
+    pub compute_ns: u64,
+}
+
+/// Supervisor → controller: gains (and torque-loss compensation) from a given tick on. In
+/// lockstep the supervisor publishes one every tick as its acknowledgement of that tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ftc.GainsSample.v1")]
+#[repr(C)]
+pub struct GainsSample {
+    pub header: Header,
+    /// Monotonic sequence number of this gain set (0 = start-up gains).
+    pub seq: u64,
+    /// First tick at which these gains apply.
+    pub effective_tick: u64,
+    pub kp: [f64; 2],
+    pub ki: [f64; 2],
+    pub kv: [f64; 2],
+    /// Torque-loss compensation factor per joint: τ_j is divided by (1 − α̂_j) ramped in; 1 = none.
+    pub comp: [f64; 2],
+    /// `stamp_ns` of the fdi sample that caused this gain set (0 for start-up gains).
+    pub fdi_stamp_ns: u64,
+}
+
+/// Supervisor → plant: start (alpha > 0) or clear (alpha = 0) a partial joint fault.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ftc.FaultCommand.v1")]
+#[repr(C)]
+pub struct FaultCommand {
+    pub header: Header,
+    /// Joint 1 or 2.
+    pub joint: u32,
+    pub _reserved: u32,
+    /// Torque-loss factor α in [0, 1).
+    pub alpha: f64,
+    /// Simulated time T at which u(t − T) switches (s); a tick boundary.
+    pub start_time: f64,
+    /// Command sequence number.
+    pub seq: u64,
+}
+
+/// Maximum length of an fdi variant name in a control request.
+pub const NAME_LEN: usize = 32;
+
+/// Operator → supervisor: a control request (today: swap the fdi).
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("ftc.ControlRequest.v1")]
+#[repr(C)]
+pub struct ControlRequest {
+    pub header: Header,
+    /// Request id chosen by the client; echoed in the response.
+    pub request_id: u64,
+    /// 1 = swap fdi.
+    pub kind: u32,
+    pub name_len: u32,
+    /// Target variant name, UTF-8, `name_len` bytes.
+    pub name: [u8; NAME_LEN],
+}
+
+/// Supervisor → operator: the outcome of a control request.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("ftc.ControlResponse.v1")]
+#[repr(C)]
+pub struct ControlResponse {
+    pub header: Header,
+    pub request_id: u64,
+    /// 0 = accepted and done, 1 = refused, 2 = in progress.
+    pub status: u32,
+    pub message_len: u32,
+    /// Tick at which the swap took effect (u64::MAX if none).
+    pub effective_tick: u64,
+    /// Human-readable outcome, UTF-8, `message_len` bytes.
+    pub message: [u8; 128],
+}
+
+impl ControlRequest {
+    pub fn swap(request_id: u64, name: &str) -> Option<Self> {
+        let bytes = name.as_bytes();
+        if bytes.len() > NAME_LEN {
+            return None;
+        }
+        let mut buf = [0u8; NAME_LEN];
+        buf[..bytes.len()].copy_from_slice(bytes);
+        Some(Self {
+            header: Header::new(0, 0),
+            request_id,
+            kind: 1,
+            name_len: bytes.len() as u32,
+            name: buf,
+        })
+    }
+
+    pub fn name(&self) -> Option<&str> {
+        let n = (self.name_len as usize).min(NAME_LEN);
+        std::str::from_utf8(&self.name[..n]).ok()
+    }
+}
+
+impl ControlResponse {
+    pub fn new(request_id: u64, status: u32, effective_tick: u64, message: &str) -> Self {
+        let mut buf = [0u8; 128];
+        let mut n = message.len().min(128);
+        while !message.is_char_boundary(n) {
+            n -= 1;
+        }
+        buf[..n].copy_from_slice(&message.as_bytes()[..n]);
+        Self {
+            header: Header::new(0, 0),
+            request_id,
+            status,
+            message_len: n as u32,
+            effective_tick,
+            message: buf,
+        }
+    }
+
+    pub fn message(&self) -> &str {
+        let n = (self.message_len as usize).min(128);
+        std::str::from_utf8(&self.message[..n]).unwrap_or("<invalid utf-8>")
+    }
+}
+
+/// Marker for "no tick" in u64 tick fields.
+pub const NO_TICK: u64 = u64::MAX;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::mem::{offset_of, size_of};
+
+    /// The documented layouts (docs/INTERFACES.md) are a contract with processes written in other
+    /// languages: pin them.
+    #[test]
+    fn layouts_are_pinned() {
+        assert_eq!(size_of::<Header>(), 24);
+        assert_eq!(size_of::<StateSample>(), 168);
+        assert_eq!(offset_of!(StateSample, q), 48);
+        assert_eq!(offset_of!(StateSample, qd), 64);
+        assert_eq!(offset_of!(StateSample, fault_alpha), 112);
+        assert_eq!(size_of::<TorqueSample>(), 160);
+        assert_eq!(offset_of!(TorqueSample, tau), 32);
+        assert_eq!(size_of::<FdiSample>(), 144);
+        assert_eq!(offset_of!(FdiSample, f_hat), 80);
+        assert_eq!(offset_of!(FdiSample, alarm), 112);
+        assert_eq!(size_of::<GainsSample>(), 112);
+        assert_eq!(size_of::<FaultCommand>(), 56);
+        assert_eq!(size_of::<ControlRequest>(), 72);
+        assert_eq!(size_of::<ControlResponse>(), 176);
+    }
+
+    #[test]
+    fn type_names_are_stable_and_versioned() {
+        // SAFETY: type_name only returns the static string given to the derive.
+        unsafe {
+            assert_eq!(StateSample::type_name(), "ftc.StateSample.v1");
+            assert_eq!(FdiSample::type_name(), "ftc.FdiSample.v1");
+        }
+    }
+
+    #[test]
+    fn control_request_round_trips_names() {
+        let r = ControlRequest::swap(7, "observer").unwrap();
+        assert_eq!(r.name(), Some("observer"));
+        assert!(ControlRequest::swap(1, &"x".repeat(33)).is_none());
+        let resp = ControlResponse::new(7, 0, 120, "swapped to observer at tick 120");
+        assert_eq!(resp.message(), "swapped to observer at tick 120");
+    }
+}

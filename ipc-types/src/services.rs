@@ -1,0 +1,167 @@
+//! Service names and the quality of service every process must agree on.
+//!
+//! iceoryx2 refuses to open a service with other limits than it was created with, so the limits
+//! live in one place. They are sized for an fdi swap (two fdi publishers alive at once), for
+//! restarts (ports of a dead node count until it is cleaned up), and for late joiners (a history
+//! of one sample: a restarted controller gets the newest gains at once).
+
+/// Default namespace prefix of every service.
+pub const DEFAULT_NAMESPACE: &str = "ftc";
+
+/// Limits of one publish/subscribe service.
+#[derive(Debug, Clone, Copy)]
+pub struct PubSubQos {
+    pub max_publishers: usize,
+    pub max_subscribers: usize,
+    pub max_nodes: usize,
+    pub buffer: usize,
+    pub history: usize,
+}
+
+const NODES: usize = 32;
+
+/// The publish/subscribe services of the stack.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topic {
+    State,
+    Torque,
+    Fdi,
+    Gains,
+    Faults,
+    ControlRequest,
+    ControlResponse,
+}
+
+impl Topic {
+    pub const ALL: [Topic; 7] = [
+        Topic::State,
+        Topic::Torque,
+        Topic::Fdi,
+        Topic::Gains,
+        Topic::Faults,
+        Topic::ControlRequest,
+        Topic::ControlResponse,
+    ];
+
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Topic::State => "state",
+            Topic::Torque => "torque",
+            Topic::Fdi => "fdi",
+            Topic::Gains => "gains",
+            Topic::Faults => "faults",
+            Topic::ControlRequest => "control/request",
+            Topic::ControlResponse => "control/response",
+        }
+    }
+
+    pub fn qos(self) -> PubSubQos {
+        let base = PubSubQos {
+            max_publishers: 4,
+            max_subscribers: 16,
+            max_nodes: NODES,
+            buffer: 16,
+            history: 1,
+        };
+        match self {
+            // Up to two fdi instances during a swap, plus ports of a crashed candidate that the
+            // supervisor has not cleaned up yet.
+            Topic::Fdi => PubSubQos {
+                max_publishers: 6,
+                ..base
+            },
+            // Fault commands are replayed by the supervisor to a restarted plant, not by history.
+            Topic::Faults => PubSubQos { history: 0, ..base },
+            Topic::ControlRequest | Topic::ControlResponse => PubSubQos {
+                max_publishers: 8,
+                history: 0,
+                ..base
+            },
+            _ => base,
+        }
+    }
+
+    pub fn service_name(self, namespace: &str) -> String {
+        format!("{namespace}/{}", self.suffix())
+    }
+}
+
+/// Event services, one per receiving role ("inbox"): a notifier wakes every listener of its
+/// service, so one service per receiver keeps wake-ups to the process that needs them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Inbox {
+    Plant,
+    Controller,
+    Fdi,
+    Supervisor,
+    Control,
+}
+
+impl Inbox {
+    pub const ALL: [Inbox; 5] = [
+        Inbox::Plant,
+        Inbox::Controller,
+        Inbox::Fdi,
+        Inbox::Supervisor,
+        Inbox::Control,
+    ];
+
+    pub fn service_name(self, namespace: &str) -> String {
+        let s = match self {
+            Inbox::Plant => "plant",
+            Inbox::Controller => "controller",
+            Inbox::Fdi => "fdi",
+            Inbox::Supervisor => "supervisor",
+            Inbox::Control => "control",
+        };
+        format!("{namespace}/wake/{s}")
+    }
+}
+
+/// Event ids: what the notification says is ready.
+pub mod event {
+    pub const STATE: usize = 1;
+    pub const TORQUE: usize = 2;
+    pub const FDI: usize = 3;
+    pub const GAINS: usize = 4;
+    pub const CONTROL: usize = 5;
+    pub const FAULT: usize = 6;
+    pub const MAX: usize = 7;
+}
+
+/// Checks a user-given namespace: iceoryx2 service names are paths, so keep it to a safe alphabet.
+pub fn validate_namespace(ns: &str) -> Result<(), String> {
+    if ns.is_empty() || ns.len() > 64 {
+        return Err(format!(
+            "namespace '{ns}' must be 1 to 64 characters long"
+        ));
+    }
+    if let Some(c) = ns
+        .chars()
+        .find(|c| !(c.is_ascii_alphanumeric() || *c == '_' || *c == '-' || *c == '.'))
+    {
+        return Err(format!(
+            "namespace '{ns}' has the character '{c}'; use letters, digits, '_', '-' and '.'"
+        ));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_carry_the_namespace() {
+        assert_eq!(Topic::State.service_name("a"), "a/state");
+        assert_eq!(Inbox::Plant.service_name("b"), "b/wake/plant");
+        assert_ne!(Topic::State.service_name("a"), Topic::State.service_name("b"));
+    }
+
+    #[test]
+    fn namespace_validation_names_the_problem() {
+        assert!(validate_namespace("ftc-test_1").is_ok());
+        assert!(validate_namespace("").unwrap_err().contains("1 to 64"));
+        assert!(validate_namespace("a/b").unwrap_err().contains("'/'"));
+    }
+}

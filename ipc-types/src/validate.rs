@@ -1,0 +1,181 @@
+//! Checks every receiver applies before trusting a sample: a peer of another layout version, a
+//! non-finite or absurd value, a repeated or out-of-order tick. A rejected sample is counted by the
+//! receiver and never used.
+
+use crate::{FdiSample, GainsSample, Header, StateSample, TorqueSample, LAYOUT_VERSION};
+
+/// Why a sample was refused.
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+pub enum SampleError {
+    #[error("peer speaks layout version {got}, this process speaks {LAYOUT_VERSION}")]
+    LayoutVersion { got: u32 },
+    #[error("field '{field}' is not finite ({value})")]
+    NotFinite { field: &'static str, value: f64 },
+    #[error("field '{field}' = {value} is outside the plausible range ±{limit}")]
+    Absurd {
+        field: &'static str,
+        value: f64,
+        limit: f64,
+    },
+    #[error("tick {got} repeats or precedes the last accepted tick {last}")]
+    OutOfOrder { got: u64, last: u64 },
+    #[error("field '{field}' = {value} is invalid")]
+    Invalid { field: &'static str, value: u64 },
+}
+
+/// Plausibility limits: far beyond anything the 1 kg / 1 m arm does under control, but small enough
+/// to catch garbage and unit mistakes.
+pub const MAX_ANGLE: f64 = 1e3;
+pub const MAX_RATE: f64 = 1e4;
+pub const MAX_TORQUE: f64 = 1e6;
+pub const MAX_GAIN: f64 = 1e7;
+
+fn header(h: &Header) -> Result<(), SampleError> {
+    if h.layout_version != LAYOUT_VERSION {
+        return Err(SampleError::LayoutVersion {
+            got: h.layout_version,
+        });
+    }
+    Ok(())
+}
+
+fn finite(field: &'static str, v: &[f64], limit: f64) -> Result<(), SampleError> {
+    for &x in v {
+        if !x.is_finite() {
+            return Err(SampleError::NotFinite { field, value: x });
+        }
+        if x.abs() > limit {
+            return Err(SampleError::Absurd {
+                field,
+                value: x,
+                limit,
+            });
+        }
+    }
+    Ok(())
+}
+
+pub fn state(s: &StateSample) -> Result<(), SampleError> {
+    header(&s.header)?;
+    finite("t", &[s.t], 1e9)?;
+    finite("q", &s.q, MAX_ANGLE)?;
+    finite("qd", &s.qd, MAX_RATE)?;
+    finite("tau_cmd_prev", &s.tau_cmd_prev, MAX_TORQUE)?;
+    finite("tau_applied_prev", &s.tau_applied_prev, MAX_TORQUE)?;
+    finite("fault_alpha", &s.fault_alpha, 1.0)?;
+    Ok(())
+}
+
+pub fn torque(s: &TorqueSample) -> Result<(), SampleError> {
+    header(&s.header)?;
+    finite("tau", &s.tau, MAX_TORQUE)?;
+    finite("q_ref", &s.q_ref, MAX_ANGLE)?;
+    finite("qd_ref", &s.qd_ref, MAX_RATE)?;
+    Ok(())
+}
+
+pub fn fdi(s: &FdiSample) -> Result<(), SampleError> {
+    header(&s.header)?;
+    finite("r_q", &s.r_q, MAX_ANGLE)?;
+    finite("r_qd", &s.r_qd, MAX_RATE)?;
+    finite("r_q_dot", &s.r_q_dot, MAX_RATE)?;
+    finite("f_hat", &s.f_hat, MAX_TORQUE)?;
+    finite("alpha_hat", &s.alpha_hat, 10.0)?;
+    if s.isolated_joint > 2 {
+        return Err(SampleError::Invalid {
+            field: "isolated_joint",
+            value: s.isolated_joint as u64,
+        });
+    }
+    Ok(())
+}
+
+pub fn gains(s: &GainsSample) -> Result<(), SampleError> {
+    header(&s.header)?;
+    finite("kp", &s.kp, MAX_GAIN)?;
+    finite("ki", &s.ki, MAX_GAIN)?;
+    finite("kv", &s.kv, MAX_GAIN)?;
+    finite("comp", &s.comp, 100.0)?;
+    for &c in &s.comp {
+        if c < 1.0 {
+            return Err(SampleError::Absurd {
+                field: "comp",
+                value: c,
+                limit: 1.0,
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Tracks the last accepted tick of one stream and refuses repeats and reordering.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TickOrder {
+    last: Option<u64>,
+}
+
+impl TickOrder {
+    pub fn accept(&mut self, tick: u64) -> Result<(), SampleError> {
+        if let Some(last) = self.last {
+            if tick <= last {
+                return Err(SampleError::OutOfOrder { got: tick, last });
+            }
+        }
+        self.last = Some(tick);
+        Ok(())
+    }
+
+    /// Forgets the stream's history (its producer restarted).
+    pub fn reset(&mut self) {
+        self.last = None;
+    }
+
+    pub fn last(&self) -> Option<u64> {
+        self.last
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn refuses_nan_inf_absurd_and_other_versions() {
+        let mut s = StateSample {
+            header: Header::new(3, 0),
+            ..Default::default()
+        };
+        assert!(state(&s).is_ok());
+        s.q[1] = f64::NAN;
+        assert!(matches!(state(&s), Err(SampleError::NotFinite { field: "q", .. })));
+        s.q[1] = 1e9;
+        assert!(matches!(state(&s), Err(SampleError::Absurd { field: "q", .. })));
+        s.q[1] = 0.0;
+        s.qd[0] = f64::INFINITY;
+        assert!(state(&s).is_err());
+        s.qd[0] = 0.0;
+        s.header.layout_version = 99;
+        let e = state(&s).unwrap_err();
+        assert!(e.to_string().contains("layout version 99"));
+    }
+
+    #[test]
+    fn refuses_repeated_and_reordered_ticks() {
+        let mut o = TickOrder::default();
+        assert!(o.accept(1).is_ok());
+        assert!(o.accept(2).is_ok());
+        assert!(matches!(o.accept(2), Err(SampleError::OutOfOrder { .. })));
+        assert!(o.accept(1).is_err());
+        assert!(o.accept(5).is_ok());
+    }
+
+    #[test]
+    fn gains_compensation_below_one_is_refused() {
+        let g = GainsSample {
+            header: Header::new(0, 0),
+            comp: [0.5, 1.0],
+            ..Default::default()
+        };
+        assert!(gains(&g).is_err());
+    }
+}
