@@ -7,6 +7,8 @@
 //! `docs/INTERFACES.md`.
 
 pub mod bus;
+pub mod cli;
+pub mod rt;
 pub mod samples;
 pub mod services;
 pub mod signals;

@@ -1,0 +1,238 @@
+//! Eq. (3): computed-torque PID on the nominal model,
+//! τ = M(q)(q̈_d + Kv·ė + Kp·e + Ki·∫e) + V(q, q̇) + G(q),
+//! with diagonal per-joint gains, and the controller's per-tick step.
+
+use crate::trajectory::{Reference, Trajectory};
+use ipc_types::{GainsSample, Header, StateSample, TorqueSample, DT};
+use nalgebra::Vector2;
+use plant::ArmParams;
+use serde::{Deserialize, Serialize};
+
+/// Per-joint gains of eq. (3).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Gains {
+    /// Proportional gain (1/s²).
+    pub kp: [f64; 2],
+    /// Integral gain (1/s³).
+    pub ki: [f64; 2],
+    /// Derivative gain (1/s).
+    pub kv: [f64; 2],
+}
+
+impl Gains {
+    pub fn uniform(kp: f64, ki: f64, kv: f64) -> Self {
+        Self {
+            kp: [kp; 2],
+            ki: [ki; 2],
+            kv: [kv; 2],
+        }
+    }
+
+    /// The paper's labels read literally: Kv = 100, Kp = 20, Ki = 500. The error dynamics
+    /// s³ + 100s² + 20s + 500 have poles at −99.8 and −0.075 ± 2.24j: damping ≈ 0.03.
+    pub fn paper_literal() -> Self {
+        Self::uniform(20.0, 500.0, 100.0)
+    }
+
+    /// The textbook pairing Kp = 100, Kv = 20, Ki = 500: poles −15.7 and −2.17 ± 5.22j. The
+    /// default: it tracks eq. (10) about 40× better than the literal reading
+    /// (docs/CONTROL.md has the measurement).
+    pub fn damped() -> Self {
+        Self::uniform(100.0, 500.0, 20.0)
+    }
+
+    pub fn preset(name: &str) -> Option<Self> {
+        match name {
+            "damped" => Some(Self::damped()),
+            "paper-literal" => Some(Self::paper_literal()),
+            _ => None,
+        }
+    }
+
+    pub fn is_valid(&self) -> bool {
+        self.kp
+            .iter()
+            .chain(&self.ki)
+            .chain(&self.kv)
+            .all(|g| g.is_finite() && *g >= 0.0)
+    }
+}
+
+/// Bound on |∫e| (rad·s). Far above what tracking produces (≈ 0.4 after the start transient);
+/// it only keeps a long hold or a dead plant from winding the integrator up without limit.
+const INTEGRAL_LIMIT: f64 = 5.0;
+
+/// Controller state across ticks: integrator, gains in force and the next gains waiting for
+/// their tick.
+#[derive(Debug, Clone)]
+pub struct ControllerCore {
+    pub arm: ArmParams,
+    pub trajectory: Trajectory,
+    gains: Gains,
+    comp: [f64; 2],
+    gains_seq: u64,
+    next: Option<GainsSample>,
+    integral: [f64; 2],
+}
+
+impl ControllerCore {
+    pub fn new(arm: ArmParams, trajectory: Trajectory, gains: Gains) -> Self {
+        Self {
+            arm,
+            trajectory,
+            gains,
+            comp: [1.0; 2],
+            gains_seq: 0,
+            next: None,
+            integral: [0.0; 2],
+        }
+    }
+
+    pub fn gains(&self) -> Gains {
+        self.gains
+    }
+
+    /// Offers a gains sample; it takes effect at the first tick ≥ its `effective_tick`. Only the
+    /// newest sequence number is kept.
+    pub fn offer_gains(&mut self, g: &GainsSample) {
+        let newer = match &self.next {
+            Some(n) => g.seq > n.seq,
+            None => g.seq > self.gains_seq,
+        };
+        if newer {
+            self.next = Some(*g);
+        }
+    }
+
+    /// Applies waiting gains at a tick boundary. A change of Ki rescales the integrator so that
+    /// Ki·∫e, the integral action, is continuous: the switch adds no torque step of its own.
+    fn apply_pending(&mut self, tick: u64) {
+        let Some(g) = self.next else { return };
+        if g.effective_tick > tick {
+            return;
+        }
+        for j in 0..2 {
+            if g.ki[j] > 0.0 {
+                self.integral[j] *= self.gains.ki[j] / g.ki[j];
+            }
+        }
+        self.gains = Gains {
+            kp: g.kp,
+            ki: g.ki,
+            kv: g.kv,
+        };
+        self.comp = g.comp;
+        self.gains_seq = g.seq;
+        self.next = None;
+    }
+
+    /// One tick: the torque for state k. Allocation-free.
+    pub fn step(&mut self, s: &StateSample) -> TorqueSample {
+        let k = s.header.tick;
+        self.apply_pending(k);
+        let r = self.trajectory.at(s.t);
+        let tau = self.law(&r, s.q, s.qd);
+        TorqueSample {
+            header: Header::new(k, 0),
+            state_stamp_ns: s.header.stamp_ns,
+            tau,
+            q_ref: r.q,
+            qd_ref: r.qd,
+            kp: self.gains.kp,
+            ki: self.gains.ki,
+            kv: self.gains.kv,
+            comp: self.comp,
+            gains_seq: self.gains_seq,
+            compute_ns: 0,
+        }
+    }
+
+    fn law(&mut self, r: &Reference, q: [f64; 2], qd: [f64; 2]) -> [f64; 2] {
+        let g = &self.gains;
+        let mut acc = Vector2::zeros();
+        for j in 0..2 {
+            let e = r.q[j] - q[j];
+            let ed = r.qd[j] - qd[j];
+            self.integral[j] = (self.integral[j] + e * DT).clamp(-INTEGRAL_LIMIT, INTEGRAL_LIMIT);
+            acc[j] = r.qdd[j] + g.kv[j] * ed + g.kp[j] * e + g.ki[j] * self.integral[j];
+        }
+        let qv = Vector2::new(q[0], q[1]);
+        let qdv = Vector2::new(qd[0], qd[1]);
+        let tau = self.arm.inverse(&qv, &qdv, &acc);
+        [tau[0] * self.comp[0], tau[1] * self.comp[1]]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn state(k: u64, q: [f64; 2], qd: [f64; 2]) -> StateSample {
+        StateSample {
+            header: Header::new(k, 0),
+            t: k as f64 * DT,
+            q,
+            qd,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn on_the_reference_the_torque_is_the_inverse_dynamics() {
+        let tr = Trajectory::eq10();
+        let mut c = ControllerCore::new(ArmParams::default(), tr, Gains::damped());
+        let r = tr.at(0.0);
+        let out = c.step(&state(0, r.q, r.qd));
+        let expect = ArmParams::default().inverse(
+            &Vector2::new(r.q[0], r.q[1]),
+            &Vector2::new(r.qd[0], r.qd[1]),
+            &Vector2::new(r.qdd[0], r.qdd[1]),
+        );
+        assert!((out.tau[0] - expect[0]).abs() < 1e-12);
+        assert!((out.tau[1] - expect[1]).abs() < 1e-12);
+    }
+
+    #[test]
+    fn gains_take_effect_at_their_tick_and_ki_changes_are_bumpless() {
+        let tr = Trajectory::eq10();
+        let mut c = ControllerCore::new(ArmParams::default(), tr, Gains::damped());
+        // Build up some integral with a steady error.
+        for k in 0..50 {
+            c.step(&state(k, [0.0, 0.0], [0.0, 0.0]));
+        }
+        let mut g = GainsSample {
+            header: Header::new(49, 0),
+            seq: 1,
+            effective_tick: 52,
+            kp: [100.0; 2],
+            ki: [1000.0, 500.0],
+            kv: [20.0; 2],
+            comp: [1.0; 2],
+            fdi_stamp_ns: 0,
+        };
+        c.offer_gains(&g);
+        let before = c.step(&state(50, [0.0, 0.0], [0.0, 0.0]));
+        assert_eq!(before.gains_seq, 0, "applied before its tick");
+        c.step(&state(51, [0.0, 0.0], [0.0, 0.0]));
+        let ki_int = c.gains.ki[0] * c.integral[0];
+        let after = c.step(&state(52, [0.0, 0.0], [0.0, 0.0]));
+        assert_eq!(after.gains_seq, 1);
+        assert_eq!(after.ki[0], 1000.0);
+        // Integral action continuous across the switch: only one tick of new error was added.
+        let e = tr.at(52.0 * DT).q[0];
+        let jump = c.gains.ki[0] * c.integral[0] - ki_int;
+        assert!((jump - 1000.0 * e * DT).abs() < 1e-9, "jump {jump}");
+        // An older sequence number is ignored.
+        g.seq = 0;
+        g.kp = [1.0; 2];
+        c.offer_gains(&g);
+        assert_eq!(c.step(&state(53, [0.0; 2], [0.0; 2])).kp[0], 100.0);
+    }
+
+    #[test]
+    fn presets_are_the_documented_gains() {
+        assert_eq!(Gains::preset("paper-literal").unwrap().kv, [100.0; 2]);
+        assert_eq!(Gains::preset("damped").unwrap().kp, [100.0; 2]);
+        assert!(Gains::preset("nope").is_none());
+    }
+}
