@@ -72,16 +72,14 @@ pub fn run(
     let mut ctrl = ControllerCore::new(cfg.plant.arm, cfg.scenario.trajectory, cfg.gains);
     let mut sup = FtcSupervisor::new(cfg.ftc, cfg.scenario.faults.clone());
     let mut prev = no_torque();
-    // Fault commands due before the first tick are in place before the plant starts.
-    sup.due_faults(0.0, |c| {
-        let _ = plant.schedule_fault(c.joint, c.alpha, c.start_time);
-    });
     for _ in 0..cfg.ticks() {
         let state = plant.state_sample();
         let torque = ctrl.step(&state);
         let out = fdi.as_mut().map(|d| d.step(&state, &prev));
         let gains = sup.on_tick(&state, out.as_ref());
         ctrl.offer_gains(&gains);
+        // Commands go out after tick k is decided, before the plant integrates [t_k, t_{k+1}]:
+        // the order the supervisor process keeps too.
         sup.due_faults(state.t + DT, |c| {
             let _ = plant.schedule_fault(c.joint, c.alpha, c.start_time);
         });

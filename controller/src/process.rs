@@ -1,1 +1,79 @@
-//! process
+//! The controller process: wakes on the plant's state notification (no polling, no sleeps),
+//! takes the newest gains at the tick boundary, answers with torque k and wakes the plant.
+
+use crate::law::{ControllerCore, Gains};
+use crate::trajectory::Trajectory;
+use ipc_types::bus::{self, Bus};
+use ipc_types::services::{event, Inbox, Topic};
+use ipc_types::time::monotonic_ns;
+use ipc_types::{signals, validate, GainsSample, StateSample, TorqueSample};
+use plant::ArmParams;
+use std::time::Duration;
+
+#[derive(Debug, Clone)]
+pub struct ControllerProcessConfig {
+    pub namespace: String,
+    pub trajectory: Trajectory,
+    pub gains: Gains,
+}
+
+#[derive(Debug, Default, Clone, Copy)]
+pub struct ControllerStats {
+    pub ticks: u64,
+    pub rejected: u64,
+    pub skipped: u64,
+}
+
+/// Longest wait on the inbox before the loop checks for termination; an idle wake, not a poll.
+const IDLE_WAKE: Duration = Duration::from_millis(200);
+
+pub fn run(cfg: &ControllerProcessConfig) -> anyhow::Result<ControllerStats> {
+    let bus = Bus::new(&cfg.namespace, "controller")?;
+    let state_sub = bus.subscriber::<StateSample>(Topic::State)?;
+    let gains_sub = bus.subscriber::<GainsSample>(Topic::Gains)?;
+    let torque_pub = bus.publisher::<TorqueSample>(Topic::Torque)?;
+    let inbox = bus.listener(Inbox::Controller)?;
+    let wake_plant = bus.notifier(Inbox::Plant, event::TORQUE)?;
+    let wake_sup = bus.notifier(Inbox::Supervisor, event::TORQUE)?;
+
+    let mut core = ControllerCore::new(ArmParams::default(), cfg.trajectory, cfg.gains);
+    let mut order = validate::TickOrder::default();
+    let mut stats = ControllerStats::default();
+
+    while !signals::termination_requested() {
+        let _ = bus::wait(&inbox, IDLE_WAKE);
+        // Gains first: a gains sample for tick k arrives before state k in lockstep.
+        while let Ok(Some(g)) = gains_sub.receive() {
+            if validate::gains(&g).is_ok() {
+                core.offer_gains(&g);
+            } else {
+                stats.rejected += 1;
+            }
+        }
+        let mut newest: Option<StateSample> = None;
+        while let Ok(Some(s)) = state_sub.receive() {
+            let s = *s;
+            if validate::state(&s).is_err() {
+                stats.rejected += 1;
+                continue;
+            }
+            if let Some(prev) = newest.replace(s) {
+                let _ = prev;
+                stats.skipped += 1;
+            }
+        }
+        let Some(s) = newest else { continue };
+        if order.accept(s.header.tick).is_err() {
+            stats.rejected += 1;
+            continue;
+        }
+        let c0 = monotonic_ns();
+        let mut t = core.step(&s);
+        t.compute_ns = monotonic_ns() - c0;
+        bus::publish(&torque_pub, t).map_err(anyhow::Error::msg)?;
+        let _ = wake_plant.notify();
+        let _ = wake_sup.notify();
+        stats.ticks += 1;
+    }
+    Ok(stats)
+}

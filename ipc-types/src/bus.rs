@@ -169,6 +169,28 @@ impl Bus {
             })
     }
 
+    /// Subscribers currently connected to a topic (start-up checks only).
+    pub fn subscriber_count<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: Topic,
+    ) -> Result<usize, BusError> {
+        Ok(self
+            .service::<T>(topic)?
+            .dynamic_config()
+            .number_of_subscribers())
+    }
+
+    /// Publishers currently connected to a topic.
+    pub fn publisher_count<T: Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        topic: Topic,
+    ) -> Result<usize, BusError> {
+        Ok(self
+            .service::<T>(topic)?
+            .dynamic_config()
+            .number_of_publishers())
+    }
+
     /// A notifier that wakes the given receiver with `event_id`.
     pub fn notifier(&self, inbox: Inbox, event_id: usize) -> Result<Wake, BusError> {
         self.event(inbox)?

@@ -1,1 +1,93 @@
-fn main(){}
+//! `plant`: the simulated two-link arm as a stack process. Normally spawned by the supervisor.
+
+use anyhow::Context;
+use clap::Parser;
+use ipc_types::cli::CommonArgs;
+use plant::process::{self, PlantProcessConfig};
+use plant::PlantConfig;
+use std::time::Duration;
+
+#[derive(Debug, Parser)]
+#[command(name = "plant", about = "Two-link arm of eq. (6) as an iceoryx2 process that owns the 100 Hz tick")]
+struct Args {
+    #[command(flatten)]
+    common: CommonArgs,
+    /// Seed of the eq. (8) uncertainty.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Uncertainty bound (0.05 = 5 %; 0 = nominal plant).
+    #[arg(long, default_value_t = 0.05)]
+    uncertainty: f64,
+    /// Initial joint positions q1,q2 (rad).
+    #[arg(long, default_value = "0.1,0", value_parser = parse_pair)]
+    q0: [f64; 2],
+    /// RK4 sub-steps per tick (10 = 1 kHz).
+    #[arg(long, default_value_t = 10)]
+    substeps: u32,
+    /// Torque budget after the deadline (µs, realtime clock).
+    #[arg(long, default_value_t = 5000)]
+    budget_us: u64,
+    /// Missed ticks in a row during which the last torque is held before braking.
+    #[arg(long, default_value_t = 5)]
+    hold_ticks: u32,
+    /// In lockstep, wait for the supervisor's acknowledgement of each tick.
+    #[arg(long)]
+    await_ack: bool,
+    /// In lockstep, wait this long for a torque before counting a miss (ms).
+    #[arg(long, default_value_t = 2000)]
+    stall_timeout_ms: u64,
+    /// Subscribers of the state service to wait for before the first tick.
+    #[arg(long, default_value_t = 1)]
+    wait_subscribers: usize,
+    /// Stop after this many ticks.
+    #[arg(long)]
+    max_ticks: Option<u64>,
+}
+
+fn parse_pair(s: &str) -> Result<[f64; 2], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>().map_err(|_| format!("'{x}' is not a number")))
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [a, b] if a.is_finite() && b.is_finite() => Ok([*a, *b]),
+        _ => Err(format!("'{s}' must be two finite numbers: q1,q2")),
+    }
+}
+
+fn main() -> anyhow::Result<()> {
+    let a = Args::parse();
+    a.common.setup("plant").map_err(anyhow::Error::msg)?;
+    if !(0.0..=0.5).contains(&a.uncertainty) {
+        anyhow::bail!("--uncertainty {} is outside [0, 0.5]", a.uncertainty);
+    }
+    if a.substeps == 0 || a.substeps > 1000 {
+        anyhow::bail!("--substeps {} is outside 1..=1000", a.substeps);
+    }
+    let cfg = PlantProcessConfig {
+        namespace: a.common.namespace.clone(),
+        clock: a.common.clock,
+        sim: PlantConfig {
+            q0: a.q0,
+            uncertainty_seed: a.seed,
+            uncertainty_bound: a.uncertainty,
+            substeps: a.substeps,
+            safety: plant::safety::SafetyPolicy {
+                hold_ticks: a.hold_ticks,
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        budget_ns: a.budget_us * 1000,
+        await_ack: a.await_ack,
+        stall_timeout: Duration::from_millis(a.stall_timeout_ms),
+        wait_subscribers: a.wait_subscribers,
+        max_ticks: a.max_ticks,
+    };
+    let stats = process::run(&cfg).context("plant failed")?;
+    eprintln!(
+        "plant: {} ticks, {} deadline misses, {} late torques, {} rejected samples",
+        stats.ticks, stats.misses, stats.late_torques, stats.rejected
+    );
+    Ok(())
+}

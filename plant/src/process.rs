@@ -1,1 +1,177 @@
-//! process
+//! The plant process: owns the tick. Publishes state k at deadline t_k, waits for torque k up to
+//! the tick's budget (realtime) or until it arrives (lockstep), then integrates [t_k, t_{k+1}].
+
+use crate::sim::{PlantConfig, PlantSim};
+use ipc_types::bus::{self, Bus};
+use ipc_types::cli::Clock;
+use ipc_types::services::{event, Inbox, Topic};
+use ipc_types::time::{monotonic_ns, sleep_until_ns};
+use ipc_types::{signals, validate, FaultCommand, GainsSample, StateSample, TorqueSample};
+use std::time::Duration;
+
+#[derive(Debug, Clone)]
+pub struct PlantProcessConfig {
+    pub namespace: String,
+    pub clock: Clock,
+    pub sim: PlantConfig,
+    /// Time after the deadline within which torque k must arrive (realtime).
+    pub budget_ns: u64,
+    /// In lockstep, also wait for the supervisor's per-tick acknowledgement (its gains sample).
+    pub await_ack: bool,
+    /// In lockstep, how long to wait for a torque before treating the tick as missed.
+    pub stall_timeout: Duration,
+    /// Subscribers of the state service to wait for before the first tick.
+    pub wait_subscribers: usize,
+    /// Stop after this many ticks (None: until terminated).
+    pub max_ticks: Option<u64>,
+}
+
+#[derive(Debug, Default, Clone, Copy)]
+pub struct PlantStats {
+    pub ticks: u64,
+    pub misses: u64,
+    pub late_torques: u64,
+    pub rejected: u64,
+}
+
+pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
+    let bus = Bus::new(&cfg.namespace, "plant")?;
+    let state_pub = bus.publisher::<StateSample>(Topic::State)?;
+    let torque_sub = bus.subscriber::<TorqueSample>(Topic::Torque)?;
+    let gains_sub = bus.subscriber::<GainsSample>(Topic::Gains)?;
+    let fault_sub = bus.subscriber::<FaultCommand>(Topic::Faults)?;
+    let inbox = bus.listener(Inbox::Plant)?;
+    let wake_ctrl = bus.notifier(Inbox::Controller, event::STATE)?;
+    let wake_fdi = bus.notifier(Inbox::Fdi, event::STATE)?;
+    let wake_sup = bus.notifier(Inbox::Supervisor, event::STATE)?;
+
+    wait_for_subscribers(&bus, cfg.wait_subscribers)?;
+
+    let mut sim = PlantSim::new(cfg.sim);
+    let mut stats = PlantStats::default();
+    let mut torque_order = validate::TickOrder::default();
+    let lockstep = cfg.clock == Clock::Lockstep;
+    let t0 = monotonic_ns() + 2 * ipc_types::TICK_NS;
+    let mut compute_ns = 0u64;
+    let mut rtt_prev = 0u64;
+
+    while !signals::termination_requested() {
+        let k = sim.tick();
+        if cfg.max_ticks.is_some_and(|m| k >= m) {
+            break;
+        }
+        let deadline = if lockstep {
+            monotonic_ns()
+        } else {
+            let d = t0 + k * ipc_types::TICK_NS;
+            sleep_until_ns(d);
+            d
+        };
+        let wake = monotonic_ns();
+        if signals::termination_requested() {
+            break;
+        }
+        drain_faults(&fault_sub, &mut sim, &mut stats);
+
+        let mut s = sim.state_sample();
+        s.deadline_ns = deadline;
+        s.wake_ns = wake;
+        s.compute_ns = compute_ns;
+        s.rtt_prev_ns = rtt_prev;
+        let stamp = bus::publish(&state_pub, s).map_err(anyhow::Error::msg)?;
+        let _ = wake_ctrl.notify();
+        let _ = wake_fdi.notify();
+        let _ = wake_sup.notify();
+
+        // Torque k: wait until it arrives or the budget runs out.
+        let budget_end = if lockstep {
+            wake + cfg.stall_timeout.as_nanos() as u64
+        } else {
+            deadline + cfg.budget_ns
+        };
+        let mut torque: Option<[f64; 2]> = None;
+        let mut acked = !(lockstep && cfg.await_ack);
+        let mut rtt = 0u64;
+        loop {
+            while let Ok(Some(t)) = torque_sub.receive() {
+                let t = *t;
+                if validate::torque(&t).is_err() {
+                    stats.rejected += 1;
+                    continue;
+                }
+                if t.header.tick == k {
+                    if torque_order.accept(k).is_ok() {
+                        torque = Some(t.tau);
+                        rtt = monotonic_ns().saturating_sub(stamp);
+                    }
+                } else if t.header.tick < k {
+                    stats.late_torques += 1;
+                } else {
+                    stats.rejected += 1;
+                }
+            }
+            if !acked {
+                while let Ok(Some(g)) = gains_sub.receive() {
+                    if g.header.tick >= k {
+                        acked = true;
+                    }
+                }
+            }
+            if torque.is_some() && acked {
+                break;
+            }
+            let now = monotonic_ns();
+            if now >= budget_end || signals::termination_requested() {
+                break;
+            }
+            let _ = bus::wait(&inbox, Duration::from_nanos(budget_end - now));
+        }
+        bus::drain(&inbox);
+        rtt_prev = rtt;
+        drain_faults(&fault_sub, &mut sim, &mut stats);
+        let c0 = monotonic_ns();
+        sim.advance(torque);
+        compute_ns = monotonic_ns() - c0;
+        stats.ticks += 1;
+    }
+    stats.misses = sim.deadline_misses();
+    Ok(stats)
+}
+
+fn drain_faults(
+    sub: &bus::Sub<FaultCommand>,
+    sim: &mut PlantSim,
+    stats: &mut PlantStats,
+) {
+    while let Ok(Some(c)) = sub.receive() {
+        if c.header.layout_version != ipc_types::LAYOUT_VERSION {
+            stats.rejected += 1;
+            continue;
+        }
+        if let Err(e) = sim.schedule_fault(c.joint, c.alpha, c.start_time) {
+            stats.rejected += 1;
+            eprintln!("plant: refused fault command {}: {e}", c.seq);
+        }
+    }
+}
+
+/// Start-up only (never inside a tick): polls the subscriber count every 5 ms.
+fn wait_for_subscribers(bus: &Bus, n: usize) -> anyhow::Result<()> {
+    if n == 0 {
+        return Ok(());
+    }
+    let start = std::time::Instant::now();
+    loop {
+        let have = bus.subscriber_count::<StateSample>(Topic::State)?;
+        if have >= n {
+            return Ok(());
+        }
+        if signals::termination_requested() {
+            return Ok(());
+        }
+        if start.elapsed() > Duration::from_secs(30) {
+            anyhow::bail!("only {have} of {n} state subscribers appeared within 30 s");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}

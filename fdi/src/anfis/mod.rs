@@ -22,8 +22,8 @@ pub use mf::{Bell, BellGrad};
 pub use model::{Anfis, MAX_INPUTS, MAX_MFS};
 pub use norm::{Normalizer, STD_FLOOR_REL};
 pub use train::{
-    fit_consequents, initial_model, rmse, step_size_change, train, train_from, Dataset,
-    StepChange, StopReason, TrainOptions, TrainReport, A_FLOOR, MAX_LSE_PARAMS,
+    fit_consequents, initial_model, rmse, step_size_change, train, train_from, Dataset, StepChange,
+    StopReason, TrainOptions, TrainReport, A_FLOOR, MAX_LSE_PARAMS,
 };
 
 /// Everything that can go wrong with data, options or a model. Bad data is

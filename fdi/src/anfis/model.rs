@@ -185,22 +185,25 @@ impl Anfis {
 
     /// (Σ w_r f_r, Σ w_r), or None if the sizes are inconsistent.
     ///
-    /// Rules are visited in order with a mixed-radix counter (last input
-    /// fastest); `prefix[j]` caches Π_{l<j} μ_l, so advancing the counter
-    /// only recomputes the products from the digit that changed (about one
-    /// multiply per rule instead of n).
+    /// Σ_r w_r f_r = Σ_a z̃_a v_a with v = Σ_r w_r θ_r (z̃ = [z, 1]): one
+    /// short axpy per rule into n+1 accumulators instead of a dot product
+    /// per rule. Rules are visited in storage order, grouped by the digits
+    /// of all but the last input (mixed-radix counter, last input fastest);
+    /// `prefix[j]` caches Π_{l<j} μ_l so that advancing the counter only
+    /// recomputes the products from the digit that changed. On a full grid
+    /// Σ_r w_r = Π_j Σ_k μ_jk.
     #[inline]
     fn sums(&self, x: &[f64]) -> Option<(f64, f64)> {
         let n = self.mfs.len();
         let norm = &self.normalizer;
-        if n == 0 || n > MAX_INPUTS || x.len() != n || norm.mean.len() != n || norm.std.len() != n
-        {
+        if n == 0 || n > MAX_INPUTS || x.len() != n || norm.mean.len() != n || norm.std.len() != n {
             return None;
         }
         let mut counts = [0usize; MAX_INPUTS];
         let mut z = [0.0f64; MAX_INPUTS];
         let mut mu = [[0.0f64; MAX_MFS]; MAX_INPUTS];
         let mut rules = 1usize;
+        let mut sw = 1.0;
         for j in 0..n {
             let mfs = &self.mfs[j];
             let m = mfs.len();
@@ -211,31 +214,35 @@ impl Anfis {
             rules *= m;
             let zj = (x[j] - norm.mean[j]) / norm.std[j];
             z[j] = zj;
+            let mut s = 0.0;
             for (slot, mf) in mu[j].iter_mut().zip(mfs) {
                 *slot = mf.eval(zj);
+                s += *slot;
             }
+            sw *= s;
         }
         let stride = n + 1;
         if self.consequents.len() != rules * stride {
             return None;
         }
-        let z = &z[..n];
+        let last = n - 1;
+        let mu_last = &mu[last][..counts[last]];
+        let mut v = [0.0f64; MAX_INPUTS + 1];
+        let v = &mut v[..stride];
         let mut idx = [0usize; MAX_INPUTS];
         let mut prefix = [1.0f64; MAX_INPUTS + 1];
-        for j in 0..n {
+        for j in 0..last {
             prefix[j + 1] = prefix[j] * mu[j][0];
         }
-        let mut sw = 0.0;
-        let mut swf = 0.0;
-        for coeff in self.consequents.chunks_exact(stride) {
-            let w = prefix[n];
-            let f = coeff[..n]
-                .iter()
-                .zip(z)
-                .fold(coeff[n], |acc, (p, zj)| acc + p * zj);
-            sw += w;
-            swf += w * f;
-            let mut j = n;
+        for group in self.consequents.chunks_exact(stride * mu_last.len()) {
+            let base = prefix[last];
+            for (coeff, &m) in group.chunks_exact(stride).zip(mu_last) {
+                let w = base * m;
+                for (va, &c) in v.iter_mut().zip(coeff) {
+                    *va += w * c;
+                }
+            }
+            let mut j = last;
             while j > 0 {
                 j -= 1;
                 idx[j] += 1;
@@ -244,10 +251,14 @@ impl Anfis {
                 }
                 idx[j] = 0;
             }
-            for l in j..n {
+            for l in j..last {
                 prefix[l + 1] = prefix[l] * mu[l][idx[l]];
             }
         }
+        let swf = v[..n]
+            .iter()
+            .zip(&z[..n])
+            .fold(v[n], |acc, (va, zj)| acc + va * zj);
         Some((swf, sw))
     }
 }
@@ -442,8 +453,10 @@ pub(crate) mod tests {
         );
         let mut out = [0.0; 2];
         assert!(model.predict_batch(&[0.0; 3], &mut out).is_err());
-        model.predict_batch(&[1.0, 0.0, 1.0, 0.0], &mut out).unwrap();
-        assert_eq!(out, [1.5, 1.5]);
+        model
+            .predict_batch(&[1.0, 0.0, 1.0, 0.0], &mut out)
+            .unwrap();
+        assert!(out.iter().all(|o| (o - 1.5).abs() < 1e-15));
     }
 
     #[test]

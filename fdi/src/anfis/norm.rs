@@ -31,11 +31,7 @@ impl Normalizer {
     /// floor of, say, 1e-12 would turn any later deviation of that input into
     /// a z-score of 1e12 and swamp every membership function.
     pub fn fit(inputs: &[f64], n_inputs: usize) -> Self {
-        let rows = if n_inputs == 0 {
-            0
-        } else {
-            inputs.len() / n_inputs
-        };
+        let rows = inputs.len().checked_div(n_inputs).unwrap_or(0);
         let mut mean = vec![0.0; n_inputs];
         let mut std = vec![1.0; n_inputs];
         if rows == 0 {

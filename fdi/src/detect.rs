@@ -1,0 +1,197 @@
+//! Eqs. (1)–(2): residuals of the estimated state, the derivative of the position residual, and
+//! the alarm when any of them leaves its calibrated [low, high] band.
+
+use ipc_types::DT;
+use serde::{Deserialize, Serialize};
+
+/// Low/high bands per joint for r_q (rad), r_q̇ (rad/s) and (r_q)' (rad/s).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Thresholds {
+    pub r_q: [(f64, f64); 2],
+    pub r_qd: [(f64, f64); 2],
+    pub r_q_dot: [(f64, f64); 2],
+}
+
+/// Residual detection starts this long after start-up: the first second holds the controller's
+/// start transient from q(0) = (0.1, 0) onto the reference, which no calibration should absorb.
+pub const ARM_AFTER_S: f64 = 1.0;
+
+/// Calibration: the extremes of each residual over the healthy runs, widened by `margin` (a
+/// fraction of the band's half-width on each side, e.g. 0.25).
+#[derive(Debug, Clone, Copy)]
+pub struct Calibrator {
+    lo: [[f64; 2]; 3],
+    hi: [[f64; 2]; 3],
+}
+
+impl Default for Calibrator {
+    fn default() -> Self {
+        Self {
+            lo: [[f64::INFINITY; 2]; 3],
+            hi: [[f64::NEG_INFINITY; 2]; 3],
+        }
+    }
+}
+
+impl Calibrator {
+    pub fn add(&mut self, r: &Residuals) {
+        for (i, v) in [r.r_q, r.r_qd, r.r_q_dot].iter().enumerate() {
+            for j in 0..2 {
+                self.lo[i][j] = self.lo[i][j].min(v[j]);
+                self.hi[i][j] = self.hi[i][j].max(v[j]);
+            }
+        }
+    }
+
+    pub fn thresholds(&self, margin: f64) -> Thresholds {
+        let band = |i: usize| {
+            std::array::from_fn(|j| {
+                let (lo, hi) = (self.lo[i][j], self.hi[i][j]);
+                let w = (hi - lo).max(1e-12);
+                (lo - margin * w / 2.0, hi + margin * w / 2.0)
+            })
+        };
+        Thresholds {
+            r_q: band(0),
+            r_qd: band(1),
+            r_q_dot: band(2),
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Residuals {
+    pub r_q: [f64; 2],
+    pub r_qd: [f64; 2],
+    pub r_q_dot: [f64; 2],
+}
+
+/// The residual evaluator: keeps r_q(k − 1) for the derivative and latches the alarm.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Detector {
+    prev_r_q: Option<[f64; 2]>,
+    pub alarm_tick: Option<u64>,
+}
+
+impl Detector {
+    /// Residuals of tick k from the measured and estimated state.
+    pub fn residuals(&mut self, q: [f64; 2], qd: [f64; 2], q_hat: [f64; 2], qd_hat: [f64; 2]) -> Residuals {
+        let r_q = [q[0] - q_hat[0], q[1] - q_hat[1]];
+        let r_qd = [qd[0] - qd_hat[0], qd[1] - qd_hat[1]];
+        let r_q_dot = match self.prev_r_q {
+            Some(p) => [(r_q[0] - p[0]) / DT, (r_q[1] - p[1]) / DT],
+            None => [0.0; 2],
+        };
+        self.prev_r_q = Some(r_q);
+        Residuals { r_q, r_qd, r_q_dot }
+    }
+
+    /// Any residual outside its band at or after [`ARM_AFTER_S`] raises the alarm, which stays
+    /// raised (a partial joint fault is persistent). Returns whether the alarm is up.
+    pub fn check(&mut self, tick: u64, t: f64, r: &Residuals, thr: &Thresholds) -> bool {
+        if self.alarm_tick.is_none() && t + 1e-9 >= ARM_AFTER_S && crosses(r, thr) {
+            self.alarm_tick = Some(tick);
+        }
+        self.alarm_tick.is_some()
+    }
+}
+
+pub fn crosses(r: &Residuals, thr: &Thresholds) -> bool {
+    let out = |v: f64, (lo, hi): (f64, f64)| v < lo || v > hi;
+    (0..2).any(|j| {
+        out(r.r_q[j], thr.r_q[j]) || out(r.r_qd[j], thr.r_qd[j]) || out(r.r_q_dot[j], thr.r_q_dot[j])
+    })
+}
+
+/// The paper's continuity filter: an output counts only once it has been "on" for at least
+/// `min_s` without interruption; shorter bursts are ignored.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Continuity {
+    on_since: Option<f64>,
+}
+
+impl Continuity {
+    pub fn update(&mut self, t: f64, on: bool, min_s: f64) -> bool {
+        if !on {
+            self.on_since = None;
+            return false;
+        }
+        let since = *self.on_since.get_or_insert(t);
+        t - since + 1e-9 >= min_s
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn derivative_of_the_position_residual_is_a_backward_difference() {
+        let mut d = Detector::default();
+        let r0 = d.residuals([1.0, 0.0], [0.0; 2], [0.9, 0.0], [0.0; 2]);
+        assert_eq!(r0.r_q_dot, [0.0; 2]);
+        let r1 = d.residuals([1.0, 0.0], [0.0; 2], [0.8, 0.0], [0.0; 2]);
+        assert!((r1.r_q[0] - 0.2).abs() < 1e-12);
+        assert!((r1.r_q_dot[0] - 0.1 / DT).abs() < 1e-9);
+    }
+
+    #[test]
+    fn alarm_on_any_crossing_after_arming_and_latched() {
+        let thr = Thresholds {
+            r_q: [(-1.0, 1.0); 2],
+            r_qd: [(-1.0, 1.0); 2],
+            r_q_dot: [(-1.0, 1.0); 2],
+        };
+        let mut d = Detector::default();
+        let big = Residuals {
+            r_qd: [0.0, 2.0],
+            ..Default::default()
+        };
+        assert!(!d.check(10, 0.1, &big, &thr), "armed before ARM_AFTER_S");
+        assert!(!d.check(200, 2.0, &Residuals::default(), &thr));
+        assert!(d.check(201, 2.01, &big, &thr));
+        assert!(d.check(202, 2.02, &Residuals::default(), &thr));
+        assert_eq!(d.alarm_tick, Some(201));
+        let low = Residuals {
+            r_q_dot: [-1.5, 0.0],
+            ..Default::default()
+        };
+        assert!(crosses(&low, &thr));
+    }
+
+    #[test]
+    fn calibration_covers_every_healthy_value_with_margin() {
+        let mut c = Calibrator::default();
+        for i in 0..100 {
+            let x = (i as f64 * 0.1).sin();
+            c.add(&Residuals {
+                r_q: [x, -x],
+                r_qd: [2.0 * x, 0.5],
+                r_q_dot: [x, x],
+            });
+        }
+        let t = c.thresholds(0.25);
+        assert!(t.r_q[0].0 < -0.99 && t.r_q[0].1 > 0.99);
+        assert!(t.r_q[0].1 > 1.0 && t.r_q[0].1 < 1.3);
+    }
+
+    #[test]
+    fn continuity_ignores_bursts_shorter_than_the_minimum() {
+        let mut c = Continuity::default();
+        let mut t = 0.0;
+        for _ in 0..79 {
+            assert!(!c.update(t, true, 0.8));
+            t += DT;
+        }
+        assert!(!c.update(t, false, 0.8)); // interrupted at 0.79 s
+        t += DT;
+        let mut passed = None;
+        for i in 0..100 {
+            if c.update(t, true, 0.8) && passed.is_none() {
+                passed = Some(i);
+            }
+            t += DT;
+        }
+        assert_eq!(passed, Some(80));
+    }
+}

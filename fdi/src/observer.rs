@@ -1,0 +1,387 @@
+//! A model-based fdi on the nominal dynamics, for comparison with M-ANFIS and for swapping.
+//!
+//! - Residuals (eqs. 1–2) from a one-step prediction of the nominal model: state k − 1 integrated
+//!   over one tick (RK4, 1 kHz) with the torque commanded at k − 1.
+//! - The generalized-momentum observer (De Luca's, the robotics standard): with p = M(q)q̇,
+//!   ṗ = τ + Ṁq̇ − V − G, the residual r = K_O(p − p(0) − ∫(τ_cmd + Ṁq̇ − V − G + r)dt) follows
+//!   τ_applied − τ_cmd through a first-order lag 1/K_O, so f̂ = −r is the torque lost per joint.
+//! - Alarm: any state residual or momentum residual outside its calibrated band.
+//! - Isolation: the joint whose momentum residual is furthest outside its band over a short window
+//!   after the alarm; α̂ = least-squares ratio of f̂ to the commanded torque, with forgetting.
+
+use crate::detect::{crosses, Calibrator, Detector, Residuals, Thresholds, ARM_AFTER_S};
+use controller::closed_loop::Diagnoser;
+use ipc_types::{FdiSample, Header, StateSample, TorqueSample, DT, NO_TICK};
+use nalgebra::{Matrix2, Vector2};
+use plant::ArmParams;
+use serde::{Deserialize, Serialize};
+
+pub const METHOD_ID: u32 = 2;
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ObserverModel {
+    /// Observer gain K_O (1/s).
+    pub k_o: f64,
+    /// Bands of the state residuals.
+    pub residuals: Thresholds,
+    /// Bands of the momentum residual per joint (N·m).
+    pub momentum: [(f64, f64); 2],
+    /// Window after the alarm over which isolation is decided (s).
+    pub isolation_window_s: f64,
+    /// Time constant of the α̂ estimate's forgetting (s).
+    pub alpha_tau_s: f64,
+    /// The alarm clears after the isolated joint's residual stayed inside its band this long (s).
+    pub clear_after_s: f64,
+}
+
+impl ObserverModel {
+    /// Uncalibrated: infinite bands (never alarms). Used to collect calibration data.
+    pub fn uncalibrated() -> Self {
+        let inf = (f64::NEG_INFINITY, f64::INFINITY);
+        Self {
+            k_o: 20.0,
+            residuals: Thresholds {
+                r_q: [inf; 2],
+                r_qd: [inf; 2],
+                r_q_dot: [inf; 2],
+            },
+            momentum: [inf; 2],
+            isolation_window_s: 0.3,
+            alpha_tau_s: 1.0,
+            clear_after_s: 3.0,
+        }
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        let ok = |b: &(f64, f64)| !b.0.is_nan() && !b.1.is_nan() && b.0 < b.1;
+        let bands = self
+            .residuals
+            .r_q
+            .iter()
+            .chain(&self.residuals.r_qd)
+            .chain(&self.residuals.r_q_dot)
+            .chain(&self.momentum);
+        if !(self.k_o.is_finite() && self.k_o > 0.0) {
+            return Err(format!("observer gain {} is not positive", self.k_o));
+        }
+        if !bands.clone().all(ok) {
+            return Err("observer thresholds are not ordered low < high".into());
+        }
+        Ok(())
+    }
+}
+
+/// Collects the extremes of the observer's signals over healthy runs.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct ObserverCalibration {
+    residuals: Calibrator,
+    momentum: [(f64, f64); 2],
+    seen: bool,
+}
+
+impl ObserverCalibration {
+    pub fn add(&mut self, out: &FdiSample) {
+        if !self.seen {
+            self.momentum = [(f64::INFINITY, f64::NEG_INFINITY); 2];
+            self.seen = true;
+        }
+        self.residuals.add(&Residuals {
+            r_q: out.r_q,
+            r_qd: out.r_qd,
+            r_q_dot: out.r_q_dot,
+        });
+        for j in 0..2 {
+            let r = -out.f_hat[j];
+            self.momentum[j].0 = self.momentum[j].0.min(r);
+            self.momentum[j].1 = self.momentum[j].1.max(r);
+        }
+    }
+
+    pub fn model(&self, margin: f64) -> ObserverModel {
+        let mut m = ObserverModel::uncalibrated();
+        m.residuals = self.residuals.thresholds(margin);
+        m.momentum = std::array::from_fn(|j| {
+            let (lo, hi) = self.momentum[j];
+            let w = (hi - lo).max(1e-9);
+            (lo - margin * w / 2.0, hi + margin * w / 2.0)
+        });
+        m
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct Observer {
+    pub model: ObserverModel,
+    arm: ArmParams,
+    instance: u32,
+    prev: Option<StateSample>,
+    p0: Vector2<f64>,
+    integral: Vector2<f64>,
+    r: Vector2<f64>,
+    detector: Detector,
+    iso_score: [f64; 2],
+    iso_until: Option<f64>,
+    isolated: u32,
+    alpha_num: [f64; 2],
+    alpha_den: [f64; 2],
+    quiet_since: Option<f64>,
+}
+
+impl Observer {
+    pub fn new(model: ObserverModel, instance: u32) -> Self {
+        Self {
+            model,
+            arm: ArmParams::default(),
+            instance,
+            prev: None,
+            p0: Vector2::zeros(),
+            integral: Vector2::zeros(),
+            r: Vector2::zeros(),
+            detector: Detector::default(),
+            iso_score: [0.0; 2],
+            iso_until: None,
+            isolated: 0,
+            alpha_num: [0.0; 2],
+            alpha_den: [0.0; 2],
+            quiet_since: None,
+        }
+    }
+
+    fn m_dot(&self, q: &Vector2<f64>, qd: &Vector2<f64>) -> Matrix2<f64> {
+        let h = -self.arm.m2 * self.arm.a1 * self.arm.a2 * q[1].sin() * qd[1];
+        Matrix2::new(2.0 * h, h, h, 0.0)
+    }
+
+    /// (τ-free part of ṗ): Ṁq̇ − V − G.
+    fn p_dot_free(&self, q: &Vector2<f64>, qd: &Vector2<f64>) -> Vector2<f64> {
+        self.m_dot(q, qd) * qd - self.arm.coriolis(q, qd) - self.arm.gravity(q)
+    }
+
+    /// One tick of the nominal model from `s` under `tau` (RK4 at 1 kHz).
+    fn predict(&self, s: &StateSample, tau: [f64; 2]) -> ([f64; 2], [f64; 2]) {
+        let tau = Vector2::new(tau[0], tau[1]);
+        let mut q = Vector2::new(s.q[0], s.q[1]);
+        let mut qd = Vector2::new(s.qd[0], s.qd[1]);
+        let n = 10;
+        let h = DT / n as f64;
+        let f = |q: &Vector2<f64>, qd: &Vector2<f64>| self.arm.forward(q, qd, &tau, &[1.0; 3]);
+        for _ in 0..n {
+            let k1a = f(&q, &qd);
+            let k1v = qd;
+            let k2v = qd + k1a * (h / 2.0);
+            let k2a = f(&(q + k1v * (h / 2.0)), &k2v);
+            let k3v = qd + k2a * (h / 2.0);
+            let k3a = f(&(q + k2v * (h / 2.0)), &k3v);
+            let k4v = qd + k3a * h;
+            let k4a = f(&(q + k3v * h), &k4v);
+            q += (k1v + k2v * 2.0 + k3v * 2.0 + k4v) * (h / 6.0);
+            qd += (k1a + k2a * 2.0 + k3a * 2.0 + k4a) * (h / 6.0);
+        }
+        ([q[0], q[1]], [qd[0], qd[1]])
+    }
+}
+
+impl Diagnoser for Observer {
+    fn step(&mut self, s: &StateSample, prev_torque: &TorqueSample) -> FdiSample {
+        let k = s.header.tick;
+        let q = Vector2::new(s.q[0], s.q[1]);
+        let qd = Vector2::new(s.qd[0], s.qd[1]);
+        let p = self.arm.mass(&q) * qd;
+        let mut out = FdiSample {
+            header: Header::new(k, self.instance),
+            state_stamp_ns: s.header.stamp_ns,
+            detection_tick: NO_TICK,
+            method: METHOD_ID,
+            ..Default::default()
+        };
+        let prev = match self.prev.replace(*s) {
+            Some(prev) if prev.header.tick + 1 == k && prev_torque.header.tick + 1 == k => prev,
+            _ => {
+                // First tick, or a gap: restart the observer from here.
+                self.p0 = p;
+                self.integral = Vector2::zeros();
+                self.r = Vector2::zeros();
+                return out;
+            }
+        };
+        let tau = Vector2::new(prev_torque.tau[0], prev_torque.tau[1]);
+        let pq = Vector2::new(prev.q[0], prev.q[1]);
+        let pqd = Vector2::new(prev.qd[0], prev.qd[1]);
+        let free = (self.p_dot_free(&pq, &pqd) + self.p_dot_free(&q, &qd)) * 0.5;
+        self.integral += (tau + free + self.r) * DT;
+        self.r = (p - self.p0 - self.integral) * self.model.k_o;
+
+        let (q_hat, qd_hat) = self.predict(&prev, prev_torque.tau);
+        let res = self.detector.residuals(s.q, s.qd, q_hat, qd_hat);
+        out.r_q = res.r_q;
+        out.r_qd = res.r_qd;
+        out.r_q_dot = res.r_q_dot;
+        out.f_hat = [-self.r[0], -self.r[1]];
+        out.valid = 1;
+
+        let m = &self.model;
+        let outside = |j: usize| {
+            let (lo, hi) = m.momentum[j];
+            let r = self.r[j];
+            if r > hi {
+                (r - hi) / (hi - lo)
+            } else if r < lo {
+                (lo - r) / (hi - lo)
+            } else {
+                0.0
+            }
+        };
+        let momentum_alarm = outside(0) > 0.0 || outside(1) > 0.0;
+        if self.detector.alarm_tick.is_none()
+            && s.t + 1e-9 >= ARM_AFTER_S
+            && (momentum_alarm || crosses(&res, &m.residuals))
+        {
+            self.detector.alarm_tick = Some(k);
+            self.iso_until = Some(s.t + m.isolation_window_s);
+            self.iso_score = [0.0; 2];
+        }
+        let Some(alarm_tick) = self.detector.alarm_tick else {
+            return out;
+        };
+        out.alarm = 1;
+        out.detection_tick = alarm_tick;
+        if self.isolated == 0 {
+            for j in 0..2 {
+                self.iso_score[j] += outside(j);
+            }
+            if self.iso_until.is_some_and(|u| s.t + 1e-9 >= u) {
+                let best = if self.iso_score[0] >= self.iso_score[1] { 0 } else { 1 };
+                if self.iso_score[best] > 0.0 {
+                    self.isolated = best as u32 + 1;
+                    self.alpha_num = [0.0; 2];
+                    self.alpha_den = [0.0; 2];
+                } else {
+                    // A state-residual alarm the momentum never confirmed: keep looking.
+                    self.iso_until = Some(s.t + m.isolation_window_s);
+                }
+            }
+        }
+        // α̂ by recursive least squares of f̂ = α·τ with exponential forgetting.
+        let lambda = (-DT / m.alpha_tau_s).exp();
+        for j in 0..2 {
+            self.alpha_num[j] = lambda * self.alpha_num[j] + out.f_hat[j] * tau[j];
+            self.alpha_den[j] = lambda * self.alpha_den[j] + tau[j] * tau[j];
+        }
+        if self.isolated != 0 {
+            let j = self.isolated as usize - 1;
+            let a = if self.alpha_den[j] > 1e-9 {
+                self.alpha_num[j] / self.alpha_den[j]
+            } else {
+                0.0
+            };
+            out.isolated_joint = self.isolated;
+            out.alpha_hat[j] = a.clamp(0.0, 0.95);
+            // A cleared fault: the isolated joint's residual back inside its band for a while.
+            if outside(j) == 0.0 {
+                let since = *self.quiet_since.get_or_insert(s.t);
+                if s.t - since >= m.clear_after_s {
+                    self.detector = Detector::default();
+                    self.detector.residuals(s.q, s.qd, q_hat, qd_hat);
+                    self.isolated = 0;
+                    self.quiet_since = None;
+                    out.alarm = 0;
+                    out.isolated_joint = 0;
+                    out.alpha_hat = [0.0; 2];
+                    out.detection_tick = NO_TICK;
+                }
+            } else {
+                self.quiet_since = None;
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use controller::closed_loop::{run, LoopConfig};
+    use controller::ftc::FtcRule;
+    use controller::scenario::FaultSpec;
+
+    fn calibrated() -> ObserverModel {
+        let mut cal = ObserverCalibration::default();
+        for seed in 0..4u64 {
+            let cfg = LoopConfig::paper(100 + seed, FtcRule::None);
+            let mut cfg = cfg;
+            cfg.scenario.faults.clear();
+            let mut obs = Observer::new(ObserverModel::uncalibrated(), 0);
+            run(&cfg, Some(&mut obs), |r| {
+                if r.state.t >= ARM_AFTER_S {
+                    if let Some(f) = &r.fdi {
+                        cal.add(f);
+                    }
+                }
+            });
+        }
+        cal.model(0.5)
+    }
+
+    #[test]
+    fn the_momentum_residual_tracks_the_lost_torque() {
+        let mut cfg = LoopConfig::paper(7, FtcRule::None);
+        cfg.plant.uncertainty_bound = 0.0;
+        let mut obs = Observer::new(ObserverModel::uncalibrated(), 0);
+        let mut worst_healthy: f64 = 0.0;
+        let mut err_faulty: f64 = 0.0;
+        run(&cfg, Some(&mut obs), |r| {
+            let f = r.fdi.unwrap();
+            let t = r.state.t;
+            if (2.0..23.9).contains(&t) {
+                worst_healthy = worst_healthy.max(f.f_hat[0].abs()).max(f.f_hat[1].abs());
+            }
+            if t > 25.0 {
+                // Lost torque of the previous interval: α·τ_cmd.
+                let lost = 0.5 * r.state.tau_cmd_prev[0];
+                err_faulty = err_faulty.max((f.f_hat[0] - lost).abs() / lost.abs().max(1.0));
+            }
+        });
+        assert!(worst_healthy < 0.5, "healthy |f̂| up to {worst_healthy} N·m");
+        assert!(err_faulty < 0.2, "relative error {err_faulty}");
+    }
+
+    #[test]
+    fn detects_and_isolates_f2_and_estimates_alpha() {
+        let model = calibrated();
+        let cfg = LoopConfig::paper(42, FtcRule::None);
+        let mut obs = Observer::new(model, 0);
+        let mut last = FdiSample::default();
+        let mut first_alarm = None;
+        run(&cfg, Some(&mut obs), |r| {
+            let f = r.fdi.unwrap();
+            if f.alarm == 1 && first_alarm.is_none() {
+                first_alarm = Some(r.state.t);
+            }
+            last = f;
+        });
+        let t = first_alarm.expect("no alarm");
+        assert!((24.0..25.0).contains(&t), "alarm at {t}");
+        assert_eq!(last.isolated_joint, 1);
+        assert!((last.alpha_hat[0] - 0.5).abs() < 0.1, "α̂ {}", last.alpha_hat[0]);
+    }
+
+    #[test]
+    fn no_false_alarm_on_a_healthy_run_and_joint2_faults_isolate_to_2() {
+        let model = calibrated();
+        let mut cfg = LoopConfig::paper(77, FtcRule::None);
+        cfg.scenario.faults.clear();
+        let mut obs = Observer::new(model, 0);
+        let mut alarms = 0;
+        run(&cfg, Some(&mut obs), |r| alarms += r.fdi.unwrap().alarm);
+        assert_eq!(alarms, 0);
+        cfg.scenario.faults = vec![FaultSpec {
+            time: 24.0,
+            joint: 2,
+            alpha: 0.3,
+        }];
+        let mut obs = Observer::new(model, 0);
+        let mut last = FdiSample::default();
+        run(&cfg, Some(&mut obs), |r| last = r.fdi.unwrap());
+        assert_eq!(last.isolated_joint, 2);
+    }
+}

@@ -1,0 +1,142 @@
+//! `supervisor`: runs the fault-tolerant control stack and reports on it.
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use std::path::PathBuf;
+use supervisor::config::Config;
+use supervisor::run::{self, RunOptions};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "supervisor",
+    about = "Fault-tolerant control of a two-link arm (CT-PID, M-ANFIS fdi, gain scheduling) as iceoryx2 processes"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Debug, clap::Args, Clone)]
+struct RunArgs {
+    /// TOML config over the embedded default (`supervisor config` prints it).
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Run length in seconds (overrides run.duration).
+    #[arg(long, allow_negative_numbers = true)]
+    duration: Option<f64>,
+    /// realtime: hard 100 Hz; lockstep: deterministic, as fast as the processes answer.
+    #[arg(long, value_parser = ["realtime", "lockstep"])]
+    clock: Option<String>,
+    /// Prefix of every iceoryx2 service.
+    #[arg(long, default_value = ipc_types::services::DEFAULT_NAMESPACE)]
+    namespace: String,
+    /// Output directory: report.json, recording.csv, plots, logs/.
+    #[arg(long, default_value = "out/run")]
+    out: PathBuf,
+    /// Seed of the plant's uncertainty (overrides run.seed).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// FTC rule: none, gs-sudden, gs (eq. 5 with the eq. 9 ramp), comp (overrides run.ftc).
+    #[arg(long)]
+    ftc: Option<String>,
+    /// SCHED_FIFO + mlockall for the children (warns and goes on where refused).
+    #[arg(long)]
+    rt: bool,
+    /// Do not render the PNG plots.
+    #[arg(long)]
+    no_plots: bool,
+    /// Do not draw the live status line.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(Debug, Subcommand)]
+enum Cmd {
+    /// Spawn the process set and run the scenario (default: the paper's, fault f2 at 24 s).
+    Run(RunArgs),
+    /// Render plots and the text summary from a recorded run directory.
+    Report {
+        /// A directory written by `supervisor run` (recording.csv, report.json).
+        dir: PathBuf,
+    },
+    /// Print the embedded default config.
+    Config,
+}
+
+fn build_config(a: &RunArgs) -> anyhow::Result<Config> {
+    let mut cfg = match &a.config {
+        Some(p) => Config::load(p)?,
+        None => Config::embedded(),
+    };
+    if let Some(d) = a.duration {
+        cfg.run.duration = d;
+    }
+    if let Some(c) = &a.clock {
+        cfg.run.clock = c.clone();
+    }
+    if let Some(s) = a.seed {
+        cfg.run.seed = s;
+    }
+    if let Some(f) = &a.ftc {
+        cfg.run.ftc = f.clone();
+    }
+    if a.rt {
+        cfg.run.rt = true;
+    }
+    cfg.validate()
+        .map_err(|e| anyhow::anyhow!("invalid option: {e}"))?;
+    Ok(cfg)
+}
+
+fn main() {
+    if let Err(e) = real_main() {
+        eprintln!("supervisor: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn real_main() -> anyhow::Result<()> {
+    let cli = Cli::parse();
+    match cli.cmd {
+        Cmd::Run(a) => {
+            let cfg = build_config(&a)?;
+            let opts = RunOptions {
+                config: cfg,
+                out: a.out.clone(),
+                namespace: a.namespace.clone(),
+                status_line: !a.quiet,
+                plots: !a.no_plots,
+            };
+            let report = run::run(&opts)?;
+            print!("{}", run::summary(&report, &a.out));
+            if opts.plots {
+                let rec = supervisor::record::Recording::read(&a.out.join("recording.csv"))?;
+                let set = supervisor::plots::render(&rec, Some(&report), &a.out)
+                    .context("rendering plots")?;
+                println!("plots: {} PNG files in {}", set.files.len(), a.out.display());
+            }
+            if report.ended_by.starts_with("signal") {
+                std::process::exit(130);
+            }
+        }
+        Cmd::Report { dir } => {
+            let rec = supervisor::record::Recording::read(&dir.join("recording.csv"))?;
+            let report: Option<supervisor::metrics::Report> =
+                match std::fs::read_to_string(dir.join("report.json")) {
+                    Ok(t) => Some(serde_json::from_str(&t).with_context(|| {
+                        format!("{}/report.json is not a report", dir.display())
+                    })?),
+                    Err(_) => None,
+                };
+            let set = supervisor::plots::render(&rec, report.as_ref(), &dir)?;
+            if let Some(r) = &report {
+                print!("{}", run::summary(r, &dir));
+            }
+            for f in set.files {
+                println!("{}", f.display());
+            }
+        }
+        Cmd::Config => print!("{}", supervisor::config::DEFAULT_TOML),
+    }
+    Ok(())
+}
