@@ -4,6 +4,7 @@
 //! ([`model_file`]) and the fdi process ([`process`]).
 
 pub mod anfis;
+pub mod dataset;
 pub mod detect;
 pub mod observer;
 pub mod protocol;

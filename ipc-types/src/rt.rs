@@ -16,13 +16,15 @@ pub struct RtOutcome {
 pub fn apply(core: Option<usize>, rt: bool, priority: i32) -> RtOutcome {
     let mut out = RtOutcome::default();
     if let Some(c) = core {
-        let ids = core_affinity::get_core_ids().unwrap_or_default();
-        match ids.into_iter().find(|id| id.id == c) {
-            Some(id) if core_affinity::set_for_current(id) => out.pinned_core = Some(c),
-            Some(_) => out.warnings.push(format!("pinning to core {c} was refused")),
-            None => out
-                .warnings
-                .push(format!("core {c} does not exist on this machine; not pinned")),
+        // Not core_affinity::get_core_ids(): it lists only the cores of the inherited affinity
+        // mask, so a child of a pinned parent could never move to another core.
+        if c >= online_cores() {
+            out.warnings
+                .push(format!("core {c} does not exist on this machine; not pinned"));
+        } else if core_affinity::set_for_current(core_affinity::CoreId { id: c }) {
+            out.pinned_core = Some(c);
+        } else {
+            out.warnings.push(format!("pinning to core {c} was refused"));
         }
     }
     if rt {
@@ -50,6 +52,17 @@ pub fn apply(core: Option<usize>, rt: bool, priority: i32) -> RtOutcome {
     }
     crate::time::tighten_timer_slack();
     out
+}
+
+/// Cores online on this machine, whatever the calling thread's affinity mask.
+pub fn online_cores() -> usize {
+    // SAFETY: sysconf has no preconditions.
+    let n = unsafe { libc::sysconf(libc::_SC_NPROCESSORS_ONLN) };
+    if n > 0 {
+        n as usize
+    } else {
+        1
+    }
 }
 
 /// CPU time used by this process so far (user + system, ns).

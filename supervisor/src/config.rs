@@ -349,16 +349,35 @@ impl Config {
         })
     }
 
+    /// The in-process closed loop this config describes: what a lockstep run must equal.
+    pub fn loop_config(&self) -> Result<controller::closed_loop::LoopConfig, String> {
+        let gains = self.gains()?;
+        let p = &self.plant;
+        Ok(controller::closed_loop::LoopConfig {
+            plant: plant::PlantConfig {
+                q0: p.q0,
+                uncertainty_seed: self.run.seed,
+                uncertainty_bound: p.uncertainty,
+                substeps: p.substeps,
+                safety: plant::safety::SafetyPolicy {
+                    hold_ticks: p.hold_ticks,
+                    ..Default::default()
+                },
+                ..Default::default()
+            },
+            gains,
+            ftc: controller::ftc::FtcConfig::new(self.ftc_rule()?, gains),
+            scenario: self.scenario()?,
+        })
+    }
+
     pub fn fdi_enabled(&self) -> bool {
         !matches!(self.fdi.active.as_str(), "" | "none")
     }
 }
 
 pub fn core_count() -> usize {
-    core_affinity::get_core_ids()
-        .map(|v| v.len())
-        .unwrap_or(1)
-        .max(1)
+    ipc_types::rt::online_cores()
 }
 
 #[cfg(test)]

@@ -12,6 +12,7 @@
 use crate::metrics::Report;
 use crate::record::Recording;
 use anyhow::{Context, Result};
+use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
@@ -197,7 +198,9 @@ impl Events {
                 None
             }
         });
-        let detect = (0..t.len()).find(|&k| fdi[k] && alarm[k] == 1.0).map(|k| t[k]);
+        let detect = (0..t.len())
+            .find(|&k| fdi[k] && alarm[k] == 1.0)
+            .map(|k| t[k]);
         let isolate = (0..t.len())
             .find(|&k| fdi[k] && iso[k] != 0.0)
             .map(|k| (t[k], iso[k] as u32));
@@ -362,8 +365,8 @@ struct Panel {
     y_fixed: Option<(f64, f64)>,
     /// Compute the y range from t ≥ this when the earlier part would squash the rest.
     settle: Option<f64>,
-    /// Plot log10 of the values (positive values only) with a log-labelled axis.
-    log_y: bool,
+    /// Label the event lines (fault, detection, isolation) in this panel.
+    event_labels: bool,
     side: Side,
     /// Label the time axis ("t (s)").
     x_desc: bool,
@@ -380,7 +383,7 @@ impl Panel {
             hlines: Vec::new(),
             y_fixed: None,
             settle: None,
-            log_y: false,
+            event_labels: true,
             side: Side::Legend,
             x_desc: true,
             note: None,
@@ -606,44 +609,30 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
         }
     };
 
-    // Values, transformed for a log axis.
-    let tf = |v: f64| if p.log_y { v.log10() } else { v };
     let traces: Vec<(&Trace, Vec<Vec<(f64, f64)>>)> = p
         .traces
         .iter()
-        .map(|tr| {
-            let segs = tr
-                .segs
-                .iter()
-                .map(|s| {
-                    let s: Vec<(f64, f64)> = s
-                        .iter()
-                        .filter(|pt| !p.log_y || pt.1 > 0.0)
-                        .map(|&(a, b)| (a, tf(b)))
-                        .collect();
-                    decimate(&s, x)
-                })
-                .collect();
-            (tr, segs)
-        })
+        .map(|tr| (tr, tr.segs.iter().map(|s| decimate(s, x)).collect()))
         .collect();
 
-    // y range
+    // y range: every trace and every threshold; a start-up transient that would squash the
+    // rest of the traces is left off-scale.
     let mut clipped = false;
     let (ylo, yhi) = if let Some(r) = p.y_fixed {
         r
     } else {
-        let all = || {
-            traces
-                .iter()
-                .flat_map(|(_, s)| s.iter().flatten())
-                .copied()
-                .chain(p.hlines.iter().map(|h| (x.0, tf(h.y))))
+        let pts = || traces.iter().flat_map(|(_, s)| s.iter().flatten()).copied();
+        let hl = finite_min_max(p.hlines.iter().map(|h| h.y));
+        let with_h = |r: Option<(f64, f64)>| match (r, hl) {
+            (Some(a), Some(b)) => Some((a.0.min(b.0), a.1.max(b.1))),
+            (a, b) => a.or(b),
         };
-        let full = finite_min_max(all().map(|pt| pt.1));
-        let late = p
-            .settle
-            .and_then(|ts| finite_min_max(all().filter(|pt| pt.0 >= ts).map(|pt| pt.1)));
+        let full = with_h(finite_min_max(pts().map(|pt| pt.1)));
+        let late = p.settle.and_then(|ts| {
+            with_h(finite_min_max(
+                pts().filter(|pt| pt.0 >= ts).map(|pt| pt.1),
+            ))
+        });
         let r = match (full, late) {
             (Some(f), Some(l)) if (f.1 - f.0) > 3.0 * (l.1 - l.0) && l.1 > l.0 => {
                 clipped = true;
@@ -669,13 +658,7 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
         .x_label_area_size(if p.x_desc { 52 } else { 30 })
         .y_label_area_size(118)
         .build_cartesian_2d(x.0..x.1, ylo..yhi)?;
-    let yfmt = |v: &f64| {
-        if p.log_y {
-            fmt_sig(10f64.powf(*v))
-        } else {
-            fmt_tick(*v, span)
-        }
-    };
+    let yfmt = |v: &f64| fmt_tick(*v, span);
     let xspan = x.1 - x.0;
     let xfmt = |v: &f64| fmt_tick(*v, xspan);
     let mut mesh = chart.configure_mesh();
@@ -693,19 +676,18 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
     }
     mesh.draw()?;
 
-    let pa = chart.plotting_area();
+    let pa = &chart.plotting_area().clone();
     // Horizontal reference lines (thresholds), labelled at the right end.
     for h in &p.hlines {
-        let y = tf(h.y);
-        if !(y.is_finite() && y >= ylo && y <= yhi) {
+        if !(h.y.is_finite() && h.y >= ylo && h.y <= yhi) {
             continue;
         }
-        draw_dashed_path(pa, &[(x.0, y), (x.1, y)], &h.style)?;
+        draw_dashed_path(pa, &[(x.0, h.y), (x.1, h.y)], &h.style)?;
         let style = (FONT, LABEL_PX)
             .into_font()
             .color(&h.style.color)
             .pos(Pos::new(HPos::Right, VPos::Bottom));
-        pa.draw(&(EmptyElement::at((x.1, y)) + Text::new(h.label.clone(), (-6, -3), style)))?;
+        pa.draw(&(EmptyElement::at((x.1, h.y)) + Text::new(h.label.clone(), (-6, -3), style)))?;
     }
     // Data.
     for (tr, segs) in &traces {
@@ -723,9 +705,11 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
                     for c in clip_y(s, ylo, yhi) {
                         if c.len() == 1 {
                             let col = tr.style.color;
-                            chart.draw_series(std::iter::once(Circle::new(c[0], 3, col.filled())))?;
-                        } else if tr.style.dash == Dash::Solid {
-                            chart.draw_series(LineSeries::new(c, tr.style.shape()))?;
+                            chart.draw_series(std::iter::once(Circle::new(
+                                c[0],
+                                3,
+                                col.filled(),
+                            )))?;
                         } else {
                             draw_dashed_path(pa, &c, &tr.style)?;
                         }
@@ -734,21 +718,34 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
             }
         }
     }
-    // Events.
-    let events = d.ev.lines();
+    // Events: the lines everywhere, their labels (on a white ground) where asked for.
+    let events: Vec<_> = d
+        .ev
+        .lines()
+        .into_iter()
+        .filter(|e| e.0 >= x.0 && e.0 <= x.1)
+        .collect();
     for (row, (t, label, _, style)) in events.iter().enumerate() {
-        if *t < x.0 || *t > x.1 {
+        draw_dashed_path(pa, &[(*t, ylo), (*t, yhi)], style)?;
+        if !p.event_labels {
             continue;
         }
-        draw_dashed_path(pa, &[(*t, ylo), (*t, yhi)], style)?;
-        let right = (*t - x.0) > 0.8 * (x.1 - x.0);
+        let right = (*t - x.0) > 0.75 * (x.1 - x.0);
         let ts = (FONT, 17).into_font().color(&style.color).pos(Pos::new(
             if right { HPos::Right } else { HPos::Left },
             VPos::Top,
         ));
-        let dx = if right { -5 } else { 5 };
+        let (tw, th) = pa
+            .estimate_text_size(label, &ts)
+            .unwrap_or((8 * label.len() as u32, 17));
+        let (tw, th) = (tw as i32, th as i32);
+        let dx = if right { -6 } else { 6 };
+        let dy = 4 + 21 * row as i32;
+        let (bx0, bx1) = if right { (dx - tw - 3, dx + 3) } else { (dx - 3, dx + tw + 3) };
         pa.draw(
-            &(EmptyElement::at((*t, yhi)) + Text::new(label.clone(), (dx, 4 + 20 * row as i32), ts)),
+            &(EmptyElement::at((*t, yhi))
+                + Rectangle::new([(bx0, dy - 1), (bx1, dy + th + 2)], WHITE.mix(0.85).filled())
+                + Text::new(label.clone(), (dx, dy), ts)),
         )?;
     }
     if let Some(n) = &p.note {
@@ -765,38 +762,55 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
 
     // Side column: legend (+ text).
     if let Some(side) = side {
-        let mut entries: Vec<(String, Option<LineStyle>, Kind)> = p
+        let mut main: Vec<Entry> = p
             .traces
             .iter()
             .filter(|t| !t.is_empty())
-            .map(|t| (t.label.clone(), Some(t.style), t.kind))
+            .map(|t| (t.label.clone(), Some((t.style, t.kind))))
             .collect();
         for h in &p.hlines {
-            if !entries.iter().any(|e| e.0 == h.label) {
-                entries.push((h.label.clone(), Some(h.style), Kind::Line));
+            if !main.iter().any(|e| e.0 == h.label) {
+                main.push((h.label.clone(), Some((h.style, Kind::Line))));
             }
         }
-        for (t, _, name, style) in &events {
-            if *t >= x.0 && *t <= x.1 {
-                entries.push((name.to_string(), Some(*style), Kind::Line));
-            }
-        }
-        if let Side::LegendAndText(lines) = &p.side {
-            entries.push((String::new(), None, Kind::Line));
-            entries.extend(lines.iter().map(|l| (l.clone(), None, Kind::Line)));
-        }
-        draw_side(&side, &entries)?;
+        let ev: Vec<Entry> = events
+            .iter()
+            .map(|(_, _, name, style)| (name.to_string(), Some((*style, Kind::Line))))
+            .collect();
+        let text: &[String] = match &p.side {
+            Side::LegendAndText(lines) => lines,
+            _ => &[],
+        };
+        draw_side(&side, &main, &ev, text)?;
     }
     Ok(())
 }
 
-fn draw_side(side: &Area, entries: &[(String, Option<LineStyle>, Kind)]) -> Result<()> {
-    let top = 42;
-    let step = 27;
-    for (i, (label, style, kind)) in entries.iter().enumerate() {
+/// A legend entry: label and, for a line or marker, its style.
+type Entry = (String, Option<(LineStyle, Kind)>);
+
+/// Draws a panel's side column: the main entries, then the text lines, then (if they fit) the
+/// event entries.
+fn draw_side(side: &Area, main: &[Entry], events: &[Entry], text: &[String]) -> Result<()> {
+    let top = 40;
+    let (_, h) = side.dim_in_pixel();
+    let avail = (h as i32 - top - 10).max(0);
+    let text_entries: Vec<Entry> = text.iter().map(|l| (l.clone(), None)).collect();
+    let fits = |n: usize| n as i32 * 21 <= avail;
+    let mut entries: Vec<&Entry> = main.iter().collect();
+    if fits(entries.len() + events.len() + text.len()) {
+        entries.extend(events);
+    }
+    entries.extend(&text_entries);
+    let step = if entries.is_empty() {
+        27
+    } else {
+        (avail / entries.len() as i32).clamp(20, 27)
+    };
+    for (i, (label, style)) in entries.iter().enumerate() {
         let y = top + step * i as i32;
         let tx = match style {
-            Some(s) => {
+            Some((s, kind)) => {
                 match (kind, s.dash) {
                     (Kind::Points, _) => {
                         for x in [14, 26, 38] {
@@ -877,8 +891,6 @@ fn stat_lines(s: &Stats, unit: &str) -> Vec<String> {
 // ---------------------------------------------------------------------------------------------
 // The figures
 
-type Segs = Vec<Vec<(f64, f64)>>;
-
 fn solid(c: RGBColor, w: u32) -> LineStyle {
     LineStyle::new(c, w, Dash::Solid)
 }
@@ -916,7 +928,11 @@ fn fig3_trajectories(
                 format!("Joint {j}: position q{j} and reference q{j}_ref"),
                 "angle (rad)",
             )
-            .trace(Trace::line(format!("q{j} (measured)"), solid(c, 3), d.series(&format!("q{j}"))?))
+            .trace(Trace::line(
+                format!("q{j} (measured)"),
+                solid(c, 3),
+                d.series(&format!("q{j}"))?,
+            ))
             .trace(Trace::line(
                 format!("q{j}_ref (reference)"),
                 dashed(BLACK, 2),
@@ -930,7 +946,8 @@ fn fig3_trajectories(
             segments(d.t, &e, |_| true),
         ));
     }
-    let mut ep = Panel::new("Tracking error e = q_ref − q, both joints", "error (rad)").settle(d.settle());
+    let mut ep =
+        Panel::new("Tracking error e = q_ref − q, both joints", "error (rad)").settle(d.settle());
     ep.traces = err;
     panels.push(ep);
     draw_rows(&body, d, panels, &[1.0, 1.0, 1.0])
@@ -959,14 +976,21 @@ fn fig4_torques(
             Vec::new()
         };
         panels.push(
-            Panel::new(format!("Joint {j}: torque τ{j} commanded and applied"), "torque (N·m)")
-                .settle(d.settle())
-                .trace(Trace::line(
-                    format!("τ{j} commanded"),
-                    solid(c, 3),
-                    steps(d.series(&format!("tau{j}"))?),
-                ))
-                .trace(Trace::line(format!("τ{j} applied"), dashed(ORANGE, 2), steps(shifted))),
+            Panel::new(
+                format!("Joint {j}: torque τ{j} commanded and applied"),
+                "torque (N·m)",
+            )
+            .settle(d.settle())
+            .trace(Trace::line(
+                format!("τ{j} commanded"),
+                solid(c, 3),
+                steps(d.series(&format!("tau{j}"))?),
+            ))
+            .trace(Trace::line(
+                format!("τ{j} applied"),
+                dashed(ORANGE, 2),
+                steps(shifted),
+            )),
         );
     }
     draw_rows(&body, d, panels, &[1.0, 1.0])
@@ -988,7 +1012,12 @@ fn fig5_residuals(
     let kinds: [(&str, &str, &str, Option<[(f64, f64); 2]>); 3] = [
         ("r_q", "position residual", "rad", th.map(|t| t.r_q)),
         ("r_qd", "velocity residual", "rad/s", th.map(|t| t.r_qd)),
-        ("r_qdot", "derivative of the position residual", "rad/s", th.map(|t| t.r_q_dot)),
+        (
+            "r_qdot",
+            "derivative of the position residual",
+            "rad/s",
+            th.map(|t| t.r_q_dot),
+        ),
     ];
     for (area, (name, what, unit, lims)) in parts.iter().zip(kinds) {
         let (w, _) = area.dim_in_pixel();
@@ -1019,7 +1048,11 @@ fn fig5_residuals(
     if let Some(area) = parts.get(3) {
         let p = Panel::new("Alarm (0/1) and isolated joint (0 = none, 1, 2)", "state")
             .y_fixed(-0.2, 2.35)
-            .trace(Trace::line("alarm", solid(J1, 3), steps(d.fdi_series("alarm")?)))
+            .trace(Trace::line(
+                "alarm",
+                solid(J1, 3),
+                steps(d.fdi_series("alarm")?),
+            ))
             .trace(Trace::line(
                 "isolated joint",
                 dashed(ORANGE, 3),
@@ -1045,22 +1078,46 @@ fn fig6_fault_approx(
     };
     let body = title(
         root,
-        &format!("Figure 6 — fault function f = α·τ (torque lost, N·m): true vs estimate{note}{suffix}"),
+        &format!(
+            "Figure 6 — fault function f = α·τ (torque lost, N·m): true vs estimate{note}{suffix}"
+        ),
     )?;
     let mut panels = Vec::new();
-    let mut alpha = Panel::new("Fault factor α (torque-loss fraction): true vs estimate α_hat", "α (–)");
+    let mut alpha = Panel::new(
+        "Fault factor α (torque-loss fraction): true vs estimate α_hat",
+        "α (–)",
+    );
     for (j, c) in [(1, J1), (2, J2)] {
         let a = d.col(&format!("alpha{j}_true"))?;
         let tau = d.col(&format!("tau{j}"))?;
         let f: Vec<f64> = a.iter().zip(tau).map(|(a, t)| a * t).collect();
         panels.push(
-            Panel::new(format!("Joint {j}: fault function f{j} = α{j}·τ{j} and estimate f_hat{j}"), "torque lost (N·m)")
-                .settle(d.settle())
-                .trace(Trace::line(format!("f{j} true"), solid(BLACK, 3), segments(d.t, &f, |_| true)))
-                .trace(Trace::line(format!("f_hat{j} (fdi)"), solid(c, 2), d.fdi_series(&format!("f_hat{j}"))?)),
+            Panel::new(
+                format!("Joint {j}: fault function f{j} = α{j}·τ{j} and estimate f_hat{j}"),
+                "torque lost (N·m)",
+            )
+            .settle(d.settle())
+            .trace(Trace::line(
+                format!("f{j} true"),
+                solid(BLACK, 3),
+                segments(d.t, &f, |_| true),
+            ))
+            .trace(Trace::line(
+                format!("f_hat{j} (fdi)"),
+                solid(c, 2),
+                d.fdi_series(&format!("f_hat{j}"))?,
+            )),
         );
-        alpha.traces.push(Trace::line(format!("α{j} true"), dashed(c, 3), steps(d.series(&format!("alpha{j}_true"))?)));
-        alpha.traces.push(Trace::line(format!("α_hat{j} (fdi)"), solid(c, 2), d.fdi_series(&format!("alpha_hat{j}"))?));
+        alpha.traces.push(Trace::line(
+            format!("α{j} true"),
+            dashed(c, 3),
+            steps(d.series(&format!("alpha{j}_true"))?),
+        ));
+        alpha.traces.push(Trace::line(
+            format!("α_hat{j} (fdi)"),
+            solid(c, 2),
+            d.fdi_series(&format!("alpha_hat{j}"))?,
+        ));
     }
     panels.push(alpha);
     draw_rows(&body, d, panels, &[1.0, 1.0, 1.0])
@@ -1074,18 +1131,33 @@ fn gains(
     _: Option<&Thresholds>,
     suffix: &str,
 ) -> Result<()> {
-    let body = title(root, &format!("Controller gains in force per tick (gain schedule){suffix}"))?;
+    let body = title(
+        root,
+        &format!("Controller gains in force per tick (gain schedule){suffix}"),
+    )?;
     let kinds = [
         ("kp", "Proportional gain Kp", "Kp (1/s²)"),
         ("ki", "Integral gain Ki", "Ki (1/s³)"),
         ("kv", "Derivative gain Kv", "Kv (1/s)"),
-        ("comp", "Torque-loss compensation factor (1 = none)", "factor (–)"),
+        (
+            "comp",
+            "Torque-loss compensation factor (1 = none)",
+            "factor (–)",
+        ),
     ];
     let mut panels = Vec::new();
     for (name, what, unit) in kinds {
         let mut p = Panel::new(format!("{what} ({name}1, {name}2)"), unit);
-        p.traces.push(Trace::line(format!("{name}1 joint 1"), solid(J1, 3), steps(d.series(&format!("{name}1"))?)));
-        p.traces.push(Trace::line(format!("{name}2 joint 2"), dashed(J2, 3), steps(d.series(&format!("{name}2"))?)));
+        p.traces.push(Trace::line(
+            format!("{name}1 joint 1"),
+            solid(J1, 3),
+            steps(d.series(&format!("{name}1"))?),
+        ));
+        p.traces.push(Trace::line(
+            format!("{name}2 joint 2"),
+            dashed(J2, 3),
+            steps(d.series(&format!("{name}2"))?),
+        ));
         panels.push(p);
     }
     draw_rows(&body, d, panels, &[1.0, 1.0, 1.0, 1.0])
@@ -1123,13 +1195,23 @@ fn latency_jitter(
     let fdi_stamp = d.col("fdi_stamp_ns")?;
     let state_stamp = d.col("state_stamp_ns")?;
     let jitter = diff_us(wake, deadline, |_| true);
-    let rtt_us: Vec<f64> = rtt.iter().filter(|&&v| v != 0.0).map(|v| v / 1000.0).collect();
+    let rtt_us: Vec<f64> = rtt
+        .iter()
+        .filter(|&&v| v != 0.0)
+        .map(|v| v / 1000.0)
+        .collect();
     let fdi_us = diff_us(fdi_stamp, state_stamp, |k| d.fdi[k] && fdi_stamp[k] != 0.0);
     let parts = rows(&body, &[1.0, 1.0, 1.0]);
     let hists: [(&str, &[f64]); 3] = [
         ("Tick wake jitter: wake − deadline", &jitter),
-        ("State → torque round trip (plant's view, rtt_prev_ns ≠ 0)", &rtt_us),
-        ("State → fdi output latency (fdi_stamp − state_stamp)", &fdi_us),
+        (
+            "State → torque round trip (plant's view, rtt_prev_ns ≠ 0)",
+            &rtt_us,
+        ),
+        (
+            "State → fdi output latency (fdi_stamp − state_stamp)",
+            &fdi_us,
+        ),
     ];
     for (area, (caption, v)) in parts.iter().zip(hists) {
         draw_hist(area, caption, v)?;
@@ -1193,8 +1275,19 @@ fn draw_hist(area: &Area, caption: &str, vals: &[f64]) -> Result<()> {
     }
     let range = hi - lo;
     let x0 = lo - 0.02 * range;
-    let x1 = hi + if overflow > 0 { 0.09 * range } else { 0.02 * range };
-    let cmax = counts.iter().copied().max().unwrap_or(1).max(overflow as u64).max(1) as f64;
+    let x1 = hi
+        + if overflow > 0 {
+            0.09 * range
+        } else {
+            0.02 * range
+        };
+    let cmax = counts
+        .iter()
+        .copied()
+        .max()
+        .unwrap_or(1)
+        .max(overflow as u64)
+        .max(1) as f64;
     let (y0, y1) = (0.7, cmax * 4.0);
 
     let mut chart = ChartBuilder::on(&plot)
@@ -1221,15 +1314,24 @@ fn draw_hist(area: &Area, caption: &str, vals: &[f64]) -> Result<()> {
         .bold_line_style(BLACK.mix(0.15))
         .light_line_style(BLACK.mix(0.04))
         .draw()?;
-    chart.draw_series(counts.iter().enumerate().filter(|(_, &c)| c > 0).map(|(i, &c)| {
-        let a = lo + i as f64 * bw;
-        Rectangle::new([(a, y0), (a + bw, c as f64)], J1.mix(0.8).filled())
-    }))?;
+    chart.draw_series(
+        counts
+            .iter()
+            .enumerate()
+            .filter(|(_, &c)| c > 0)
+            .map(|(i, &c)| {
+                let a = lo + i as f64 * bw;
+                Rectangle::new([(a, y0), (a + bw, c as f64)], J1.mix(0.8).filled())
+            }),
+    )?;
     let pa = chart.plotting_area();
     if overflow > 0 {
         let a = hi + 0.03 * range;
         let b = hi + 0.08 * range;
-        pa.draw(&Rectangle::new([(a, y0), (b, overflow as f64)], ORANGE.filled()))?;
+        pa.draw(&Rectangle::new(
+            [(a, y0), (b, overflow as f64)],
+            ORANGE.filled(),
+        ))?;
         let ts = (FONT, 17)
             .into_font()
             .color(&ORANGE)
@@ -1244,7 +1346,12 @@ fn draw_hist(area: &Area, caption: &str, vals: &[f64]) -> Result<()> {
     for (v, s) in [(st.p50, p50), (st.p99, p99)] {
         if v >= x0 && v <= x1 {
             let (on, off) = s.dash_pattern();
-            pa.draw(&DashedPathElement::new([(v, y0), (v, y1)], on, off, s.shape()))?;
+            pa.draw(&DashedPathElement::new(
+                [(v, y0), (v, y1)],
+                on,
+                off,
+                s.shape(),
+            ))?;
         }
     }
     let mut entries: Vec<(String, Option<LineStyle>, Kind)> = vec![
@@ -1252,10 +1359,18 @@ fn draw_hist(area: &Area, caption: &str, vals: &[f64]) -> Result<()> {
         ("p99".into(), Some(p99), Kind::Line),
         (String::new(), None, Kind::Line),
     ];
-    entries.extend(stat_lines(&st, "µs").into_iter().map(|l| (l, None, Kind::Line)));
+    entries.extend(
+        stat_lines(&st, "µs")
+            .into_iter()
+            .map(|l| (l, None, Kind::Line)),
+    );
     entries.push((format!("min = {} µs", fmt_sig(st.min)), None, Kind::Line));
     if overflow > 0 {
-        entries.push((format!("{overflow} beyond {} µs", fmt_sig(hi)), None, Kind::Line));
+        entries.push((
+            format!("{overflow} beyond {} µs", fmt_sig(hi)),
+            None,
+            Kind::Line,
+        ));
     }
     draw_side(&side, &entries)
 }
@@ -1280,19 +1395,40 @@ fn timing(
         let v = d.col(name)?;
         Ok(v.iter()
             .enumerate()
-            .map(|(k, &x)| if keep(k) && x > 0.0 { x / 1000.0 } else { f64::NAN })
+            .map(|(k, &x)| {
+                if keep(k) && x > 0.0 {
+                    x / 1000.0
+                } else {
+                    f64::NAN
+                }
+            })
             .collect())
     };
     let series: [(&str, &str, RGBColor, Vec<f64>); 4] = [
-        ("Plant: integration of one tick (plant_compute_ns)", "plant", J1, us("plant_compute_ns", &|_| true)?),
+        (
+            "Plant: integration of one tick (plant_compute_ns)",
+            "plant",
+            J1,
+            us("plant_compute_ns", &|_| true)?,
+        ),
         (
             "Controller: torque computation (controller_compute_ns)",
             "controller",
             J2,
             us("controller_compute_ns", &|k| torque[k] == 1.0)?,
         ),
-        ("fdi: one diagnosis step (fdi_compute_ns)", "fdi", GREEN_D, us("fdi_compute_ns", &|k| d.fdi[k])?),
-        ("Tick wake jitter: wake − deadline (a late wake-up, not a slow step)", "wake jitter", PURPLE, jitter),
+        (
+            "fdi: one diagnosis step (fdi_compute_ns)",
+            "fdi",
+            GREEN_D,
+            us("fdi_compute_ns", &|k| d.fdi[k])?,
+        ),
+        (
+            "Tick wake jitter: wake − deadline (a late wake-up, not a slow step)",
+            "wake jitter",
+            PURPLE,
+            jitter,
+        ),
     ];
     let mut panels = Vec::new();
     for (caption, label, c, v) in series {
@@ -1314,8 +1450,348 @@ fn timing(
                 p.y_fixed = Some((0.0, 1.0));
             }
         }
-        p.traces.push(Trace::points(label, c, segments(d.t, &v, |_| true)));
+        p.traces
+            .push(Trace::points(label, c, segments(d.t, &v, |_| true)));
         panels.push(p);
     }
     draw_rows(&body, d, panels, &[1.0, 1.0, 1.0, 1.0])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::record::COLUMNS;
+    use std::collections::HashMap;
+
+    /// A fresh, empty directory under the system temp dir.
+    fn temp_dir(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("ftc_plots_{}_{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).expect("create temp dir");
+        d
+    }
+
+    /// A small deterministic pseudo-random generator (xorshift64*), in [0, 1).
+    struct Rng(u64);
+    impl Rng {
+        fn next(&mut self) -> f64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            (self.0.wrapping_mul(0x2545_F491_4F6C_DD1D) >> 11) as f64 / (1u64 << 53) as f64
+        }
+        fn noise(&mut self) -> f64 {
+            2.0 * self.next() - 1.0
+        }
+    }
+
+    /// A plausible recording of `rows` ticks at 100 Hz: a 50 % torque loss on joint 1 from row
+    /// `fault`, the alarm from row `fault + 10`, joint 1 isolated from row 570, an fdi gap in
+    /// rows 400–409, and fdi output everywhere else when `with_fdi` (from row 5 on).
+    pub(super) fn synthetic_csv(rows: usize, with_fdi: bool) -> String {
+        let fault = 240usize;
+        let alarm_row = 250usize;
+        let iso_row = 570usize;
+        let mut rng = Rng(0x9E37_79B9_7F4A_7C15);
+        let mut out = COLUMNS.join(",");
+        out.push('\n');
+        let mut prev_applied = [0.0f64; 2];
+        for k in 0..rows {
+            let t = k as f64 * 0.01;
+            let tf = fault as f64 * 0.01;
+            let faulty = k >= fault;
+            let since = (t - tf).max(0.0);
+            let bump = if faulty {
+                0.02 * (1.0 - (-since * 8.0).exp()) * (-since * 1.5).exp()
+            } else {
+                0.0
+            };
+            let e1 = 0.7 * (-3.0 * t).exp() + bump + 2e-4 * rng.noise();
+            let e2 = -0.1 * (-3.0 * t).exp() + 0.2 * bump + 2e-4 * rng.noise();
+            let (r1, r2) = (0.8 * (t / 2.0).cos(), 0.8 * (t / 2.0).sin());
+            let (q1, q2) = (r1 - e1, r2 - e2);
+            let alpha1 = if faulty { 0.5 } else { 0.0 };
+            let comp = if k > alarm_row + 2 { 2.0 } else { 1.0 };
+            let tau1 = comp * (19.62 * q1.cos() + 9.81 * (q1 + q2).cos()) + 80.0 * e1;
+            let tau2 = 9.81 * (q1 + q2).cos() + 60.0 * e2;
+            let warmup = if rows >= 50 { 5 } else { 0 };
+            let fdi = with_fdi && k >= warmup && !(400..410).contains(&k);
+            let deadline = 1.0e12 + k as f64 * 1.0e7;
+            let jitter =
+                40_000.0 + 20_000.0 * rng.next() + if k % 97 == 13 { 400_000.0 } else { 0.0 };
+            let wake = deadline + jitter.round();
+            let state_stamp = wake + 4_000.0;
+            let mut v: HashMap<&str, f64> = HashMap::new();
+            let ramp = if k > alarm_row {
+                1.0 - (-(t - alarm_row as f64 * 0.01)).exp()
+            } else {
+                0.0
+            };
+            let r_q1 = 1e-5 * rng.noise()
+                + if faulty {
+                    3e-4 * (1.0 - (-since * 10.0).exp())
+                } else {
+                    0.0
+                };
+            let r_qd1 = 1e-3 * rng.noise()
+                + if faulty {
+                    0.02 * (-since * 2.0).exp()
+                } else {
+                    0.0
+                };
+            let isolated = k >= iso_row;
+            for (name, val) in [
+                ("tick", k as f64),
+                ("t", t),
+                ("deadline_ns", deadline),
+                ("wake_ns", wake),
+                ("state_stamp_ns", state_stamp),
+                ("q1", q1),
+                ("q2", q2),
+                ("qd1", -0.4 * (t / 2.0).sin()),
+                ("qd2", 0.4 * (t / 2.0).cos()),
+                ("q1_ref", r1),
+                ("q2_ref", r2),
+                ("qd1_ref", -0.4 * (t / 2.0).sin()),
+                ("qd2_ref", 0.4 * (t / 2.0).cos()),
+                ("tau1", tau1),
+                ("tau2", tau2),
+                ("tau_applied1_prev", prev_applied[0]),
+                ("tau_applied2_prev", prev_applied[1]),
+                ("alpha1_true", alpha1),
+                ("alpha2_true", 0.0),
+                ("torque_stamp_ns", state_stamp + 30_000.0),
+                (
+                    "rtt_prev_ns",
+                    if k == 0 {
+                        0.0
+                    } else {
+                        (35_000.0 + 10_000.0 * rng.next()).round()
+                    },
+                ),
+                ("fdi_present", fdi as u8 as f64),
+                ("fdi_instance", if fdi { 1.0 } else { 0.0 }),
+                (
+                    "fdi_stamp_ns",
+                    if fdi {
+                        state_stamp + (60_000.0 + 25_000.0 * rng.next()).round()
+                    } else {
+                        0.0
+                    },
+                ),
+                ("r_q1", r_q1),
+                ("r_q2", 1e-5 * rng.noise()),
+                ("r_qd1", r_qd1),
+                ("r_qd2", 1e-3 * rng.noise()),
+                ("r_qdot1", r_q1 * 30.0 + 1e-4 * rng.noise()),
+                ("r_qdot2", 1e-4 * rng.noise()),
+                ("alarm", (k >= alarm_row) as u8 as f64),
+                ("isolated_joint", if isolated { 1.0 } else { 0.0 }),
+                (
+                    "f_hat1",
+                    if isolated {
+                        alpha1 * tau1 * (0.95 + 0.05 * rng.noise())
+                    } else {
+                        0.0
+                    },
+                ),
+                ("f_hat2", 0.0),
+                (
+                    "alpha_hat1",
+                    if isolated {
+                        0.48 + 0.01 * rng.noise()
+                    } else {
+                        0.0
+                    },
+                ),
+                ("alpha_hat2", 0.0),
+                ("kp1", 100.0 + 50.0 * ramp),
+                ("kp2", 100.0),
+                ("ki1", 200.0 + 100.0 * ramp),
+                ("ki2", 200.0),
+                ("kv1", 20.0 + 10.0 * ramp),
+                ("kv2", 20.0),
+                ("comp1", comp),
+                ("comp2", 1.0),
+                ("gains_seq", if k > alarm_row { 1.0 } else { 0.0 }),
+                ("safety_mode", 0.0),
+                ("deadline_misses", 0.0),
+                (
+                    "plant_compute_ns",
+                    (18_000.0 + 4_000.0 * rng.next()).round(),
+                ),
+                (
+                    "controller_compute_ns",
+                    (5_000.0 + 1_000.0 * rng.next() + if k == 300 { 250_000.0 } else { 0.0 })
+                        .round(),
+                ),
+                (
+                    "fdi_compute_ns",
+                    if fdi {
+                        (70_000.0 + 15_000.0 * rng.next()).round()
+                    } else {
+                        0.0
+                    },
+                ),
+                ("torque_present", 1.0),
+            ] {
+                v.insert(name, val);
+            }
+            prev_applied = [(1.0 - alpha1) * tau1, tau2];
+            let row: Vec<String> = COLUMNS
+                .iter()
+                .map(|c| format!("{}", v.get(c).copied().unwrap_or(0.0)))
+                .collect();
+            out.push_str(&row.join(","));
+            out.push('\n');
+        }
+        out
+    }
+
+    fn write_recording(dir: &Path, csv: &str) -> Recording {
+        let path = dir.join("recording.csv");
+        std::fs::write(&path, csv).expect("write recording");
+        Recording::read(&path).expect("read recording")
+    }
+
+    /// Checks the PNG signature and reads width and height from the IHDR chunk.
+    fn png_size(path: &Path) -> (u32, u32) {
+        let b = std::fs::read(path).expect("read png");
+        assert!(b.len() > 24, "{} too short", path.display());
+        assert_eq!(
+            &b[..8],
+            b"\x89PNG\r\n\x1a\n",
+            "{} is not a PNG",
+            path.display()
+        );
+        assert_eq!(
+            &b[12..16],
+            b"IHDR",
+            "{}: first chunk is not IHDR",
+            path.display()
+        );
+        let be = |i: usize| u32::from_be_bytes([b[i], b[i + 1], b[i + 2], b[i + 3]]);
+        (be(16), be(20))
+    }
+
+    const ALL: [&str; 7] = [
+        "fig3_trajectories.png",
+        "fig4_torques.png",
+        "fig5_residuals.png",
+        "fig6_fault_approximation.png",
+        "gains.png",
+        "latency_jitter.png",
+        "timing.png",
+    ];
+
+    fn check_pngs(dir: &Path, set: &PlotSet, names: &[&str], min_bytes: u64) {
+        assert_eq!(set.files.len(), names.len(), "files: {:?}", set.files);
+        for name in names {
+            let p = dir.join(name);
+            assert!(set.files.contains(&p), "{name} not in the plot set");
+            let len = std::fs::metadata(&p).expect("png exists").len();
+            assert!(len > min_bytes, "{name} is only {len} bytes");
+            assert_eq!(png_size(&p), (WIDTH, HEIGHT), "{name} dimensions");
+        }
+    }
+
+    #[test]
+    fn plots_render_synthetic_run() {
+        // PLOTS_DEMO_OUT=/some/dir keeps the recording and the plots there for a look.
+        let keep = std::env::var_os("PLOTS_DEMO_OUT").map(PathBuf::from);
+        let dir = match &keep {
+            Some(d) => {
+                std::fs::create_dir_all(d).expect("create demo dir");
+                d.clone()
+            }
+            None => temp_dir("synthetic"),
+        };
+        let rec = write_recording(&dir, &synthetic_csv(600, true));
+        assert_eq!(rec.len(), 600);
+        let d = Data::new(&rec).expect("data");
+        let (tf, j, a) = d.ev.fault.expect("fault found");
+        assert!((tf - 2.40).abs() < 1e-9 && j == 1 && a == 0.5);
+        assert!((d.ev.detect.expect("detection") - 2.50).abs() < 1e-9);
+        assert_eq!(
+            d.ev.isolate.map(|(t, j)| ((t * 100.0).round() as i64, j)),
+            Some((570, 1))
+        );
+
+        let th = Thresholds {
+            r_q: [(-1e-4, 1e-4), (-1e-4, 1e-4)],
+            r_qd: [(-5e-3, 5e-3), (-5e-3, 5e-3)],
+            r_q_dot: [(-3e-3, 3e-3), (-3e-3, 3e-3)],
+        };
+        let report = Report {
+            clock: "realtime".into(),
+            ftc: "gs".into(),
+            seed: 7,
+            ..Default::default()
+        };
+        let set = render_with(&rec, Some(&report), Some(&th), &dir).expect("render");
+        check_pngs(&dir, &set, &ALL, 10_000);
+        if keep.is_none() {
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+
+    #[test]
+    fn plots_render_short_and_fdi_free_recordings() {
+        // Three ticks, no report.
+        let dir = temp_dir("short");
+        let rec = write_recording(&dir, &synthetic_csv(3, true));
+        let set = render(&rec, None, &dir).expect("render 3 ticks");
+        check_pngs(&dir, &set, &ALL, 1_000);
+
+        // No fdi output at all: everything but the residual plot, lockstep title.
+        let dir2 = temp_dir("nofdi");
+        let rec = write_recording(&dir2, &synthetic_csv(300, false));
+        let report = Report {
+            clock: "lockstep".into(),
+            ..Default::default()
+        };
+        let set = render(&rec, Some(&report), &dir2).expect("render without fdi");
+        let names: Vec<&str> = ALL
+            .iter()
+            .copied()
+            .filter(|n| *n != "fig5_residuals.png")
+            .collect();
+        check_pngs(&dir2, &set, &names, 1_000);
+        assert!(!dir2.join("fig5_residuals.png").exists());
+
+        // One tick of constant values.
+        let dir3 = temp_dir("one");
+        let rec = write_recording(&dir3, &synthetic_csv(1, false));
+        render(&rec, None, &dir3).expect("render 1 tick");
+
+        // No ticks: an error, not a panic.
+        let dir4 = temp_dir("empty");
+        let rec = write_recording(&dir4, &synthetic_csv(0, false));
+        assert!(render(&rec, None, &dir4).is_err());
+        for d in [dir, dir2, dir3, dir4] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+
+    #[test]
+    fn plots_helpers_handle_degenerate_input() {
+        assert_eq!(pad_range(0.0, 0.0), (-1.0, 1.0));
+        let (lo, hi) = pad_range(100.0, 100.0);
+        assert!(lo < 100.0 && hi > 100.0);
+        // A line leaving and re-entering the band is split in two.
+        let seg = [(0.0, 0.0), (1.0, 10.0), (2.0, 0.0)];
+        let c = clip_y(&seg, -1.0, 1.0);
+        assert_eq!(c.len(), 2);
+        assert!(c.iter().flatten().all(|p| p.1 >= -1.0 && p.1 <= 1.0));
+        // Decimation keeps the extremes.
+        let long: Vec<(f64, f64)> = (0..100_000)
+            .map(|i| (i as f64, if i == 54_321 { 7.0 } else { (i as f64).sin() }))
+            .collect();
+        let dec = decimate(&long, (0.0, 99_999.0));
+        assert!(dec.len() <= 4 * BUCKETS + 4);
+        assert!(dec.iter().any(|p| p.1 == 7.0));
+        let s = stats(&[1.0, 2.0, 3.0, 4.0]).expect("stats");
+        assert_eq!((s.p50, s.p99, s.max), (2.0, 4.0, 4.0));
+        assert!(stats(&[]).is_none());
+    }
 }

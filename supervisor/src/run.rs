@@ -286,6 +286,7 @@ pub fn run(opts: &RunOptions) -> anyhow::Result<Report> {
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create --out {}", opts.out.display()))?;
     let logs = opts.out.join("logs");
+    let _ = std::fs::remove_dir_all(&logs); // logs of an earlier run in the same --out
     std::fs::create_dir_all(&logs)?;
     // Check every binary before starting anything, so a missing one is one clear error.
     spawn::stack_binary("plant")?;
@@ -666,7 +667,7 @@ fn main_loop(
     report.tracking_rms_rad = Tracking {
         before_fault: Some(before.rms()).filter(|v| v.is_finite()),
         after_fault: Some(after.rms()).filter(|v| v.is_finite()),
-        peak_after_fault: first_fault.map(|_| after.peak),
+        peak_after_fault: Some(after.peak).filter(|_| after.rms().is_finite()),
     };
     for (name, idx) in [("plant", 0usize), ("controller", 1), ("fdi", 2)] {
         if let Some(p) = procs.get(name) {

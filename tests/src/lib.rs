@@ -1,1 +1,63 @@
+//! Helpers for the end-to-end tests: locate the built binaries, give each test its own
+//! namespace and output directory, run the supervisor.
 
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// target/<profile>/ of the running test binary (tests live in target/<profile>/deps/).
+pub fn bin_dir() -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable path");
+    let deps = exe.parent().expect("deps dir");
+    deps.parent().expect("profile dir").to_path_buf()
+}
+
+pub fn bin(name: &str) -> PathBuf {
+    let p = bin_dir().join(name);
+    assert!(
+        p.is_file(),
+        "{} is missing: build the binaries first (scripts/test does: cargo build --release --workspace)",
+        p.display()
+    );
+    p
+}
+
+/// A namespace no other test (or run) uses.
+pub fn namespace(test: &str) -> String {
+    format!("t{}-{}", std::process::id(), test)
+}
+
+pub fn out_dir(test: &str) -> PathBuf {
+    let d = bin_dir().join("test-out").join(namespace(test));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("create out dir");
+    d
+}
+
+pub fn supervisor(args: &[&str]) -> Output {
+    Command::new(bin("supervisor"))
+        .args(args)
+        .output()
+        .expect("spawn supervisor")
+}
+
+pub fn report(dir: &Path) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.join("report.json")).expect("report.json written");
+    serde_json::from_str(&text).expect("report.json parses")
+}
+
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// True when a process with this pid still exists (zombie or alive).
+pub fn pid_exists(pid: u32) -> bool {
+    // SAFETY: kill with signal 0 only checks for existence.
+    unsafe { libc::kill(pid as i32, 0) == 0 }
+}
+
+/// Writes a config file for a test.
+pub fn config(dir: &Path, text: &str) -> PathBuf {
+    let p = dir.join("config.toml");
+    std::fs::write(&p, text).expect("write config");
+    p
+}

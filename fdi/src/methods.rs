@@ -1,0 +1,67 @@
+//! The fdi methods the shipped binary offers, and where their models come from.
+
+use crate::model_file::ModelFile;
+use crate::observer::Observer;
+use controller::closed_loop::Diagnoser;
+use std::path::Path;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Method {
+    /// The best M-ANFIS variant (default).
+    Manfis,
+    /// The paper's M-ANFIS variant, as published.
+    ManfisPaper,
+    /// Generalized-momentum observer on the nominal model.
+    Observer,
+}
+
+impl Method {
+    pub const ALL: [Method; 3] = [Method::Manfis, Method::ManfisPaper, Method::Observer];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Manfis => "manfis",
+            Method::ManfisPaper => "manfis-paper",
+            Method::Observer => "observer",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|m| m.name() == s)
+            .ok_or_else(|| format!("unknown fdi method '{s}' (manfis, manfis-paper, observer)"))
+    }
+}
+
+/// The model trained by `fdi train` from the default seed, built into the binary so that the
+/// stack runs from a fresh clone.
+pub const DEFAULT_MODEL: &[u8] = include_bytes!("../models/default.fdim");
+
+pub fn load_model(path: Option<&Path>) -> anyhow::Result<ModelFile> {
+    Ok(match path {
+        Some(p) => ModelFile::load(p)?,
+        None => ModelFile::from_bytes(DEFAULT_MODEL, "<built-in default model>")?,
+    })
+}
+
+pub fn build(
+    method: Method,
+    model: Option<&Path>,
+    instance: u32,
+) -> anyhow::Result<Box<dyn Diagnoser + Send>> {
+    let file = load_model(model)?;
+    Ok(match method {
+        Method::Observer => Box::new(Observer::new(file.observer, instance)),
+        Method::Manfis => Box::new(crate::manfis::ManfisDiagnoser::new(
+            &file.manfis,
+            crate::manfis::Variant::Best,
+            instance,
+        )),
+        Method::ManfisPaper => Box::new(crate::manfis::ManfisDiagnoser::new(
+            &file.manfis,
+            crate::manfis::Variant::Paper,
+            instance,
+        )),
+    })
+}
