@@ -102,6 +102,9 @@ pub struct FtcSupervisor {
     k_factor: [f64; 2],
     comp: [f64; 2],
     last: GainsSample,
+    /// False right after an fdi swap: the new fdi has seen no fault yet, so its "no alarm" does
+    /// not mean the fault cleared. It becomes true with the new fdi's first alarm.
+    trust_clear: bool,
 }
 
 impl FtcSupervisor {
@@ -126,7 +129,14 @@ impl FtcSupervisor {
             k_factor: [1.0; 2],
             comp: [1.0; 2],
             last,
+            trust_clear: true,
         }
+    }
+
+    /// The selected fdi changed: keep the compensation in force until the new fdi speaks about
+    /// the fault itself (a fault already compensated stays compensated across the swap).
+    pub fn fdi_swapped(&mut self) {
+        self.trust_clear = matches!(self.phase, Phase::Healthy);
     }
 
     /// Fault commands due to be sent at time t (start time within [`FAULT_LEAD_S`]).
@@ -218,9 +228,19 @@ impl FtcSupervisor {
             }
         };
         if f.alarm == 0 {
-            // Cleared fault: ramp back to base (see targets()).
-            self.phase = Phase::Healthy;
+            if self.trust_clear {
+                // Cleared fault: ramp back to base (see targets()).
+                self.phase = Phase::Healthy;
+            }
             return;
+        }
+        if !self.trust_clear {
+            // The new fdi confirms a fault: from here on its word counts, but the rule already
+            // in force stays (no second update from a fresh isolation of the same fault).
+            self.trust_clear = true;
+            if matches!(self.phase, Phase::Isolated { .. }) {
+                return;
+            }
         }
         match self.phase {
             Phase::Healthy => {
@@ -403,6 +423,28 @@ mod tests {
         let (k, c) = sent[0];
         assert!(k as f64 * DT <= 24.0 && k as f64 * DT >= 24.0 - FAULT_LEAD_S - 1e-9);
         assert_eq!((c.joint, c.alpha, c.start_time), (1, 0.5, 24.0));
+    }
+
+    #[test]
+    fn compensation_survives_an_fdi_swap() {
+        let mut s = FtcSupervisor::new(FtcConfig::new(FtcRule::Comp, Gains::damped()), vec![]);
+        for k in 0..800 {
+            s.on_tick(&state(k), Some(&fdi(k, true, 1, 0.5, 0)));
+        }
+        let before = s.on_tick(&state(800), Some(&fdi(800, true, 1, 0.5, 0))).comp[0];
+        s.fdi_swapped();
+        // The new fdi has not seen the fault yet: its silence is not a clear.
+        let mut g = before;
+        for k in 801..1500 {
+            g = s.on_tick(&state(k), Some(&fdi(k, false, 0, 0.0, 0))).comp[0];
+        }
+        assert!((g - before).abs() < 0.02, "comp {before} → {g} across the swap");
+        // Once it alarms and later clears, the clear counts again.
+        s.on_tick(&state(1500), Some(&fdi(1500, true, 1, 0.5, 1500)));
+        for k in 1501..3000 {
+            g = s.on_tick(&state(k), Some(&fdi(k, false, 0, 0.0, 0))).comp[0];
+        }
+        assert!((g - 1.0).abs() < 1e-5, "comp {g} after the clear");
     }
 
     #[test]

@@ -73,7 +73,14 @@ pub struct ControllerCore {
     gains_seq: u64,
     next: Option<GainsSample>,
     integral: [f64; 2],
+    started: bool,
+    /// (t0, e0, ė0) when this controller took over a moving arm mid-run (a restart): the
+    /// reference is shifted onto the arm's actual state and the shift decays smoothly.
+    resume: Option<(f64, [f64; 2], [f64; 2])>,
 }
+
+/// Time constant of the bumpless resume (s).
+pub const RESUME_TAU_S: f64 = 0.5;
 
 impl ControllerCore {
     pub fn new(arm: ArmParams, trajectory: Trajectory, gains: Gains) -> Self {
@@ -85,6 +92,8 @@ impl ControllerCore {
             gains_seq: 0,
             next: None,
             integral: [0.0; 2],
+            started: false,
+            resume: None,
         }
     }
 
@@ -130,7 +139,29 @@ impl ControllerCore {
     pub fn step(&mut self, s: &StateSample) -> TorqueSample {
         let k = s.header.tick;
         self.apply_pending(k);
-        let r = self.trajectory.at(s.t);
+        let mut r = self.trajectory.at(s.t);
+        if !self.started {
+            self.started = true;
+            if k > 0 {
+                let e0 = [s.q[0] - r.q[0], s.q[1] - r.q[1]];
+                let ed0 = [s.qd[0] - r.qd[0], s.qd[1] - r.qd[1]];
+                self.resume = Some((s.t, e0, ed0));
+            }
+        }
+        if let Some((t0, e0, ed0)) = self.resume {
+            let a = 1.0 / RESUME_TAU_S;
+            let dt = s.t - t0;
+            let decay = (-a * dt).exp();
+            for j in 0..2 {
+                let (p, b) = (e0[j], ed0[j] + a * e0[j]);
+                r.q[j] += (p + b * dt) * decay;
+                r.qd[j] += (b - a * (p + b * dt)) * decay;
+                r.qdd[j] += (a * a * (p + b * dt) - 2.0 * a * b) * decay;
+            }
+            if dt > 10.0 * RESUME_TAU_S {
+                self.resume = None;
+            }
+        }
         let tau = self.law(&r, s.q, s.qd);
         TorqueSample {
             header: Header::new(k, 0),
@@ -227,6 +258,26 @@ mod tests {
         g.kp = [1.0; 2];
         c.offer_gains(&g);
         assert_eq!(c.step(&state(53, [0.0; 2], [0.0; 2])).kp[0], 100.0);
+    }
+
+    #[test]
+    fn a_controller_started_mid_run_takes_over_without_a_torque_jump() {
+        let tr = Trajectory::eq10();
+        let arm = ArmParams::default();
+        let mut c = ControllerCore::new(arm, tr, Gains::damped());
+        // The arm was held by the brake at q = (−0.5, 0.2) while the reference moved on.
+        let s = state(1500, [-0.5, 0.2], [0.0, 0.0]);
+        let out = c.step(&s);
+        let hold = arm.gravity(&Vector2::new(-0.5, 0.2));
+        let r = tr.at(s.t);
+        // Only the feed-forward of the blend acts at the first tick: far from the
+        // M·Kp·e ≈ 5·100·0.5 N·m a fresh controller would apply at once.
+        assert!((out.tau[0] - hold[0]).abs() < 30.0, "tau {:?} vs hold {:?}", out.tau, hold);
+        assert!((out.q_ref[0] + 0.5).abs() < 1e-12 && (out.q_ref[0] - r.q[0]).abs() > 0.1);
+        // And the reference converges back onto the trajectory.
+        let late = c.step(&state(1500 + 600, [0.0, 0.0], [0.0, 0.0]));
+        let rl = tr.at(21.0);
+        assert!((late.q_ref[0] - rl.q[0]).abs() < 1e-3);
     }
 
     #[test]

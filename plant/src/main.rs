@@ -42,6 +42,26 @@ struct Args {
     /// Stop after this many ticks.
     #[arg(long)]
     max_ticks: Option<u64>,
+    /// Resume at this tick (with --q0 and --qd0) instead of starting at 0.
+    #[arg(long)]
+    start_tick: Option<u64>,
+    /// Initial joint velocities (rad/s), with --start-tick.
+    #[arg(long, default_value = "0,0", value_parser = parse_pair)]
+    qd0: [f64; 2],
+    /// A fault in force from the start: joint:alpha:start_time (repeatable).
+    #[arg(long = "fault", value_parser = parse_fault)]
+    faults: Vec<(u32, f64, f64)>,
+}
+
+fn parse_fault(s: &str) -> Result<(u32, f64, f64), String> {
+    let f: Vec<&str> = s.split(':').collect();
+    if f.len() != 3 {
+        return Err(format!("'{s}' must be joint:alpha:start_time"));
+    }
+    let joint = f[0].parse().map_err(|_| format!("joint '{}' is not 1 or 2", f[0]))?;
+    let alpha = f[1].parse().map_err(|_| format!("alpha '{}' is not a number", f[1]))?;
+    let start = f[2].parse().map_err(|_| format!("start time '{}' is not a number", f[2]))?;
+    Ok((joint, alpha, start))
 }
 
 fn parse_pair(s: &str) -> Result<[f64; 2], String> {
@@ -83,6 +103,8 @@ fn main() -> anyhow::Result<()> {
         stall_timeout: Duration::from_millis(a.stall_timeout_ms),
         wait_subscribers: a.wait_subscribers,
         max_ticks: a.max_ticks,
+        resume: a.start_tick.map(|t| (t, a.q0, a.qd0)),
+        faults: a.faults.clone(),
     };
     let stats = process::run(&cfg).context("plant failed")?;
     eprintln!(

@@ -24,6 +24,10 @@ pub struct PlantProcessConfig {
     pub wait_subscribers: usize,
     /// Stop after this many ticks (None: until terminated).
     pub max_ticks: Option<u64>,
+    /// Resume at this tick from `resume_state` (q, q̇) instead of starting at tick 0.
+    pub resume: Option<(u64, [f64; 2], [f64; 2])>,
+    /// Faults in force at start (joint, alpha, start time), e.g. replayed after a restart.
+    pub faults: Vec<(u32, f64, f64)>,
 }
 
 #[derive(Debug, Default, Clone, Copy)]
@@ -48,6 +52,14 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
     wait_for_subscribers(&bus, cfg.wait_subscribers)?;
 
     let mut sim = PlantSim::new(cfg.sim);
+    if let Some((tick, q, qd)) = cfg.resume {
+        sim.resume(tick, q, qd);
+    }
+    for &(joint, alpha, start) in &cfg.faults {
+        sim.schedule_fault(joint, alpha, start)
+            .map_err(|e| anyhow::anyhow!("--fault {joint}:{alpha}:{start}: {e}"))?;
+    }
+    let first_tick = sim.tick();
     let mut stats = PlantStats::default();
     let mut torque_order = validate::TickOrder::default();
     let lockstep = cfg.clock == Clock::Lockstep;
@@ -63,7 +75,7 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
         let deadline = if lockstep {
             monotonic_ns()
         } else {
-            let d = t0 + k * ipc_types::TICK_NS;
+            let d = t0 + (k - first_tick) * ipc_types::TICK_NS;
             sleep_until_ns(d);
             d
         };
@@ -124,7 +136,18 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
             if now >= budget_end || signals::termination_requested() {
                 break;
             }
-            let _ = bus::wait(&inbox, Duration::from_nanos(budget_end - now));
+            // Lockstep can wait long for a slow peer: wake every 20 ms to hand the newest state
+            // to subscribers that joined meanwhile (a swap candidate), which iceoryx2 only
+            // does on update_connections or the next send.
+            let wait = if lockstep {
+                (budget_end - now).min(20_000_000)
+            } else {
+                budget_end - now
+            };
+            if bus::wait(&inbox, Duration::from_nanos(wait)).is_ok_and(|n| n == 0) && lockstep {
+                use iceoryx2::port::update_connections::UpdateConnections;
+                let _ = state_pub.update_connections();
+            }
         }
         bus::drain(&inbox);
         rtt_prev = rtt;

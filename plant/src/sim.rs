@@ -76,6 +76,14 @@ impl PlantSim {
         }
     }
 
+    /// Continues a simulation from a recorded state at tick `tick` (a restarted plant process
+    /// picks up where the dead one left off, instead of snapping the arm back to q(0)).
+    pub fn resume(&mut self, tick: u64, q: [f64; 2], qd: [f64; 2]) {
+        self.tick = tick;
+        self.q = Vector2::new(q[0], q[1]);
+        self.qd = Vector2::new(qd[0], qd[1]);
+    }
+
     pub fn tick(&self) -> u64 {
         self.tick
     }

@@ -49,6 +49,18 @@ pub struct ScenarioCfg {
     pub faults: Vec<FaultSpec>,
     #[serde(default)]
     pub swaps: Vec<SwapSpec>,
+    /// Process faults to inject (soak tests): `{ time, target = "plant"|"controller"|"fdi",
+    /// kind = "kill"|"stop" }`.
+    #[serde(default)]
+    pub process_faults: Vec<ProcessFaultSpec>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessFaultSpec {
+    pub time: f64,
+    pub target: String,
+    pub kind: String,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -121,7 +133,7 @@ impl Default for RestartPolicy {
     }
 }
 
-#[derive(Debug, Clone, Serialize, Deserialize, Default)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RestartCfg {
     #[serde(default)]
@@ -137,6 +149,17 @@ pub struct RestartCfg {
 
 fn default_hang_ticks() -> u64 {
     50
+}
+
+impl Default for RestartCfg {
+    fn default() -> Self {
+        Self {
+            plant: RestartPolicy::default(),
+            controller: RestartPolicy::default(),
+            fdi: RestartPolicy::default(),
+            hang_ticks: default_hang_ticks(),
+        }
+    }
 }
 
 /// A config error with the file it came from.
@@ -262,6 +285,20 @@ impl Config {
             }
             if !(s.time.is_finite() && s.time >= 0.0) {
                 return Err(format!("scenario swap time {} is not ≥ 0", s.time));
+            }
+        }
+        for f in &self.scenario.process_faults {
+            if !matches!(f.target.as_str(), "plant" | "controller" | "fdi") {
+                return Err(format!(
+                    "scenario process fault target '{}' is unknown (plant, controller, fdi)",
+                    f.target
+                ));
+            }
+            if !matches!(f.kind.as_str(), "kill" | "stop") {
+                return Err(format!(
+                    "scenario process fault kind '{}' is unknown (kill, stop)",
+                    f.kind
+                ));
             }
         }
         for (name, r) in [

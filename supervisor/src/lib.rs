@@ -2,6 +2,7 @@
 //! records every tick, measures jitter and latency, and renders the report.
 
 pub mod config;
+pub mod ctl;
 pub mod metrics;
 pub mod plots;
 pub mod procstat;

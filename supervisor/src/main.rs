@@ -61,6 +61,26 @@ enum Cmd {
     },
     /// Print the embedded default config.
     Config,
+    /// Talk to a running supervisor.
+    Ctl {
+        #[command(subcommand)]
+        cmd: CtlCmd,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+enum CtlCmd {
+    /// Swap the fdi process at runtime (spawn, warm up, switch at a tick boundary, retire).
+    SwapFdi {
+        /// The fdi variant to swap to (a name under [fdi.variants] of the running config).
+        #[arg(long)]
+        to: String,
+        #[arg(long, default_value = ipc_types::services::DEFAULT_NAMESPACE)]
+        namespace: String,
+        /// Seconds to wait for the outcome.
+        #[arg(long, default_value_t = 30.0)]
+        timeout: f64,
+    },
 }
 
 fn build_config(a: &RunArgs) -> anyhow::Result<Config> {
@@ -137,6 +157,24 @@ fn real_main() -> anyhow::Result<()> {
             }
         }
         Cmd::Config => print!("{}", supervisor::config::DEFAULT_TOML),
+        Cmd::Ctl {
+            cmd: CtlCmd::SwapFdi {
+                to,
+                namespace,
+                timeout,
+            },
+        } => {
+            let o = supervisor::ctl::swap_fdi(
+                &namespace,
+                &to,
+                std::time::Duration::from_secs_f64(timeout.max(0.1)),
+            )?;
+            if o.accepted {
+                println!("{}", o.message);
+            } else {
+                anyhow::bail!("swap refused: {}", o.message);
+            }
+        }
     }
     Ok(())
 }

@@ -123,25 +123,37 @@ impl<'a> Data<'a> {
     }
 
     /// (t, y) of every tick, one segment.
-    fn series(&self, name: &str) -> Result<Vec<Vec<(f64, f64)>>> {
+    fn series(&self, name: &str) -> Result<Segs> {
         let y = self.col(name)?;
         Ok(segments(self.t, y, |_| true))
     }
 
     /// (t, y) of the ticks with fdi output, split into segments at the gaps.
-    fn fdi_series(&self, name: &str) -> Result<Vec<Vec<(f64, f64)>>> {
+    fn fdi_series(&self, name: &str) -> Result<Segs> {
         let y = self.col(name)?;
         Ok(segments(self.t, y, |k| self.fdi[k]))
     }
 
-    /// Start of the window used for y ranges that leave a start-up transient off-scale.
-    fn settle(&self) -> f64 {
-        self.x.0 + (0.25 * (self.x.1 - self.x.0)).min(5.0)
+    /// Zero-order-hold rendering of sampled-and-held signals, where a tick is wide enough to see
+    /// it (a few hundred ticks); beyond that the hold is below a pixel and the plain polyline is
+    /// drawn.
+    fn steps(&self, segs: Segs) -> Segs {
+        if self.t.len() <= 250 {
+            steps(segs)
+        } else {
+            segs
+        }
+    }
+
+    /// Start of the window used for y ranges that leave a start-up transient off-scale: the
+    /// first quarter of the run, at most 5 s; none for a run too short to have a transient.
+    fn settle(&self) -> Option<f64> {
+        (self.t.len() >= 200).then(|| self.x.0 + (0.25 * (self.x.1 - self.x.0)).min(5.0))
     }
 }
 
 /// Splits (t, y) into segments of consecutive ticks where `keep` holds and both are finite.
-fn segments(t: &[f64], y: &[f64], keep: impl Fn(usize) -> bool) -> Vec<Vec<(f64, f64)>> {
+fn segments(t: &[f64], y: &[f64], keep: impl Fn(usize) -> bool) -> Segs {
     let mut out = Vec::new();
     let mut cur = Vec::new();
     for (k, (&x, &v)) in t.iter().zip(y).enumerate() {
@@ -158,7 +170,7 @@ fn segments(t: &[f64], y: &[f64], keep: impl Fn(usize) -> bool) -> Vec<Vec<(f64,
 }
 
 /// Zero-order-hold rendering: each value holds until the next sample.
-fn steps(segs: Vec<Vec<(f64, f64)>>) -> Vec<Vec<(f64, f64)>> {
+fn steps(segs: Segs) -> Segs {
     segs.into_iter()
         .map(|s| {
             let mut o = Vec::with_capacity(2 * s.len());
@@ -308,6 +320,9 @@ impl LineStyle {
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
+/// Polylines: (t, value) points, one vector per unbroken stretch.
+type Segs = Vec<Vec<(f64, f64)>>;
+
 #[derive(Clone, Copy, PartialEq)]
 enum Kind {
     Line,
@@ -318,11 +333,11 @@ struct Trace {
     label: String,
     style: LineStyle,
     kind: Kind,
-    segs: Vec<Vec<(f64, f64)>>,
+    segs: Segs,
 }
 
 impl Trace {
-    fn line(label: impl Into<String>, style: LineStyle, segs: Vec<Vec<(f64, f64)>>) -> Self {
+    fn line(label: impl Into<String>, style: LineStyle, segs: Segs) -> Self {
         Self {
             label: label.into(),
             style,
@@ -330,7 +345,7 @@ impl Trace {
             segs,
         }
     }
-    fn points(label: impl Into<String>, color: RGBColor, segs: Vec<Vec<(f64, f64)>>) -> Self {
+    fn points(label: impl Into<String>, color: RGBColor, segs: Segs) -> Self {
         Self {
             label: label.into(),
             style: LineStyle::new(color, 1, Dash::Solid),
@@ -393,8 +408,8 @@ impl Panel {
         self.traces.push(t);
         self
     }
-    fn settle(mut self, t: f64) -> Self {
-        self.settle = Some(t);
+    fn settle(mut self, t: Option<f64>) -> Self {
+        self.settle = t;
         self
     }
     fn y_fixed(mut self, lo: f64, hi: f64) -> Self {
@@ -441,9 +456,12 @@ fn finite_min_max(it: impl Iterator<Item = f64>) -> Option<(f64, f64)> {
 
 /// A range padded by 6 % on each side; a zero range is widened around its value.
 fn pad_range(lo: f64, hi: f64) -> (f64, f64) {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return (-1.0, 1.0);
+    }
     let span = hi - lo;
     let mag = lo.abs().max(hi.abs());
-    if !(span > 1e-12 * mag.max(1e-300)) || span <= 0.0 {
+    if span <= (1e-12 * mag).max(f64::MIN_POSITIVE) {
         let c = 0.5 * (lo + hi);
         let p = if c.abs() > 1e-12 { c.abs() * 0.1 } else { 1.0 };
         return (c - p, c + p);
@@ -488,9 +506,9 @@ fn decimate(seg: &[(f64, f64)], x: (f64, f64)) -> Vec<(f64, f64)> {
 }
 
 /// Clips a polyline to lo ≤ y ≤ hi, splitting it where it leaves the band.
-fn clip_y(seg: &[(f64, f64)], lo: f64, hi: f64) -> Vec<Vec<(f64, f64)>> {
+fn clip_y(seg: &[(f64, f64)], lo: f64, hi: f64) -> Segs {
     let inside = |p: (f64, f64)| p.1 >= lo && p.1 <= hi;
-    let mut out: Vec<Vec<(f64, f64)>> = Vec::new();
+    let mut out: Segs = Vec::new();
     if seg.len() == 1 {
         if inside(seg[0]) {
             out.push(vec![seg[0]]);
@@ -552,7 +570,7 @@ fn fmt_tick(v: f64, span: f64) -> String {
         return "0".to_string();
     }
     if mag >= 1e5 || (mag < 1e-3 && span < 1e-2) || span < 1e-4 {
-        return format!("{v:.2e}");
+        return trim_sci(&format!("{v:.2e}"));
     }
     let step = span / 6.0;
     let decimals = if step >= 1.0 {
@@ -560,7 +578,24 @@ fn fmt_tick(v: f64, span: f64) -> String {
     } else {
         ((-step.log10()).ceil() as usize).min(6)
     };
-    format!("{v:.decimals$}")
+    trim_zeros(format!("{v:.decimals$}"))
+}
+
+/// "0.50" → "0.5", "2.00" → "2".
+fn trim_zeros(s: String) -> String {
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        s
+    }
+}
+
+/// "3.00e-4" → "3e-4", "2.50e-5" → "2.5e-5".
+fn trim_sci(s: &str) -> String {
+    match s.split_once('e') {
+        Some((m, e)) => format!("{}e{e}", trim_zeros(m.to_string())),
+        None => s.to_string(),
+    }
 }
 
 /// Formats a positive value with about three significant digits.
@@ -568,7 +603,7 @@ fn fmt_sig(v: f64) -> String {
     let a = v.abs();
     if a == 0.0 {
         "0".to_string()
-    } else if a >= 1e5 || a < 1e-3 {
+    } else if !(1e-3..1e5).contains(&a) {
         format!("{v:.2e}")
     } else if a >= 100.0 {
         format!("{v:.0}")
@@ -609,7 +644,7 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
         }
     };
 
-    let traces: Vec<(&Trace, Vec<Vec<(f64, f64)>>)> = p
+    let traces: Vec<(&Trace, Segs)> = p
         .traces
         .iter()
         .map(|tr| (tr, tr.segs.iter().map(|s| decimate(s, x)).collect()))
@@ -628,11 +663,9 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
             (a, b) => a.or(b),
         };
         let full = with_h(finite_min_max(pts().map(|pt| pt.1)));
-        let late = p.settle.and_then(|ts| {
-            with_h(finite_min_max(
-                pts().filter(|pt| pt.0 >= ts).map(|pt| pt.1),
-            ))
-        });
+        let late = p
+            .settle
+            .and_then(|ts| with_h(finite_min_max(pts().filter(|pt| pt.0 >= ts).map(|pt| pt.1))));
         let r = match (full, late) {
             (Some(f), Some(l)) if (f.1 - f.0) > 3.0 * (l.1 - l.0) && l.1 > l.0 => {
                 clipped = true;
@@ -647,7 +680,7 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
 
     let mut caption = p.caption.clone();
     if clipped {
-        caption.push_str("  (start-up transient off-scale)");
+        caption.push_str("  (start-up off-scale)");
     }
     let mut chart = ChartBuilder::on(&plot)
         .caption(caption, (FONT, CAPTION_PX))
@@ -683,11 +716,17 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
             continue;
         }
         draw_dashed_path(pa, &[(x.0, h.y), (x.1, h.y)], &h.style)?;
+        // Upper lines are labelled below, lower ones above: the label stays inside the panel.
+        let upper = h.y > 0.5 * (ylo + yhi);
         let style = (FONT, LABEL_PX)
             .into_font()
             .color(&h.style.color)
-            .pos(Pos::new(HPos::Right, VPos::Bottom));
-        pa.draw(&(EmptyElement::at((x.1, h.y)) + Text::new(h.label.clone(), (-6, -3), style)))?;
+            .pos(Pos::new(
+                HPos::Right,
+                if upper { VPos::Top } else { VPos::Bottom },
+            ));
+        let dy = if upper { 4 } else { -3 };
+        pa.draw(&(EmptyElement::at((x.1, h.y)) + Text::new(h.label.clone(), (-6, dy), style)))?;
     }
     // Data.
     for (tr, segs) in &traces {
@@ -719,12 +758,11 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
         }
     }
     // Events: the lines everywhere, their labels (on a white ground) where asked for.
-    let events: Vec<_> = d
-        .ev
-        .lines()
-        .into_iter()
-        .filter(|e| e.0 >= x.0 && e.0 <= x.1)
-        .collect();
+    let events: Vec<_> =
+        d.ev.lines()
+            .into_iter()
+            .filter(|e| e.0 >= x.0 && e.0 <= x.1 && p.note.is_none())
+            .collect();
     for (row, (t, label, _, style)) in events.iter().enumerate() {
         draw_dashed_path(pa, &[(*t, ylo), (*t, yhi)], style)?;
         if !p.event_labels {
@@ -741,10 +779,17 @@ fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
         let (tw, th) = (tw as i32, th as i32);
         let dx = if right { -6 } else { 6 };
         let dy = 4 + 21 * row as i32;
-        let (bx0, bx1) = if right { (dx - tw - 3, dx + 3) } else { (dx - 3, dx + tw + 3) };
+        let (bx0, bx1) = if right {
+            (dx - tw - 3, dx + 3)
+        } else {
+            (dx - 3, dx + tw + 3)
+        };
         pa.draw(
             &(EmptyElement::at((*t, yhi))
-                + Rectangle::new([(bx0, dy - 1), (bx1, dy + th + 2)], WHITE.mix(0.85).filled())
+                + Rectangle::new(
+                    [(bx0, dy - 1), (bx1, dy + th + 2)],
+                    WHITE.mix(0.85).filled(),
+                )
                 + Text::new(label.clone(), (dx, dy), ts)),
         )?;
     }
@@ -900,8 +945,9 @@ fn dashed(c: RGBColor, w: u32) -> LineStyle {
 }
 
 fn draw_rows(body: &Area, d: &Data, panels: Vec<Panel>, weights: &[f64]) -> Result<()> {
-    for (a, p) in rows(body, weights).iter().zip(&panels) {
-        draw_panel(a, p, d)?;
+    for (i, (a, mut p)) in rows(body, weights).iter().zip(panels).enumerate() {
+        p.event_labels = i == 0;
+        draw_panel(a, &p, d)?;
     }
     Ok(())
 }
@@ -935,7 +981,7 @@ fn fig3_trajectories(
             ))
             .trace(Trace::line(
                 format!("q{j}_ref (reference)"),
-                dashed(BLACK, 2),
+                dashed(ORANGE, 2),
                 d.series(&format!("q{j}_ref"))?,
             )),
         );
@@ -977,19 +1023,21 @@ fn fig4_torques(
         };
         panels.push(
             Panel::new(
-                format!("Joint {j}: torque τ{j} commanded and applied"),
+                format!(
+                    "Joint {j}: torque τ{j} commanded, and applied over the interval it acted on"
+                ),
                 "torque (N·m)",
             )
             .settle(d.settle())
             .trace(Trace::line(
                 format!("τ{j} commanded"),
                 solid(c, 3),
-                steps(d.series(&format!("tau{j}"))?),
+                d.steps(d.series(&format!("tau{j}"))?),
             ))
             .trace(Trace::line(
                 format!("τ{j} applied"),
                 dashed(ORANGE, 2),
-                steps(shifted),
+                d.steps(shifted),
             )),
         );
     }
@@ -1009,7 +1057,8 @@ fn fig5_residuals(
         &format!("Figure 5 — fdi residuals and alarm (ticks with fdi output only){suffix}"),
     )?;
     let parts = rows(&body, &[1.0, 1.0, 1.0, 0.8]);
-    let kinds: [(&str, &str, &str, Option<[(f64, f64); 2]>); 3] = [
+    type Kinds<'a> = [(&'a str, &'a str, &'a str, Option<[(f64, f64); 2]>); 3];
+    let kinds: Kinds = [
         ("r_q", "position residual", "rad", th.map(|t| t.r_q)),
         ("r_qd", "velocity residual", "rad/s", th.map(|t| t.r_qd)),
         (
@@ -1023,11 +1072,13 @@ fn fig5_residuals(
         let (w, _) = area.dim_in_pixel();
         let (l, r) = area.split_horizontally(w / 2);
         for (half, (j, c)) in [l, r].iter().zip([(1usize, J1), (2, J2)]) {
+            let first = name == "r_q" && j == 1;
             let col = format!("{name}{j}");
             let mut p = Panel::new(format!("{col}: {what}, joint {j} ({unit})"), unit)
                 .settle(d.settle())
                 .side(Side::None)
                 .trace(Trace::line(col.clone(), solid(c, 2), d.fdi_series(&col)?));
+            p.event_labels = first;
             if let Some(l) = lims {
                 let (lo, hi) = l[j - 1];
                 let st = dashed(GREY, 2);
@@ -1051,12 +1102,12 @@ fn fig5_residuals(
             .trace(Trace::line(
                 "alarm",
                 solid(J1, 3),
-                steps(d.fdi_series("alarm")?),
+                d.steps(d.fdi_series("alarm")?),
             ))
             .trace(Trace::line(
                 "isolated joint",
                 dashed(ORANGE, 3),
-                steps(d.fdi_series("isolated_joint")?),
+                d.steps(d.fdi_series("isolated_joint")?),
             ));
         draw_panel(area, &p, d)?;
     }
@@ -1111,7 +1162,7 @@ fn fig6_fault_approx(
         alpha.traces.push(Trace::line(
             format!("α{j} true"),
             dashed(c, 3),
-            steps(d.series(&format!("alpha{j}_true"))?),
+            d.steps(d.series(&format!("alpha{j}_true"))?),
         ));
         alpha.traces.push(Trace::line(
             format!("α_hat{j} (fdi)"),
@@ -1151,12 +1202,12 @@ fn gains(
         p.traces.push(Trace::line(
             format!("{name}1 joint 1"),
             solid(J1, 3),
-            steps(d.series(&format!("{name}1"))?),
+            d.steps(d.series(&format!("{name}1"))?),
         ));
         p.traces.push(Trace::line(
             format!("{name}2 joint 2"),
             dashed(J2, 3),
-            steps(d.series(&format!("{name}2"))?),
+            d.steps(d.series(&format!("{name}2"))?),
         ));
         panels.push(p);
     }
@@ -1223,20 +1274,15 @@ fn draw_hist(area: &Area, caption: &str, vals: &[f64]) -> Result<()> {
     let (w, _) = area.dim_in_pixel();
     let (plot, side) = area.split_horizontally(w.saturating_sub(LEGEND_W));
     let Some(st) = stats(vals) else {
-        let mut chart = ChartBuilder::on(&plot)
+        let chart = ChartBuilder::on(&plot)
             .caption(format!("{caption} (µs)"), (FONT, CAPTION_PX))
             .margin(8)
             .x_label_area_size(52)
             .y_label_area_size(118)
             .build_cartesian_2d(0f64..1f64, 0f64..1f64)?;
         chart
-            .configure_mesh()
-            .x_desc("µs")
-            .y_desc("ticks")
-            .label_style((FONT, LABEL_PX))
-            .axis_desc_style((FONT, AXIS_DESC_PX))
-            .disable_mesh()
-            .draw()?;
+            .plotting_area()
+            .draw(&Rectangle::new([(0.0, 0.0), (1.0, 1.0)], BLACK.mix(0.3)))?;
         let ts = (FONT, 26)
             .into_font()
             .color(&GREY)
@@ -1256,7 +1302,8 @@ fn draw_hist(area: &Area, caption: &str, vals: &[f64]) -> Result<()> {
     let overflow = vals.iter().filter(|&&v| v.is_finite() && v > hi).count();
     let (lo, hi, nb) = if hi - lo <= 1e-9 * lo.abs().max(1.0) {
         let p = (lo.abs() * 0.05).max(0.5);
-        (lo - p, lo + p, 1usize)
+        // One value: a narrow bar in the middle of a padded axis.
+        (lo - p, lo + p, 21usize)
     } else {
         let iqr = st.p75 - st.p25;
         let nb = if iqr > 0.0 {
@@ -1354,32 +1401,24 @@ fn draw_hist(area: &Area, caption: &str, vals: &[f64]) -> Result<()> {
             ))?;
         }
     }
-    let mut entries: Vec<(String, Option<LineStyle>, Kind)> = vec![
-        ("p50".into(), Some(p50), Kind::Line),
-        ("p99".into(), Some(p99), Kind::Line),
-        (String::new(), None, Kind::Line),
+    let main: Vec<Entry> = vec![
+        ("p50".into(), Some((p50, Kind::Line))),
+        ("p99".into(), Some((p99, Kind::Line))),
+        (String::new(), None),
     ];
-    entries.extend(
-        stat_lines(&st, "µs")
-            .into_iter()
-            .map(|l| (l, None, Kind::Line)),
-    );
-    entries.push((format!("min = {} µs", fmt_sig(st.min)), None, Kind::Line));
+    let mut text = stat_lines(&st, "µs");
+    text.push(format!("min = {} µs", fmt_sig(st.min)));
     if overflow > 0 {
-        entries.push((
-            format!("{overflow} beyond {} µs", fmt_sig(hi)),
-            None,
-            Kind::Line,
-        ));
+        text.push(format!("{overflow} beyond {} µs", fmt_sig(hi)));
     }
-    draw_side(&side, &entries)
+    draw_side(&side, &main, &[], &text)
 }
 
 /// Per-tick compute times (and wake jitter) over time.
 fn timing(
     root: &Area,
     d: &Data,
-    _: Option<&Report>,
+    report: Option<&Report>,
     _: Option<&Thresholds>,
     suffix: &str,
 ) -> Result<()> {
@@ -1391,6 +1430,7 @@ fn timing(
     let wake = d.col("wake_ns")?;
     let deadline = d.col("deadline_ns")?;
     let jitter = diff_us(wake, deadline, |_| true);
+    let lockstep = report.is_some_and(|r| r.clock == "lockstep");
     let us = |name: &str, keep: &dyn Fn(usize) -> bool| -> Result<Vec<f64>> {
         let v = d.col(name)?;
         Ok(v.iter()
@@ -1424,7 +1464,11 @@ fn timing(
             us("fdi_compute_ns", &|k| d.fdi[k])?,
         ),
         (
-            "Tick wake jitter: wake − deadline (a late wake-up, not a slow step)",
+            if lockstep {
+                "Tick wake jitter: wake − deadline (meaningless in lockstep)"
+            } else {
+                "Tick wake jitter: wake − deadline (a late wake-up, not a slow step)"
+            },
             "wake jitter",
             PURPLE,
             jitter,
@@ -1436,13 +1480,7 @@ fn timing(
         let mut p = Panel::new(caption, "µs");
         match &st {
             Some(s) => {
-                p.log_y = s.min > 0.0 && s.max > 30.0 * s.p50;
-                if p.log_y {
-                    p.y_desc = "µs (log scale)".into();
-                }
-                if !p.log_y {
-                    p.y_fixed = Some(pad_range(s.min.min(0.0), s.max));
-                }
+                p.y_fixed = Some(pad_range(s.min.min(0.0), s.max));
                 p.side = Side::LegendAndText(stat_lines(s, "µs"));
             }
             None => {

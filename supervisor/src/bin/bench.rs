@@ -1,0 +1,2130 @@
+//! `bench`: performance evidence for the stack, measured in one run on the same cores.
+//!
+//! 1. bare iceoryx2 ping-pong (`StateSample` → `TorqueSample`, the stack's bus, publisher +
+//!    event notifier to the peer's inbox, listener `timed_wait`), the pinger ticking at absolute
+//!    10 ms deadlines like the plant;
+//! 2. the same payloads over a Unix `SOCK_SEQPACKET` socket pair, for reference;
+//! 3. the timer floor at 10 ms: `cyclictest` (rt-tests) if installed, else a built-in
+//!    `clock_nanosleep(TIMER_ABSTIME)` loop;
+//! 4. the full stack (`supervisor run`), reading its `report.json` and `recording.csv`.
+//!
+//! (1)–(3) run pinned like the stack's `[pinning]` (pinger = plant core, ponger = controller
+//! core, timer floor = plant core), once under the default scheduler and once with SCHED_FIFO +
+//! mlockall (the `--rt` analogue), so that every ratio compares like with like. The result is a
+//! table on stdout and `DIR/bench.json`; docs/PERFORMANCE.md explains each row.
+//!
+//! The measuring children are this binary re-executed with a hidden subcommand (`bench ping`,
+//! `pong`, `uds-ping`, `uds-pong`, `floor`). Their hot loops do not allocate (the HDR histograms
+//! and the outlier buffers are allocated before the first tick) and never busy-wait: they sleep to
+//! absolute deadlines and block in the listener or in `recv`.
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use ipc_types::bus::{self, Bus};
+use ipc_types::services::{event, Inbox, Topic};
+use ipc_types::time::{monotonic_ns, sleep_until_ns};
+use ipc_types::{signals, Header, StateSample, TorqueSample, TICK_NS};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::fs::File;
+use std::os::unix::process::CommandExt;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+use supervisor::config::Config;
+use supervisor::metrics::{Hist, Percentiles};
+
+/// Values above this are listed as outliers.
+const OUTLIER_NS: u64 = 1_000_000;
+/// Outliers kept per measurement (counted beyond that).
+const OUTLIER_CAP: usize = 512;
+/// Ticks run before recording in the bench's own ping-pongs and floor (connections, page faults).
+const WARMUP_TICKS: u64 = 100;
+/// The answer must arrive this long after the deadline, as the plant's default `budget_us`.
+const BUDGET_NS: u64 = 5_000_000;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "bench",
+    about = "Performance evidence: bare iceoryx2 and Unix-socket ping-pong, the 10 ms timer floor \
+             and the full stack, under the default scheduler and with SCHED_FIFO + mlockall",
+    args_conflicts_with_subcommands = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    role: Option<Role>,
+    #[command(flatten)]
+    opts: BenchOpts,
+}
+
+#[derive(Debug, Clone, Args)]
+struct BenchOpts {
+    /// Seconds per measurement (each of the 4 measurements runs twice: default and rt).
+    #[arg(long, default_value_t = 30.0)]
+    duration: f64,
+    /// Output directory: bench.json, the stack's runs, raw child results and logs.
+    #[arg(long, default_value = "out/bench")]
+    out: PathBuf,
+    /// Stack config (passed to `supervisor run`); its [pinning] is mirrored by the ping-pongs.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Scheduling variants to measure: default, rt or both.
+    #[arg(long, default_value = "default,rt", value_delimiter = ',')]
+    sched: Vec<String>,
+    /// SCHED_FIFO priority of the rt variant (the stack's rt_priority default).
+    #[arg(long, default_value_t = 80)]
+    rt_priority: i32,
+    /// Skip the full-stack runs (only the bare measurements).
+    #[arg(long)]
+    skip_stack: bool,
+    /// Use the built-in timer-floor loop even where cyclictest is installed.
+    #[arg(long)]
+    no_cyclictest: bool,
+}
+
+#[derive(Debug, Subcommand)]
+enum Role {
+    /// iceoryx2 pinger (plant role).
+    #[command(hide = true)]
+    Ping(ChildArgs),
+    /// iceoryx2 ponger (controller role).
+    #[command(hide = true)]
+    Pong(ChildArgs),
+    /// Unix socket pinger.
+    #[command(hide = true)]
+    UdsPing(ChildArgs),
+    /// Unix socket ponger.
+    #[command(hide = true)]
+    UdsPong(ChildArgs),
+    /// Built-in timer floor.
+    #[command(hide = true)]
+    Floor(ChildArgs),
+}
+
+#[derive(Debug, Clone, Args)]
+struct ChildArgs {
+    #[arg(long, default_value = "bench")]
+    namespace: String,
+    #[arg(long)]
+    core: Option<usize>,
+    #[arg(long)]
+    rt: bool,
+    #[arg(long, default_value_t = 80)]
+    rt_priority: i32,
+    /// Recorded ticks (after the warm-up).
+    #[arg(long, default_value_t = 1000)]
+    ticks: u64,
+    #[arg(long, default_value_t = WARMUP_TICKS)]
+    warmup: u64,
+    /// Where the measuring child writes its result (JSON).
+    #[arg(long)]
+    result: Option<PathBuf>,
+}
+
+/// The socket of a Unix-socket child is always this descriptor.
+const UDS_FD: i32 = 3;
+
+fn main() {
+    let cli = Cli::parse();
+    let r = match &cli.role {
+        None => bench(&cli.opts),
+        Some(Role::Ping(a)) => ping(a),
+        Some(Role::Pong(a)) => pong(a),
+        Some(Role::UdsPing(a)) => uds_ping(a),
+        Some(Role::UdsPong(a)) => uds_pong(a),
+        Some(Role::Floor(a)) => floor(a),
+    };
+    if let Err(e) = r {
+        eprintln!("bench: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Measuring children
+// ---------------------------------------------------------------------------------------------
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+struct RtInfo {
+    pinned_core: Option<usize>,
+    fifo_priority: Option<i32>,
+    locked_memory: bool,
+    warnings: Vec<String>,
+}
+
+fn child_setup(a: &ChildArgs) -> RtInfo {
+    signals::install_termination_handler();
+    signals::die_with_parent();
+    let o = ipc_types::rt::apply(a.core, a.rt, a.rt_priority);
+    for w in &o.warnings {
+        eprintln!("bench: warning: {w}");
+    }
+    RtInfo {
+        pinned_core: o.pinned_core,
+        fifo_priority: o.fifo_priority,
+        locked_memory: o.locked_memory,
+        warnings: o.warnings,
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum Kind {
+    RoundTrip,
+    TickJitter,
+    Miss,
+}
+
+/// An outlier as recorded in the hot loop: plain data, no allocation.
+#[derive(Debug, Clone, Copy)]
+struct RawOutlier {
+    tick: u64,
+    kind: Kind,
+    ns: u64,
+    /// Publish of the ping → the pong's publish of its answer (round trips only).
+    forward_ns: Option<u64>,
+    /// CLOCK_MONOTONIC time of the event.
+    at_ns: u64,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct Outlier {
+    tick: u64,
+    kind: Kind,
+    us: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    forward_us: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    back_us: Option<f64>,
+    /// Seconds since the measurement's first recorded tick (absent for cyclictest).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    at_s: Option<f64>,
+    /// cyclictest's histogram has no tick numbers: how many wake-ups took `us`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    count: Option<u64>,
+}
+
+/// Every histogram and buffer a measuring loop needs, allocated before the first tick.
+struct Meter {
+    rtt: Hist,
+    forward: Hist,
+    back: Hist,
+    jitter: Hist,
+    outliers: Vec<RawOutlier>,
+    outliers_total: u64,
+    misses: u64,
+    ticks: u64,
+    start_ns: u64,
+}
+
+impl Meter {
+    fn new() -> Self {
+        Self {
+            rtt: Hist::default(),
+            forward: Hist::default(),
+            back: Hist::default(),
+            jitter: Hist::default(),
+            outliers: Vec::with_capacity(OUTLIER_CAP),
+            outliers_total: 0,
+            misses: 0,
+            ticks: 0,
+            start_ns: 0,
+        }
+    }
+
+    #[inline]
+    fn outlier(&mut self, o: RawOutlier) {
+        self.outliers_total += 1;
+        if self.outliers.len() < OUTLIER_CAP {
+            self.outliers.push(o);
+        }
+    }
+
+    #[inline]
+    fn tick(&mut self, k: u64, deadline: u64, wake: u64) {
+        if self.ticks == 0 {
+            self.start_ns = deadline;
+        }
+        self.ticks += 1;
+        let j = wake.saturating_sub(deadline);
+        self.jitter.record_ns(j);
+        if j > OUTLIER_NS {
+            self.outlier(RawOutlier {
+                tick: k,
+                kind: Kind::TickJitter,
+                ns: j,
+                forward_ns: None,
+                at_ns: wake,
+            });
+        }
+    }
+
+    #[inline]
+    fn round_trip(&mut self, k: u64, rtt: u64, forward: u64, at: u64) {
+        self.rtt.record_ns(rtt);
+        self.forward.record_ns(forward);
+        self.back.record_ns(rtt.saturating_sub(forward));
+        if rtt > OUTLIER_NS {
+            self.outlier(RawOutlier {
+                tick: k,
+                kind: Kind::RoundTrip,
+                ns: rtt,
+                forward_ns: Some(forward),
+                at_ns: at,
+            });
+        }
+    }
+
+    #[inline]
+    fn miss(&mut self, k: u64, at: u64) {
+        self.misses += 1;
+        self.outlier(RawOutlier {
+            tick: k,
+            kind: Kind::Miss,
+            ns: BUDGET_NS,
+            forward_ns: None,
+            at_ns: at,
+        });
+    }
+
+    fn result(&self, round_trips: bool, rt: RtInfo) -> ChildResult {
+        let us = |ns: u64| ns as f64 / 1000.0;
+        ChildResult {
+            ticks: self.ticks,
+            misses: self.misses,
+            round_trip_us: round_trips.then(|| self.rtt.percentiles()),
+            forward_us: round_trips.then(|| self.forward.percentiles()),
+            back_us: round_trips.then(|| self.back.percentiles()),
+            tick_jitter_us: self.jitter.percentiles(),
+            outliers: self
+                .outliers
+                .iter()
+                .map(|o| Outlier {
+                    tick: o.tick,
+                    kind: o.kind,
+                    us: us(o.ns),
+                    forward_us: o.forward_ns.map(us),
+                    back_us: o.forward_ns.map(|f| us(o.ns.saturating_sub(f))),
+                    at_s: Some(o.at_ns.saturating_sub(self.start_ns) as f64 / 1e9),
+                    count: None,
+                })
+                .collect(),
+            outliers_total: self.outliers_total,
+            rt,
+        }
+    }
+}
+
+/// What a measuring child hands back to the bench.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+struct ChildResult {
+    ticks: u64,
+    misses: u64,
+    round_trip_us: Option<Percentiles>,
+    forward_us: Option<Percentiles>,
+    back_us: Option<Percentiles>,
+    tick_jitter_us: Percentiles,
+    outliers: Vec<Outlier>,
+    outliers_total: u64,
+    rt: RtInfo,
+}
+
+fn write_result(a: &ChildArgs, r: &ChildResult) -> Result<()> {
+    let text = serde_json::to_string_pretty(r)?;
+    match &a.result {
+        Some(p) => std::fs::write(p, text).with_context(|| format!("cannot write {}", p.display())),
+        None => {
+            println!("{text}");
+            Ok(())
+        }
+    }
+}
+
+/// Start-up only: polls until the ponger has subscribed to state and published torque.
+fn wait_for_pong(bus: &Bus) -> Result<()> {
+    let start = Instant::now();
+    loop {
+        let subs = bus.subscriber_count::<StateSample>(Topic::State)?;
+        let pubs = bus.publisher_count::<TorqueSample>(Topic::Torque)?;
+        if subs >= 1 && pubs >= 1 {
+            return Ok(());
+        }
+        if signals::termination_requested() {
+            bail!("terminated during start-up");
+        }
+        if start.elapsed() > Duration::from_secs(20) {
+            bail!("the ponger did not connect within 20 s ({subs} subscribers, {pubs} publishers)");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// The plant's half of the bare iceoryx2 ping-pong: the plant's tick without the simulation.
+fn ping(a: &ChildArgs) -> Result<()> {
+    let rt = child_setup(a);
+    let bus = Bus::new(&a.namespace, "ping")?;
+    let inbox = bus.listener(Inbox::Plant)?;
+    let torque_sub = bus.subscriber::<TorqueSample>(Topic::Torque)?;
+    let state_pub = bus.publisher::<StateSample>(Topic::State)?;
+    let wake_pong = bus.notifier(Inbox::Controller, event::STATE)?;
+    wait_for_pong(&bus)?;
+
+    let mut m = Meter::new();
+    let total = a.warmup + a.ticks;
+    let t0 = monotonic_ns() + 2 * TICK_NS;
+    for k in 0..total {
+        if signals::termination_requested() {
+            break;
+        }
+        let deadline = t0 + k * TICK_NS;
+        sleep_until_ns(deadline);
+        let wake = monotonic_ns();
+        let s = StateSample {
+            header: Header::new(k, 0),
+            deadline_ns: deadline,
+            wake_ns: wake,
+            ..Default::default()
+        };
+        let stamp = bus::publish(&state_pub, s).map_err(anyhow::Error::msg)?;
+        let _ = wake_pong.notify();
+        let budget_end = deadline + BUDGET_NS;
+        let mut answer: Option<(u64, u64)> = None; // (rtt, pong's publish stamp)
+        loop {
+            while let Ok(Some(t)) = torque_sub.receive() {
+                if t.header.tick == k && answer.is_none() {
+                    answer = Some((monotonic_ns().saturating_sub(stamp), t.header.stamp_ns));
+                }
+            }
+            if answer.is_some() {
+                break;
+            }
+            let now = monotonic_ns();
+            if now >= budget_end || signals::termination_requested() {
+                break;
+            }
+            let _ = bus::wait(&inbox, Duration::from_nanos(budget_end - now));
+        }
+        bus::drain(&inbox);
+        if k < a.warmup {
+            continue;
+        }
+        m.tick(k, deadline, wake);
+        match answer {
+            Some((rtt, pong_stamp)) => {
+                m.round_trip(k, rtt, pong_stamp.saturating_sub(stamp), stamp + rtt)
+            }
+            None => m.miss(k, monotonic_ns()),
+        }
+    }
+    write_result(a, &m.result(true, rt))
+}
+
+/// The controller's half: wakes on its inbox, answers the newest state with torque k.
+fn pong(a: &ChildArgs) -> Result<()> {
+    let _rt = child_setup(a);
+    let bus = Bus::new(&a.namespace, "pong")?;
+    // Listener and subscriber before the publisher: the pinger starts once it sees the publisher.
+    let inbox = bus.listener(Inbox::Controller)?;
+    let state_sub = bus.subscriber::<StateSample>(Topic::State)?;
+    let wake_ping = bus.notifier(Inbox::Plant, event::TORQUE)?;
+    let torque_pub = bus.publisher::<TorqueSample>(Topic::Torque)?;
+    while !signals::termination_requested() {
+        let _ = bus::wait(&inbox, Duration::from_millis(200));
+        let mut newest: Option<StateSample> = None;
+        while let Ok(Some(s)) = state_sub.receive() {
+            newest = Some(*s);
+        }
+        let Some(s) = newest else { continue };
+        let t = TorqueSample {
+            header: Header::new(s.header.tick, 0),
+            state_stamp_ns: s.header.stamp_ns,
+            ..Default::default()
+        };
+        bus::publish(&torque_pub, t).map_err(anyhow::Error::msg)?;
+        let _ = wake_ping.notify();
+    }
+    Ok(())
+}
+
+fn as_bytes<T: Copy>(v: &T) -> &[u8] {
+    // SAFETY: T is one of the stack's #[repr(C)] samples: plain 8-byte fields, no padding.
+    unsafe { std::slice::from_raw_parts(v as *const T as *const u8, std::mem::size_of::<T>()) }
+}
+
+/// Receives one datagram into `v`; returns the byte count or the errno.
+fn recv_into<T: Copy>(fd: i32, v: &mut T) -> std::result::Result<usize, i32> {
+    // SAFETY: writes at most size_of::<T>() bytes into `v`, whose every bit pattern is valid (u64
+    // and f64 fields only).
+    let n = unsafe {
+        libc::recv(
+            fd,
+            v as *mut T as *mut libc::c_void,
+            std::mem::size_of::<T>(),
+            0,
+        )
+    };
+    if n < 0 {
+        Err(std::io::Error::last_os_error().raw_os_error().unwrap_or(0))
+    } else {
+        Ok(n as usize)
+    }
+}
+
+fn send_from<T: Copy>(fd: i32, v: &T) -> std::result::Result<(), i32> {
+    let b = as_bytes(v);
+    // SAFETY: sends the bytes of a valid value on our own socket.
+    let n = unsafe { libc::send(fd, b.as_ptr() as *const libc::c_void, b.len(), 0) };
+    if n == b.len() as isize {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error().raw_os_error().unwrap_or(0))
+    }
+}
+
+fn uds_ping(a: &ChildArgs) -> Result<()> {
+    let rt = child_setup(a);
+    let fd = UDS_FD;
+    // The budget as a receive timeout: the pinger blocks in recv like the ponger.
+    let tv = libc::timeval {
+        tv_sec: 0,
+        tv_usec: (BUDGET_NS / 1000) as libc::suseconds_t,
+    };
+    // SAFETY: setsockopt with a valid timeval on our socket.
+    let rc = unsafe {
+        libc::setsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            libc::SO_RCVTIMEO,
+            &tv as *const libc::timeval as *const libc::c_void,
+            std::mem::size_of::<libc::timeval>() as libc::socklen_t,
+        )
+    };
+    if rc != 0 {
+        bail!(
+            "fd {fd} is not the socket pair ({})",
+            std::io::Error::last_os_error()
+        );
+    }
+    let mut m = Meter::new();
+    let mut answer = TorqueSample::default();
+    let total = a.warmup + a.ticks;
+    let t0 = monotonic_ns() + 2 * TICK_NS;
+    for k in 0..total {
+        if signals::termination_requested() {
+            break;
+        }
+        let deadline = t0 + k * TICK_NS;
+        sleep_until_ns(deadline);
+        let wake = monotonic_ns();
+        let mut s = StateSample {
+            header: Header::new(k, 0),
+            deadline_ns: deadline,
+            wake_ns: wake,
+            ..Default::default()
+        };
+        let stamp = monotonic_ns();
+        s.header.stamp_ns = stamp;
+        if let Err(e) = send_from(fd, &s) {
+            bail!("send failed: {}", std::io::Error::from_raw_os_error(e));
+        }
+        let mut got: Option<(u64, u64)> = None;
+        loop {
+            match recv_into(fd, &mut answer) {
+                Ok(0) => bail!("the ponger closed the socket"),
+                Ok(_) if answer.header.tick == k => {
+                    got = Some((monotonic_ns().saturating_sub(stamp), answer.header.stamp_ns));
+                    break;
+                }
+                Ok(_) => continue, // a late answer to an earlier tick
+                Err(libc::EINTR) if !signals::termination_requested() => continue,
+                Err(_) => break, // EAGAIN: budget over (or terminated)
+            }
+        }
+        if k < a.warmup {
+            continue;
+        }
+        m.tick(k, deadline, wake);
+        match got {
+            Some((rtt, pong_stamp)) => {
+                m.round_trip(k, rtt, pong_stamp.saturating_sub(stamp), stamp + rtt)
+            }
+            None => m.miss(k, monotonic_ns()),
+        }
+    }
+    write_result(a, &m.result(true, rt))
+}
+
+fn uds_pong(a: &ChildArgs) -> Result<()> {
+    let _rt = child_setup(a);
+    let fd = UDS_FD;
+    let mut s = StateSample::default();
+    loop {
+        match recv_into(fd, &mut s) {
+            Ok(0) => return Ok(()), // the pinger is done
+            Ok(_) => {}
+            Err(libc::EINTR) => {
+                if signals::termination_requested() {
+                    return Ok(());
+                }
+                continue;
+            }
+            Err(e) => bail!("recv failed: {}", std::io::Error::from_raw_os_error(e)),
+        }
+        let t = TorqueSample {
+            header: Header {
+                stamp_ns: monotonic_ns(),
+                ..Header::new(s.header.tick, 0)
+            },
+            state_stamp_ns: s.header.stamp_ns,
+            ..Default::default()
+        };
+        if let Err(e) = send_from(fd, &t) {
+            if e == libc::EPIPE || e == libc::ECONNRESET {
+                return Ok(());
+            }
+            bail!("send failed: {}", std::io::Error::from_raw_os_error(e));
+        }
+    }
+}
+
+/// The built-in timer floor: absolute 10 ms deadlines, timer slack 1 ns, wake − deadline.
+fn floor(a: &ChildArgs) -> Result<()> {
+    let rt = child_setup(a);
+    let mut m = Meter::new();
+    let total = a.warmup + a.ticks;
+    let t0 = monotonic_ns() + 2 * TICK_NS;
+    for k in 0..total {
+        if signals::termination_requested() {
+            break;
+        }
+        let deadline = t0 + k * TICK_NS;
+        sleep_until_ns(deadline);
+        let wake = monotonic_ns();
+        if k >= a.warmup {
+            m.tick(k, deadline, wake);
+        }
+    }
+    write_result(a, &m.result(false, rt))
+}
+
+// ---------------------------------------------------------------------------------------------
+// The bench: spawning, the stack, the table and bench.json
+// ---------------------------------------------------------------------------------------------
+
+/// A child that is killed and reaped whatever happens to the bench.
+struct Kid {
+    name: String,
+    child: Option<Child>,
+    log: PathBuf,
+}
+
+impl Kid {
+    /// Spawns `program args` with stdout and stderr into `log`. The child gets SIGTERM when the
+    /// bench dies; `fd`, if given, becomes its descriptor 3; `timer_slack` sets its slack to 1 ns
+    /// (inherited by exec: how cyclictest gets the stack's slack).
+    fn spawn(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log: &Path,
+        fd: Option<i32>,
+        timer_slack: bool,
+    ) -> Result<Self> {
+        let out = File::create(log).with_context(|| format!("cannot create {}", log.display()))?;
+        let err = out.try_clone()?;
+        let mut cmd = Command::new(program);
+        cmd.args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::from(out))
+            .stderr(Stdio::from(err));
+        // SAFETY: only async-signal-safe calls (prctl, fcntl, dup2) run between fork and exec.
+        unsafe {
+            cmd.pre_exec(move || {
+                libc::prctl(
+                    libc::PR_SET_PDEATHSIG,
+                    libc::SIGTERM as libc::c_ulong,
+                    0,
+                    0,
+                    0,
+                );
+                if timer_slack {
+                    libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
+                }
+                if let Some(fd) = fd {
+                    let rc = if fd == UDS_FD {
+                        libc::fcntl(fd, libc::F_SETFD, 0)
+                    } else {
+                        libc::dup2(fd, UDS_FD)
+                    };
+                    if rc < 0 {
+                        return Err(std::io::Error::last_os_error());
+                    }
+                }
+                Ok(())
+            });
+        }
+        let child = cmd
+            .spawn()
+            .with_context(|| format!("cannot start {name} ({})", program.display()))?;
+        Ok(Self {
+            name: name.to_string(),
+            child: Some(child),
+            log: log.to_path_buf(),
+        })
+    }
+
+    fn log_tail(&self, lines: usize) -> String {
+        let text = std::fs::read_to_string(&self.log).unwrap_or_default();
+        let v: Vec<&str> = text.lines().collect();
+        v[v.len().saturating_sub(lines)..].join("\n")
+    }
+
+    /// Waits for the exit (polling every 100 ms: the bench itself is not measured); kills the
+    /// child after `timeout`.
+    fn wait(&mut self, timeout: Duration) -> Result<ExitStatus> {
+        let start = Instant::now();
+        let child = self.child.as_mut().context("child already reaped")?;
+        loop {
+            if let Some(s) = child.try_wait()? {
+                self.child = None;
+                return Ok(s);
+            }
+            if start.elapsed() > timeout {
+                let _ = child.kill();
+                let _ = child.wait();
+                self.child = None;
+                bail!(
+                    "{} did not finish within {:.0} s and was killed; its log {} ends with:\n{}",
+                    self.name,
+                    timeout.as_secs_f64(),
+                    self.log.display(),
+                    self.log_tail(8)
+                );
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    /// Waits for a clean exit, or fails with the end of the child's log.
+    fn wait_ok(&mut self, timeout: Duration) -> Result<()> {
+        let s = self.wait(timeout)?;
+        if !s.success() {
+            bail!(
+                "{} failed ({s}); its log {} ends with:\n{}",
+                self.name,
+                self.log.display(),
+                self.log_tail(12)
+            );
+        }
+        Ok(())
+    }
+
+    /// SIGTERM, then SIGKILL after `grace`; always reaps.
+    fn stop(&mut self, grace: Duration) {
+        if let Some(c) = self.child.as_mut() {
+            if let Ok(None) = c.try_wait() {
+                // SAFETY: kill on our own unreaped child's pid.
+                unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+                let start = Instant::now();
+                while start.elapsed() < grace {
+                    if let Ok(Some(_)) = c.try_wait() {
+                        break;
+                    }
+                    std::thread::sleep(Duration::from_millis(20));
+                }
+            }
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+        self.child = None;
+    }
+}
+
+impl Drop for Kid {
+    fn drop(&mut self) {
+        if let Some(c) = self.child.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// CPU time counters of one core from /proc/stat (clock ticks).
+#[derive(Debug, Clone, Copy, Default)]
+struct CpuTimes {
+    total: u64,
+    idle: u64,
+    steal: u64,
+}
+
+#[derive(Debug, Clone)]
+struct Snapshot {
+    at: Instant,
+    load: [f64; 3],
+    cpus: Vec<CpuTimes>,
+}
+
+fn snapshot() -> Snapshot {
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let mut l = [0.0; 3];
+    for (i, v) in load.split_whitespace().take(3).enumerate() {
+        l[i] = v.parse().unwrap_or(0.0);
+    }
+    let stat = std::fs::read_to_string("/proc/stat").unwrap_or_default();
+    let mut cpus = vec![];
+    for line in stat.lines() {
+        let mut f = line.split_whitespace();
+        let Some(name) = f.next() else { continue };
+        if !(name.starts_with("cpu") && name.len() > 3) {
+            continue;
+        }
+        let v: Vec<u64> = f.map(|x| x.parse().unwrap_or(0)).collect();
+        // user nice system idle iowait irq softirq steal guest guest_nice
+        let total: u64 = v.iter().take(8).sum();
+        cpus.push(CpuTimes {
+            total,
+            idle: v.get(3).copied().unwrap_or(0) + v.get(4).copied().unwrap_or(0),
+            steal: v.get(7).copied().unwrap_or(0),
+        });
+    }
+    Snapshot {
+        at: Instant::now(),
+        load: l,
+        cpus,
+    }
+}
+
+/// The machine around one measurement: load, how busy each core was, and time stolen by the
+/// host (a preempted vCPU: /proc/stat `steal`, 10 ms resolution).
+#[derive(Debug, Clone, Default, Serialize)]
+struct Env {
+    load_before: [f64; 3],
+    load_after: [f64; 3],
+    /// Non-idle time of each core over the measurement, % (everything: ours and foreign).
+    busy_pct: Vec<f64>,
+    /// Host steal time of each core over the measurement, ms.
+    steal_ms: Vec<f64>,
+    wall_s: f64,
+}
+
+fn env_between(a: &Snapshot, b: &Snapshot) -> Env {
+    let hz = supervisor::procstat::clock_ticks_per_s();
+    let mut busy = vec![];
+    let mut steal = vec![];
+    for (x, y) in a.cpus.iter().zip(&b.cpus) {
+        let dt = y.total.saturating_sub(x.total) as f64;
+        let di = y.idle.saturating_sub(x.idle) as f64;
+        busy.push(if dt > 0.0 {
+            round2((dt - di) / dt * 100.0)
+        } else {
+            0.0
+        });
+        steal.push(y.steal.saturating_sub(x.steal) as f64 / hz * 1000.0);
+    }
+    Env {
+        load_before: a.load,
+        load_after: b.load,
+        busy_pct: busy,
+        steal_ms: steal,
+        wall_s: round2(b.at.duration_since(a.at).as_secs_f64()),
+    }
+}
+
+fn round2(v: f64) -> f64 {
+    (v * 100.0).round() / 100.0
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct PingPong {
+    round_trip_us: Percentiles,
+    /// Publish of the ping → the ponger's publish of its answer (across the two processes).
+    forward_us: Percentiles,
+    /// The ponger's publish → the pinger's receipt.
+    back_us: Percentiles,
+    /// The pinger's wake − deadline, while ping-ponging.
+    tick_jitter_us: Percentiles,
+    ticks: u64,
+    misses: u64,
+    outliers: Vec<Outlier>,
+    outliers_total: u64,
+    rt: BTreeMap<String, RtInfo>,
+    env: Env,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct Floor {
+    /// "cyclictest …" or "built-in".
+    tool: String,
+    command: String,
+    jitter_us: Percentiles,
+    /// cyclictest's own average (µs), where it ran.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    avg_us: Option<f64>,
+    ticks: u64,
+    outliers: Vec<Outlier>,
+    outliers_total: u64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rt: Option<RtInfo>,
+    env: Env,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct ProcSummary {
+    cpu_pct: f64,
+    rss_kb_first: u64,
+    rss_kb_last: u64,
+    rss_kb_max: u64,
+    /// RSS growth from the first sample at or after 5 s to the last (kB).
+    rss_growth_kb: i64,
+    compute_us: Option<Percentiles>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct Stack {
+    command: String,
+    /// The fdi that ran: the config's active variant, or "none" after a fallback.
+    fdi: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    fdi_fallback_reason: Option<String>,
+    state_to_torque_us: Percentiles,
+    tick_jitter_us: Percentiles,
+    /// From recording.csv: state publish → the controller's torque publish, and the rest.
+    forward_us: Percentiles,
+    back_us: Percentiles,
+    state_to_fdi_us: Option<Percentiles>,
+    ticks: u64,
+    deadline_misses: u64,
+    lost_samples: u64,
+    /// Warnings of the stack's processes about pinning, SCHED_FIFO or mlockall.
+    rt_refusals: Vec<String>,
+    processes: BTreeMap<String, ProcSummary>,
+    outliers: Vec<Outlier>,
+    outliers_total: u64,
+    report: PathBuf,
+    env: Env,
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+struct Ratios {
+    /// Stack state→torque p99 / bare iceoryx2 round trip p99 (bar: ≤ 1.2).
+    stack_vs_bare_p99: Option<f64>,
+    /// Stack tick jitter p99.9 / timer floor p99.9 (bar with --rt: ≤ 1.5).
+    jitter_vs_floor_p999: Option<f64>,
+    /// Bare iceoryx2 round trip p99 / Unix socket round trip p99.
+    bare_vs_uds_p99: Option<f64>,
+    /// Stack state→torque p50 / bare iceoryx2 p50.
+    stack_vs_bare_p50: Option<f64>,
+}
+
+#[derive(Debug, Clone, Default, Serialize)]
+struct Bars {
+    stack_vs_bare_p99_le_1_2: Option<bool>,
+    jitter_vs_floor_p999_le_1_5: Option<bool>,
+    max_state_to_torque_lt_1ms: Option<bool>,
+    cpu_lt_1pct: BTreeMap<String, bool>,
+    rss_flat: BTreeMap<String, bool>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct Variant {
+    sched: String,
+    timer_floor: Floor,
+    bare_iceoryx2: PingPong,
+    uds: PingPong,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    stack: Option<Stack>,
+    ratios: Ratios,
+    bars: Bars,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct BenchJson {
+    date_utc: String,
+    command: String,
+    host: BTreeMap<String, String>,
+    duration_s: f64,
+    ticks_per_measurement: u64,
+    pinning: BTreeMap<String, Option<usize>>,
+    /// The rt variant (SCHED_FIFO + mlockall): the bars are defined with --rt.
+    #[serde(flatten)]
+    rt: Option<Variant>,
+    default_sched: Option<Variant>,
+    notes: Vec<String>,
+}
+
+/// Everything the measurements share.
+struct Ctx {
+    opts: BenchOpts,
+    exe: PathBuf,
+    raw: PathBuf,
+    ticks: u64,
+    pinning: supervisor::config::Pinning,
+    cyclictest: Option<(PathBuf, String)>,
+    notes: Vec<String>,
+}
+
+impl Ctx {
+    fn child_args(&self, ns: &str, core: Option<usize>, rt: bool, result: &Path) -> Vec<String> {
+        let mut a = vec![
+            "--namespace".into(),
+            ns.into(),
+            "--ticks".into(),
+            self.ticks.to_string(),
+            "--result".into(),
+            result.display().to_string(),
+        ];
+        if let Some(c) = core {
+            a.extend(["--core".into(), c.to_string()]);
+        }
+        if rt {
+            a.extend([
+                "--rt".into(),
+                "--rt-priority".into(),
+                self.opts.rt_priority.to_string(),
+            ]);
+        }
+        a
+    }
+
+    fn timeout(&self) -> Duration {
+        Duration::from_secs_f64((self.ticks + WARMUP_TICKS) as f64 * TICK_NS as f64 / 1e9 + 60.0)
+    }
+}
+
+fn tag(rt: bool) -> &'static str {
+    if rt {
+        "rt"
+    } else {
+        "default"
+    }
+}
+
+fn read_result(p: &Path) -> Result<ChildResult> {
+    let t = std::fs::read_to_string(p).with_context(|| format!("no result at {}", p.display()))?;
+    serde_json::from_str(&t).with_context(|| format!("{} is not a bench result", p.display()))
+}
+
+fn run_bare(ctx: &Ctx, rt: bool) -> Result<PingPong> {
+    let ns = format!("bench-{}-{}", std::process::id(), tag(rt));
+    let res = ctx.raw.join(format!("iceoryx2-{}.json", tag(rt)));
+    let _ = std::fs::remove_file(&res);
+    let a0 = snapshot();
+    let mut pong = Kid::spawn(
+        "iceoryx2 ponger",
+        &ctx.exe,
+        &[
+            vec!["pong".to_string()],
+            ctx.child_args(&ns, ctx.pinning.controller, rt, &ctx.raw.join("unused")),
+        ]
+        .concat(),
+        &ctx.raw.join(format!("iceoryx2-pong-{}.log", tag(rt))),
+        None,
+        false,
+    )?;
+    let mut ping = Kid::spawn(
+        "iceoryx2 pinger",
+        &ctx.exe,
+        &[
+            vec!["ping".to_string()],
+            ctx.child_args(&ns, ctx.pinning.plant, rt, &res),
+        ]
+        .concat(),
+        &ctx.raw.join(format!("iceoryx2-ping-{}.log", tag(rt))),
+        None,
+        false,
+    )?;
+    ping.wait_ok(ctx.timeout())?;
+    pong.stop(Duration::from_secs(3));
+    let b = snapshot();
+    let r = read_result(&res)?;
+    let mut rts = BTreeMap::new();
+    rts.insert("ping".into(), r.rt.clone());
+    rts.insert(
+        "pong".into(),
+        rt_from_log(
+            &pong.log,
+            ctx.pinning.controller,
+            rt.then_some(ctx.opts.rt_priority),
+        ),
+    );
+    Ok(pingpong_from(r, rts, env_between(&a0, &b)))
+}
+
+/// The ponger does not write a result: what it managed is read from its warnings.
+fn rt_from_log(log: &Path, core: Option<usize>, rt: Option<i32>) -> RtInfo {
+    let text = std::fs::read_to_string(log).unwrap_or_default();
+    let warnings: Vec<String> = text
+        .lines()
+        .filter(|l| l.contains("warning"))
+        .map(str::to_string)
+        .collect();
+    RtInfo {
+        pinned_core: core.filter(|_| !warnings.iter().any(|w| w.contains("pin"))),
+        fifo_priority: rt.filter(|_| !warnings.iter().any(|w| w.contains("SCHED_FIFO"))),
+        locked_memory: rt.is_some() && !warnings.iter().any(|w| w.contains("mlockall")),
+        warnings,
+    }
+}
+
+fn pingpong_from(r: ChildResult, rt: BTreeMap<String, RtInfo>, env: Env) -> PingPong {
+    PingPong {
+        round_trip_us: r.round_trip_us.unwrap_or_default(),
+        forward_us: r.forward_us.unwrap_or_default(),
+        back_us: r.back_us.unwrap_or_default(),
+        tick_jitter_us: r.tick_jitter_us,
+        ticks: r.ticks,
+        misses: r.misses,
+        outliers: r.outliers,
+        outliers_total: r.outliers_total,
+        rt,
+        env,
+    }
+}
+
+fn run_uds(ctx: &Ctx, rt: bool) -> Result<PingPong> {
+    let mut fds = [0i32; 2];
+    // SAFETY: socketpair writes two descriptors into the array we own.
+    let rc = unsafe {
+        libc::socketpair(
+            libc::AF_UNIX,
+            libc::SOCK_SEQPACKET | libc::SOCK_CLOEXEC,
+            0,
+            fds.as_mut_ptr(),
+        )
+    };
+    if rc != 0 {
+        bail!("socketpair failed: {}", std::io::Error::last_os_error());
+    }
+    let close = |fd: i32| {
+        // SAFETY: closing a descriptor we created and no longer use.
+        unsafe { libc::close(fd) };
+    };
+    let res = ctx.raw.join(format!("uds-{}.json", tag(rt)));
+    let _ = std::fs::remove_file(&res);
+    let a0 = snapshot();
+    let spawned = (|| -> Result<(Kid, Kid)> {
+        let pong = Kid::spawn(
+            "socket ponger",
+            &ctx.exe,
+            &[
+                vec!["uds-pong".to_string()],
+                ctx.child_args("x", ctx.pinning.controller, rt, &ctx.raw.join("unused")),
+            ]
+            .concat(),
+            &ctx.raw.join(format!("uds-pong-{}.log", tag(rt))),
+            Some(fds[1]),
+            false,
+        )?;
+        let ping = Kid::spawn(
+            "socket pinger",
+            &ctx.exe,
+            &[
+                vec!["uds-ping".to_string()],
+                ctx.child_args("x", ctx.pinning.plant, rt, &res),
+            ]
+            .concat(),
+            &ctx.raw.join(format!("uds-ping-{}.log", tag(rt))),
+            Some(fds[0]),
+            false,
+        )?;
+        Ok((pong, ping))
+    })();
+    // The children hold their ends now: the ponger sees EOF when the pinger exits.
+    close(fds[0]);
+    close(fds[1]);
+    let (mut pong, mut ping) = spawned?;
+    ping.wait_ok(ctx.timeout())?;
+    pong.stop(Duration::from_secs(3));
+    let b = snapshot();
+    let r = read_result(&res)?;
+    let mut rts = BTreeMap::new();
+    rts.insert("ping".into(), r.rt.clone());
+    rts.insert(
+        "pong".into(),
+        rt_from_log(
+            &pong.log,
+            ctx.pinning.controller,
+            rt.then_some(ctx.opts.rt_priority),
+        ),
+    );
+    Ok(pingpong_from(r, rts, env_between(&a0, &b)))
+}
+
+fn find_cyclictest() -> Option<(PathBuf, String)> {
+    let path = std::env::var_os("PATH")?;
+    for dir in std::env::split_paths(&path).chain([PathBuf::from("/usr/sbin")]) {
+        let p = dir.join("cyclictest");
+        if p.is_file() {
+            let version = Command::new(&p)
+                .arg("--help")
+                .output()
+                .ok()
+                .and_then(|o| {
+                    let t = String::from_utf8_lossy(&o.stdout).to_string()
+                        + &String::from_utf8_lossy(&o.stderr);
+                    t.lines()
+                        .find(|l| l.starts_with("cyclictest V"))
+                        .map(|l| l.trim().to_string())
+                })
+                .unwrap_or_else(|| "cyclictest".into());
+            return Some((p, version));
+        }
+    }
+    None
+}
+
+fn run_floor(ctx: &Ctx, rt: bool) -> Result<Floor> {
+    match &ctx.cyclictest {
+        Some((exe, version)) => run_cyclictest(ctx, rt, exe, version),
+        None => {
+            let res = ctx.raw.join(format!("floor-{}.json", tag(rt)));
+            let _ = std::fs::remove_file(&res);
+            let a0 = snapshot();
+            let args = [
+                vec!["floor".to_string()],
+                ctx.child_args("x", ctx.pinning.plant, rt, &res),
+            ]
+            .concat();
+            let mut k = Kid::spawn(
+                "timer floor",
+                &ctx.exe,
+                &args,
+                &ctx.raw.join(format!("floor-{}.log", tag(rt))),
+                None,
+                false,
+            )?;
+            k.wait_ok(ctx.timeout())?;
+            let b = snapshot();
+            let r = read_result(&res)?;
+            Ok(Floor {
+                tool: "built-in (clock_nanosleep TIMER_ABSTIME, timer slack 1 ns)".into(),
+                command: format!("bench {}", args.join(" ")),
+                jitter_us: r.tick_jitter_us,
+                avg_us: None,
+                ticks: r.ticks,
+                outliers: r.outliers,
+                outliers_total: r.outliers_total,
+                rt: Some(r.rt),
+                env: env_between(&a0, &b),
+            })
+        }
+    }
+}
+
+/// Histogram range of cyclictest (µs): anything above is an overflow, recorded at its max.
+const CT_HIST_US: u64 = 20_000;
+
+fn run_cyclictest(ctx: &Ctx, rt: bool, exe: &Path, version: &str) -> Result<Floor> {
+    let mut args: Vec<String> = vec![
+        "-i10000".into(),
+        format!("-l{}", ctx.ticks),
+        "-q".into(),
+        format!("-h{CT_HIST_US}"),
+        // Leave /dev/cpu_dma_latency alone: the stack does not hold it either (haltpoll idle).
+        "--default-system".into(),
+    ];
+    if let Some(c) = ctx.pinning.plant {
+        args.push(format!("-a{c}"));
+    }
+    if rt {
+        args.extend([format!("-p{}", ctx.opts.rt_priority), "-m".into()]);
+    } else {
+        args.push("--policy=other".into());
+    }
+    let out = ctx.raw.join(format!("cyclictest-{}.txt", tag(rt)));
+    let a0 = snapshot();
+    let mut k = Kid::spawn("cyclictest", exe, &args, &out, None, true)?;
+    k.wait_ok(ctx.timeout())?;
+    let b = snapshot();
+    let text = std::fs::read_to_string(&out)?;
+    let ct = parse_cyclictest(&text).with_context(|| {
+        format!(
+            "cannot read cyclictest's histogram in {} (it ends with:\n{})",
+            out.display(),
+            k.log_tail(8)
+        )
+    })?;
+    Ok(Floor {
+        tool: format!("{version} (rt-tests), --default-system, timer slack 1 ns"),
+        command: format!("{} {}", exe.display(), args.join(" ")),
+        jitter_us: ct.hist.percentiles(),
+        avg_us: Some(ct.avg_us),
+        ticks: ct.count,
+        outliers_total: ct.outliers.iter().map(|(_, n)| n).sum(),
+        outliers: ct
+            .outliers
+            .iter()
+            .map(|&(us, n)| Outlier {
+                tick: 0,
+                kind: Kind::TickJitter,
+                us: us as f64,
+                forward_us: None,
+                back_us: None,
+                at_s: None,
+                count: Some(n),
+            })
+            .collect(),
+        rt: None,
+        env: env_between(&a0, &b),
+    })
+}
+
+struct CyclicResult {
+    hist: Hist,
+    count: u64,
+    avg_us: f64,
+    /// (latency µs, count) for buckets above 1 ms; overflows at the max.
+    outliers: Vec<(u64, u64)>,
+}
+
+fn parse_cyclictest(text: &str) -> Result<CyclicResult> {
+    let mut hist = Hist::default();
+    let mut count = 0u64;
+    let mut avg = f64::NAN;
+    let mut max_us = 0u64;
+    let mut overflows = 0u64;
+    let mut outliers = vec![];
+    let mut seen_hist = false;
+    let field =
+        |l: &str| -> Option<u64> { l.split(':').nth(1)?.split_whitespace().next()?.parse().ok() };
+    for l in text.lines() {
+        if l.starts_with("# Histogram") && !l.contains("Overflow") {
+            seen_hist = true;
+        } else if l.starts_with("# Avg Latencies") {
+            avg = field(l).map(|v| v as f64).unwrap_or(f64::NAN);
+        } else if l.starts_with("# Max Latencies") {
+            max_us = field(l).unwrap_or(0);
+        } else if l.starts_with("# Histogram Overflows") {
+            overflows = field(l).unwrap_or(0);
+        } else if !l.starts_with('#') {
+            let mut f = l.split_whitespace();
+            let (Some(a), Some(b)) = (f.next(), f.next()) else {
+                continue;
+            };
+            let (Ok(us), Ok(n)) = (a.parse::<u64>(), b.parse::<u64>()) else {
+                continue;
+            };
+            for _ in 0..n {
+                hist.record_ns(us * 1000);
+            }
+            count += n;
+            if us * 1000 > OUTLIER_NS && n > 0 {
+                outliers.push((us, n));
+            }
+        }
+    }
+    if !seen_hist || count + overflows == 0 {
+        bail!("no histogram");
+    }
+    for _ in 0..overflows {
+        hist.record_ns(max_us * 1000);
+    }
+    if overflows > 0 {
+        outliers.push((max_us, overflows));
+    }
+    Ok(CyclicResult {
+        hist,
+        count: count + overflows,
+        avg_us: avg,
+        outliers,
+    })
+}
+
+fn pct_from(v: &Value) -> Option<Percentiles> {
+    serde_json::from_value(v.clone()).ok()
+}
+
+/// Reads the legs and the outliers of a stack run from its recording.csv.
+fn stack_recording(path: &Path) -> Result<(Hist, Hist, Vec<Outlier>, u64)> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines
+        .next()
+        .context("empty recording")?
+        .split(',')
+        .collect();
+    let col = |n: &str| {
+        header
+            .iter()
+            .position(|h| *h == n)
+            .with_context(|| format!("recording.csv has no column {n}"))
+    };
+    let (c_tick, c_dl, c_wake, c_ss, c_ts, c_rtt, c_tp) = (
+        col("tick")?,
+        col("deadline_ns")?,
+        col("wake_ns")?,
+        col("state_stamp_ns")?,
+        col("torque_stamp_ns")?,
+        col("rtt_prev_ns")?,
+        col("torque_present")?,
+    );
+    let (mut fwd, mut back) = (Hist::default(), Hist::default());
+    let mut outliers = vec![];
+    let mut total = 0u64;
+    let mut prev: Option<(u64, u64, u64, bool)> = None; // tick, state stamp, torque stamp, present
+    let mut start = None;
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let g = |i: usize| f.get(i).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
+        let tick = g(c_tick);
+        let (dl, wake, rtt) = (g(c_dl), g(c_wake), g(c_rtt));
+        let start_ns = *start.get_or_insert(dl);
+        let at = |ns: u64| ns.saturating_sub(start_ns) as f64 / 1e9;
+        let j = wake.saturating_sub(dl);
+        if j > OUTLIER_NS {
+            total += 1;
+            outliers.push(Outlier {
+                tick,
+                kind: Kind::TickJitter,
+                us: j as f64 / 1000.0,
+                forward_us: None,
+                back_us: None,
+                at_s: Some(at(wake)),
+                count: None,
+            });
+        }
+        // rtt_prev of tick k is tick k−1's round trip.
+        if let Some((pt, pss, pts, present)) = prev {
+            if rtt > 0 && pt + 1 == tick && present && pts >= pss {
+                let fw = pts - pss;
+                fwd.record_ns(fw);
+                back.record_ns(rtt.saturating_sub(fw));
+                if rtt > OUTLIER_NS {
+                    total += 1;
+                    outliers.push(Outlier {
+                        tick: pt,
+                        kind: Kind::RoundTrip,
+                        us: rtt as f64 / 1000.0,
+                        forward_us: Some(fw as f64 / 1000.0),
+                        back_us: Some(rtt.saturating_sub(fw) as f64 / 1000.0),
+                        at_s: Some(at(pss)),
+                        count: None,
+                    });
+                }
+            }
+        }
+        prev = Some((tick, g(c_ss), g(c_ts), g(c_tp) == 1));
+    }
+    outliers.truncate(OUTLIER_CAP);
+    Ok((fwd, back, outliers, total))
+}
+
+/// The config for a stack without fdi: the user's config (or none) with `[fdi] active = "none"`.
+fn no_fdi_config(ctx: &Ctx) -> Result<PathBuf> {
+    let mut t: toml::Table = match &ctx.opts.config {
+        Some(p) => std::fs::read_to_string(p)?.parse()?,
+        None => toml::Table::new(),
+    };
+    let fdi = t
+        .entry("fdi")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    if let toml::Value::Table(f) = fdi {
+        f.insert("active".into(), toml::Value::String("none".into()));
+    }
+    let p = ctx.raw.join("stack-no-fdi.toml");
+    std::fs::write(&p, toml::to_string(&t)?)?;
+    Ok(p)
+}
+
+fn run_stack(ctx: &Ctx, rt: bool, active_fdi: &str) -> Result<Stack> {
+    let sup = ctx
+        .exe
+        .parent()
+        .context("bench has no directory")?
+        .join("supervisor");
+    if !sup.is_file() {
+        bail!(
+            "the supervisor binary is missing at {} (cargo build --release --workspace --bins)",
+            sup.display()
+        );
+    }
+    let dir = ctx.opts.out.join(format!("stack-{}", tag(rt)));
+    let ns = format!("bench-stack-{}", std::process::id());
+    let duration = ctx.ticks as f64 * TICK_NS as f64 / 1e9;
+    let mut base: Vec<String> = vec![
+        "run".into(),
+        "--duration".into(),
+        format!("{duration}"),
+        "--out".into(),
+        dir.display().to_string(),
+        "--namespace".into(),
+        ns,
+        "--no-plots".into(),
+        "--quiet".into(),
+    ];
+    if rt {
+        base.push("--rt".into());
+    }
+    let timeout = Duration::from_secs_f64(duration + 90.0);
+    let attempt = |config: Option<&Path>, log: &str| -> Result<(Env, Vec<String>)> {
+        let mut args = base.clone();
+        if let Some(c) = config {
+            args.extend(["--config".into(), c.display().to_string()]);
+        }
+        let _ = std::fs::remove_file(dir.join("report.json"));
+        let a0 = snapshot();
+        let mut k = Kid::spawn(
+            "supervisor run",
+            &sup,
+            &args,
+            &ctx.raw.join(log),
+            None,
+            false,
+        )?;
+        k.wait_ok(timeout)?;
+        Ok((env_between(&a0, &snapshot()), args))
+    };
+    let user_cfg = ctx.opts.config.as_deref();
+    let (env, args, fdi, fallback) = match attempt(user_cfg, &format!("stack-{}.log", tag(rt))) {
+        Ok((env, args)) => (env, args, active_fdi.to_string(), None),
+        Err(e) => {
+            let msg = format!("{e:#}");
+            let fdi_related = active_fdi != "none"
+                && ["fdi", "manfis", "model"]
+                    .iter()
+                    .any(|w| msg.to_lowercase().contains(w));
+            if !fdi_related {
+                return Err(e);
+            }
+            eprintln!(
+                "bench: the stack with fdi '{active_fdi}' failed; retrying without fdi \
+                 ([fdi] active = \"none\")"
+            );
+            let cfg = no_fdi_config(ctx)?;
+            let (env, args) = attempt(Some(&cfg), &format!("stack-{}-no-fdi.log", tag(rt)))
+                .context("the stack failed without fdi too")?;
+            let reason: String = msg.lines().take(6).collect::<Vec<_>>().join(" | ");
+            (env, args, "none".to_string(), Some(reason))
+        }
+    };
+    let report_path = dir.join("report.json");
+    let text = std::fs::read_to_string(&report_path)
+        .with_context(|| format!("cannot read {}", report_path.display()))?;
+    let r: Value = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not JSON", report_path.display()))?;
+    let p = |v: &Value| pct_from(v).unwrap_or_default();
+    let mut processes = BTreeMap::new();
+    if let Some(ps) = r["processes"].as_object() {
+        for (name, v) in ps {
+            let samples: Vec<(f64, f64, u64)> =
+                serde_json::from_value(v["samples"].clone()).unwrap_or_default();
+            let last = v["rss_kb_last"].as_u64().unwrap_or(0);
+            let base_rss = samples
+                .iter()
+                .find(|s| s.0 >= 5.0)
+                .map(|s| s.2)
+                .unwrap_or(v["rss_kb_first"].as_u64().unwrap_or(0));
+            processes.insert(
+                name.clone(),
+                ProcSummary {
+                    cpu_pct: round2(v["cpu_pct"].as_f64().unwrap_or(f64::NAN)),
+                    rss_kb_first: v["rss_kb_first"].as_u64().unwrap_or(0),
+                    rss_kb_last: last,
+                    rss_kb_max: v["rss_kb_max"].as_u64().unwrap_or(0),
+                    rss_growth_kb: last as i64 - base_rss as i64,
+                    compute_us: pct_from(&v["compute_us"]).filter(|c| c.count > 0),
+                },
+            );
+        }
+    }
+    let mut refusals = vec![];
+    if let Ok(rd) = std::fs::read_dir(dir.join("logs")) {
+        let mut files: Vec<PathBuf> = rd.filter_map(|e| e.ok().map(|e| e.path())).collect();
+        files.sort();
+        for f in files {
+            for l in std::fs::read_to_string(&f).unwrap_or_default().lines() {
+                if l.contains("warning") || l.contains("refused") {
+                    refusals.push(l.trim().to_string());
+                }
+            }
+        }
+    }
+    let (fwd, back, outliers, outliers_total) = stack_recording(&dir.join("recording.csv"))?;
+    let s2f = p(&r["latency_us"]["state_to_fdi"]);
+    Ok(Stack {
+        command: format!("{} {}", sup.display(), args.join(" ")),
+        fdi,
+        fdi_fallback_reason: fallback,
+        state_to_torque_us: p(&r["latency_us"]["state_to_torque"]),
+        tick_jitter_us: p(&r["tick_jitter_us"]),
+        forward_us: fwd.percentiles(),
+        back_us: back.percentiles(),
+        state_to_fdi_us: (s2f.count > 0).then_some(s2f),
+        ticks: r["ticks"].as_u64().unwrap_or(0),
+        deadline_misses: r["deadline_misses"].as_u64().unwrap_or(0),
+        lost_samples: r["lost_samples"].as_u64().unwrap_or(0),
+        rt_refusals: refusals,
+        processes,
+        outliers,
+        outliers_total,
+        report: report_path,
+        env,
+    })
+}
+
+fn ratio(a: f64, b: f64) -> Option<f64> {
+    (a > 0.0 && b > 0.0).then(|| (a / b * 1000.0).round() / 1000.0)
+}
+
+/// RSS is "flat" when it grows by at most this after the first 5 s (kB).
+const RSS_FLAT_KB: i64 = 256;
+
+fn judge(v: &mut Variant) {
+    let bare = &v.bare_iceoryx2.round_trip_us;
+    v.ratios.bare_vs_uds_p99 = ratio(bare.p99, v.uds.round_trip_us.p99);
+    if let Some(s) = &v.stack {
+        v.ratios.stack_vs_bare_p99 = ratio(s.state_to_torque_us.p99, bare.p99);
+        v.ratios.stack_vs_bare_p50 = ratio(s.state_to_torque_us.p50, bare.p50);
+        v.ratios.jitter_vs_floor_p999 = ratio(s.tick_jitter_us.p999, v.timer_floor.jitter_us.p999);
+        v.bars.stack_vs_bare_p99_le_1_2 = v.ratios.stack_vs_bare_p99.map(|r| r <= 1.2);
+        v.bars.jitter_vs_floor_p999_le_1_5 = v.ratios.jitter_vs_floor_p999.map(|r| r <= 1.5);
+        v.bars.max_state_to_torque_lt_1ms = Some(s.state_to_torque_us.max < 1000.0);
+        for (name, p) in &s.processes {
+            v.bars.cpu_lt_1pct.insert(name.clone(), p.cpu_pct < 1.0);
+            v.bars
+                .rss_flat
+                .insert(name.clone(), p.rss_growth_kb <= RSS_FLAT_KB);
+        }
+    }
+}
+
+fn measure_variant(
+    ctx: &Ctx,
+    rt: bool,
+    step: &mut usize,
+    steps: usize,
+    fdi: &str,
+) -> Result<Variant> {
+    let name = if rt {
+        format!("SCHED_FIFO {} + mlockall", ctx.opts.rt_priority)
+    } else {
+        "default scheduling".to_string()
+    };
+    let secs = ctx.ticks as f64 / 100.0;
+    let mut say = |what: &str| {
+        *step += 1;
+        eprintln!(
+            "bench: [{}/{steps}] {what}, {name}, {secs:.0} s (load {:.2})",
+            *step,
+            snapshot().load[0]
+        );
+    };
+    say(&format!(
+        "timer floor ({})",
+        if ctx.cyclictest.is_some() {
+            "cyclictest"
+        } else {
+            "built-in"
+        }
+    ));
+    let timer_floor = run_floor(ctx, rt)?;
+    say("bare iceoryx2 ping-pong");
+    let bare_iceoryx2 = run_bare(ctx, rt)?;
+    say("Unix socket ping-pong");
+    let uds = run_uds(ctx, rt)?;
+    let stack = if ctx.opts.skip_stack {
+        None
+    } else {
+        say("full stack (supervisor run)");
+        Some(run_stack(ctx, rt, fdi)?)
+    };
+    let mut v = Variant {
+        sched: name,
+        timer_floor,
+        bare_iceoryx2,
+        uds,
+        stack,
+        ratios: Ratios::default(),
+        bars: Bars::default(),
+    };
+    judge(&mut v);
+    Ok(v)
+}
+
+fn bench(o: &BenchOpts) -> Result<()> {
+    if !(o.duration >= 1.0 && o.duration.is_finite()) {
+        bail!("--duration must be at least 1 s (got {})", o.duration);
+    }
+    let mut want_default = false;
+    let mut want_rt = false;
+    for s in &o.sched {
+        match s.trim() {
+            "default" => want_default = true,
+            "rt" => want_rt = true,
+            other => bail!("--sched takes default and/or rt, not '{other}'"),
+        }
+    }
+    let cfg = match &o.config {
+        Some(p) => Config::load(p)?,
+        None => Config::embedded(),
+    };
+    let fdi = if cfg.fdi_enabled() {
+        cfg.fdi.active.clone()
+    } else {
+        "none".to_string()
+    };
+    std::fs::create_dir_all(&o.out)
+        .with_context(|| format!("cannot create --out {}", o.out.display()))?;
+    let raw = o.out.join("raw");
+    std::fs::create_dir_all(&raw)?;
+    let exe = std::env::current_exe().context("cannot find the bench binary")?;
+    let cyclictest = if o.no_cyclictest {
+        None
+    } else {
+        find_cyclictest()
+    };
+    let mut ctx = Ctx {
+        opts: o.clone(),
+        exe,
+        raw,
+        ticks: (o.duration * 100.0).round() as u64,
+        pinning: cfg.pinning.clone(),
+        cyclictest,
+        notes: vec![],
+    };
+    if ctx.cyclictest.is_none() {
+        ctx.notes.push(
+            "cyclictest (rt-tests) not found: the timer floor is the built-in clock_nanosleep loop"
+                .into(),
+        );
+    }
+    let steps =
+        (3 + usize::from(!o.skip_stack)) * (usize::from(want_default) + usize::from(want_rt));
+    let mut step = 0;
+    let started = snapshot();
+    let default_sched = if want_default {
+        Some(measure_variant(&ctx, false, &mut step, steps, &fdi)?)
+    } else {
+        None
+    };
+    let rt = if want_rt {
+        Some(measure_variant(&ctx, true, &mut step, steps, &fdi)?)
+    } else {
+        None
+    };
+    let ended = snapshot();
+    for v in rt.iter().chain(default_sched.iter()) {
+        if let Some(s) = &v.stack {
+            if let Some(r) = &s.fdi_fallback_reason {
+                ctx.notes.push(format!(
+                    "{}: the stack ran without fdi ([fdi] active = \"none\") because the run with \
+                     fdi '{fdi}' failed: {r}",
+                    v.sched
+                ));
+            }
+        }
+    }
+    ctx.notes.push(format!(
+        "load average over the bench: {:.2} / {:.2} / {:.2} at start, {:.2} / {:.2} / {:.2} at end",
+        started.load[0],
+        started.load[1],
+        started.load[2],
+        ended.load[0],
+        ended.load[1],
+        ended.load[2]
+    ));
+
+    let mut host = BTreeMap::new();
+    host.insert("uname".into(), uname());
+    host.insert(
+        "cores_online".into(),
+        ipc_types::rt::online_cores().to_string(),
+    );
+    let mut pinning = BTreeMap::new();
+    pinning.insert("plant".into(), ctx.pinning.plant);
+    pinning.insert("controller".into(), ctx.pinning.controller);
+    pinning.insert("fdi".into(), ctx.pinning.fdi);
+    pinning.insert("supervisor".into(), ctx.pinning.supervisor);
+    let json = BenchJson {
+        date_utc: utc_now(),
+        command: std::env::args().collect::<Vec<_>>().join(" "),
+        host,
+        duration_s: o.duration,
+        ticks_per_measurement: ctx.ticks,
+        pinning,
+        rt,
+        default_sched,
+        notes: ctx.notes.clone(),
+    };
+    let path = o.out.join("bench.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&json)?)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    print!("{}", render(&json, &ctx));
+    println!("bench.json: {}", path.display());
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Text output
+// ---------------------------------------------------------------------------------------------
+
+fn row(s: &mut String, what: &str, sched: &str, p: &Percentiles, n_out: u64) {
+    let _ = writeln!(
+        s,
+        "| {what:<34} | {sched:<7} | {:>8.1} | {:>8.1} | {:>8.1} | {:>8.1} | {:>6} |",
+        p.p50, p.p99, p.p999, p.max, n_out
+    );
+}
+
+fn fmt_ratio(r: Option<f64>, bar: f64) -> String {
+    match r {
+        Some(r) => format!(
+            "{r:.2} (bar ≤ {bar}: {})",
+            if r <= bar { "met" } else { "MISSED" }
+        ),
+        None => "-".into(),
+    }
+}
+
+fn render(j: &BenchJson, ctx: &Ctx) -> String {
+    let mut s = String::new();
+    let variants: Vec<(&str, &Variant)> = j
+        .default_sched
+        .iter()
+        .map(|v| ("default", v))
+        .chain(j.rt.iter().map(|v| ("rt", v)))
+        .collect();
+    let _ = writeln!(
+        s,
+        "\nbench {} — {} s per measurement ({} ticks at 100 Hz), pinning plant {:?} controller {:?} \
+         fdi {:?} supervisor {:?}",
+        j.date_utc,
+        j.duration_s,
+        j.ticks_per_measurement,
+        ctx.pinning.plant,
+        ctx.pinning.controller,
+        ctx.pinning.fdi,
+        ctx.pinning.supervisor
+    );
+    let _ = writeln!(
+        s,
+        "timer floor: {}",
+        variants
+            .first()
+            .map(|(_, v)| v.timer_floor.tool.as_str())
+            .unwrap_or("-")
+    );
+    let _ = writeln!(s, "\nAll values in µs. >1ms = values above 1 ms.\n");
+    let _ = writeln!(
+        s,
+        "| {:<34} | {:<7} | {:>8} | {:>8} | {:>8} | {:>8} | {:>6} |",
+        "measurement", "sched", "p50", "p99", "p99.9", "max", ">1ms"
+    );
+    let _ = writeln!(
+        s,
+        "|{:-<36}|{:-<9}|{:->10}|{:->10}|{:->10}|{:->10}|{:->8}|",
+        "", "", "", "", "", "", ""
+    );
+    let count = |o: &[Outlier], k: Kind| -> u64 {
+        o.iter()
+            .filter(|x| x.kind == k)
+            .map(|x| x.count.unwrap_or(1))
+            .sum()
+    };
+    for (tag, v) in &variants {
+        let f = &v.timer_floor;
+        row(
+            &mut s,
+            "timer floor: wake − deadline",
+            tag,
+            &f.jitter_us,
+            f.outliers_total,
+        );
+    }
+    for (tag, v) in &variants {
+        let b = &v.bare_iceoryx2;
+        row(
+            &mut s,
+            "bare iceoryx2: round trip",
+            tag,
+            &b.round_trip_us,
+            count(&b.outliers, Kind::RoundTrip),
+        );
+        row(
+            &mut s,
+            "  forward (ping pub → pong pub)",
+            tag,
+            &b.forward_us,
+            0,
+        );
+        row(
+            &mut s,
+            "  pinger tick jitter",
+            tag,
+            &b.tick_jitter_us,
+            count(&b.outliers, Kind::TickJitter),
+        );
+    }
+    for (tag, v) in &variants {
+        let u = &v.uds;
+        row(
+            &mut s,
+            "Unix socket: round trip",
+            tag,
+            &u.round_trip_us,
+            count(&u.outliers, Kind::RoundTrip),
+        );
+    }
+    for (tag, v) in &variants {
+        if let Some(st) = &v.stack {
+            row(
+                &mut s,
+                "stack: state→torque",
+                tag,
+                &st.state_to_torque_us,
+                count(&st.outliers, Kind::RoundTrip),
+            );
+            row(
+                &mut s,
+                "  forward (state pub → torque pub)",
+                tag,
+                &st.forward_us,
+                0,
+            );
+            row(
+                &mut s,
+                "stack: tick jitter",
+                tag,
+                &st.tick_jitter_us,
+                count(&st.outliers, Kind::TickJitter),
+            );
+            if let Some(f) = &st.state_to_fdi_us {
+                row(&mut s, "stack: state→fdi", tag, f, 0);
+            }
+        }
+    }
+    let _ = writeln!(s, "\nRatios (like with like):");
+    for (tag, v) in &variants {
+        let _ = writeln!(
+            s,
+            "  {tag:<7} stack state→torque p99 / bare iceoryx2 p99 = {}",
+            fmt_ratio(v.ratios.stack_vs_bare_p99, 1.2)
+        );
+        let _ = writeln!(
+            s,
+            "  {tag:<7} stack tick jitter p99.9 / timer floor p99.9 = {}{}",
+            fmt_ratio(v.ratios.jitter_vs_floor_p999, 1.5),
+            if *tag == "rt" {
+                ""
+            } else {
+                "  (the bar is defined with --rt)"
+            }
+        );
+        let _ = writeln!(
+            s,
+            "  {tag:<7} bare iceoryx2 p99 / Unix socket p99 = {}",
+            v.ratios
+                .bare_vs_uds_p99
+                .map(|r| format!("{r:.2}"))
+                .unwrap_or("-".into())
+        );
+        if let Some(st) = &v.stack {
+            let _ = writeln!(
+                s,
+                "  {tag:<7} stack max state→torque = {:.0} µs (bar < 1000: {}), deadline misses {}, lost samples {}",
+                st.state_to_torque_us.max,
+                if st.state_to_torque_us.max < 1000.0 { "met" } else { "MISSED" },
+                st.deadline_misses,
+                st.lost_samples
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\nProcesses of the stack (CPU % of one core; RSS kB first → last, growth after 5 s):"
+    );
+    for (tag, v) in &variants {
+        if let Some(st) = &v.stack {
+            let _ = writeln!(s, "  {tag} (fdi: {}):", st.fdi);
+            for (name, p) in &st.processes {
+                let _ = writeln!(
+                    s,
+                    "    {name:<11} CPU {:>5.2} % {}  RSS {} → {} kB (growth {:+} kB {}){}",
+                    p.cpu_pct,
+                    if p.cpu_pct < 1.0 {
+                        "(<1 %: met)   "
+                    } else {
+                        "(<1 %: MISSED)"
+                    },
+                    p.rss_kb_first,
+                    p.rss_kb_last,
+                    p.rss_growth_kb,
+                    if p.rss_growth_kb <= RSS_FLAT_KB {
+                        "flat"
+                    } else {
+                        "GROWING"
+                    },
+                    p.compute_us
+                        .map(|c| format!(", compute p99 {:.1} µs", c.p99))
+                        .unwrap_or_default()
+                );
+            }
+            if st.rt_refusals.is_empty() {
+                let _ = writeln!(s, "    pinning / SCHED_FIFO / mlockall: nothing refused");
+            } else {
+                for r in &st.rt_refusals {
+                    let _ = writeln!(s, "    refused: {r}");
+                }
+            }
+        }
+    }
+    let _ = writeln!(s, "\nScheduling the bench's own children got:");
+    for (tag, v) in &variants {
+        let mut refused: Vec<String> = vec![];
+        for (who, r) in v.bare_iceoryx2.rt.iter().chain(v.uds.rt.iter()) {
+            refused.extend(r.warnings.iter().map(|w| format!("{who}: {w}")));
+        }
+        if let Some(r) = &v.timer_floor.rt {
+            refused.extend(r.warnings.iter().map(|w| format!("floor: {w}")));
+        }
+        let _ = writeln!(
+            s,
+            "  {tag:<7} {}",
+            if refused.is_empty() {
+                "all granted".to_string()
+            } else {
+                refused.join("; ")
+            }
+        );
+    }
+    let _ = writeln!(s, "\nOutliers above 1 ms (with the host's steal time and the cores' busy % during each measurement):");
+    for (tag, v) in &variants {
+        let mut list = |what: &str, o: &[Outlier], total: u64, env: &Env| {
+            let _ = write!(
+                s,
+                "  {tag:<7} {what:<14} {total:>4} | steal {:?} ms, busy {:?} %, load {:.2}→{:.2}",
+                env.steal_ms, env.busy_pct, env.load_before[0], env.load_after[0]
+            );
+            let items: Vec<String> = o
+                .iter()
+                .take(12)
+                .map(|x| {
+                    if let Some(n) = x.count {
+                        format!("{:.0} µs ×{n}", x.us)
+                    } else {
+                        let legs = match (x.forward_us, x.back_us) {
+                            (Some(f), Some(b)) => format!(" [fwd {f:.0} / back {b:.0}]"),
+                            _ => String::new(),
+                        };
+                        let k = match x.kind {
+                            Kind::RoundTrip => "rtt",
+                            Kind::TickJitter => "wake",
+                            Kind::Miss => "MISS",
+                        };
+                        format!("{k} {:.0} µs at {:.1} s{legs}", x.us, x.at_s.unwrap_or(0.0))
+                    }
+                })
+                .collect();
+            if !items.is_empty() {
+                let _ = write!(s, "\n            {}", items.join("; "));
+                if o.len() > 12 {
+                    let _ = write!(s, "; … (bench.json has up to {OUTLIER_CAP})");
+                }
+            }
+            let _ = writeln!(s);
+        };
+        list(
+            "timer floor",
+            &v.timer_floor.outliers,
+            v.timer_floor.outliers_total,
+            &v.timer_floor.env,
+        );
+        list(
+            "bare iceoryx2",
+            &v.bare_iceoryx2.outliers,
+            v.bare_iceoryx2.outliers_total,
+            &v.bare_iceoryx2.env,
+        );
+        list(
+            "Unix socket",
+            &v.uds.outliers,
+            v.uds.outliers_total,
+            &v.uds.env,
+        );
+        if let Some(st) = &v.stack {
+            list("stack", &st.outliers, st.outliers_total, &st.env);
+        }
+    }
+    if !j.notes.is_empty() {
+        let _ = writeln!(s, "\nNotes:");
+        for n in &j.notes {
+            let _ = writeln!(s, "  - {n}");
+        }
+    }
+    s
+}
+
+fn uname() -> String {
+    // SAFETY: uname fills the zeroed struct we own.
+    let mut u: libc::utsname = unsafe { std::mem::zeroed() };
+    if unsafe { libc::uname(&mut u) } != 0 {
+        return "unknown".into();
+    }
+    let f = |b: &[libc::c_char]| {
+        // SAFETY: uname NUL-terminates every field.
+        unsafe { std::ffi::CStr::from_ptr(b.as_ptr()) }
+            .to_string_lossy()
+            .to_string()
+    };
+    format!(
+        "{} {} {} {}",
+        f(&u.sysname),
+        f(&u.release),
+        f(&u.version),
+        f(&u.machine)
+    )
+}
+
+/// The current UTC time as `YYYY-MM-DDTHH:MM:SSZ` (civil-from-days, no date crate).
+fn utc_now() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs() as i64)
+        .unwrap_or(0);
+    let (days, rem) = (secs.div_euclid(86_400), secs.rem_euclid(86_400));
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cyclictest_histogram_is_read_with_overflows() {
+        let text = "# Histogram\n000040 000010\n000041 000005\n001500 000001\n# Total: 000000016\n\
+                    # Min Latencies: 00040\n# Avg Latencies: 00045\n# Max Latencies: 25000\n\
+                    # Histogram Overflows: 00002\n# Histogram Overflow at cycle number:\n\
+                    # Thread 0: 00003 00009\n";
+        let r = parse_cyclictest(text).unwrap();
+        assert_eq!(r.count, 18);
+        assert_eq!(r.avg_us, 45.0);
+        assert_eq!(r.outliers, vec![(1500, 1), (25000, 2)]);
+        let p = r.hist.percentiles();
+        assert!((p.p50 - 40.0).abs() < 0.1, "{p:?}");
+        assert!((p.max - 25000.0).abs() < 30.0, "{p:?}");
+    }
+
+    #[test]
+    fn utc_dates_are_civil() {
+        let s = utc_now();
+        assert_eq!(s.len(), 20);
+        assert!(s.starts_with("20"));
+    }
+}
