@@ -8,4 +8,5 @@ pub mod plots;
 pub mod procstat;
 pub mod record;
 pub mod run;
+pub mod soak;
 pub mod spawn;

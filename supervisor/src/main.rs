@@ -61,6 +61,20 @@ enum Cmd {
     },
     /// Print the embedded default config.
     Config,
+    /// A long run with seeded random joint faults, fdi swaps and process kills.
+    Soak {
+        #[command(flatten)]
+        run: RunArgs,
+        /// Mean seconds between joint-fault episodes.
+        #[arg(long, default_value_t = 6.0)]
+        fault_every: f64,
+        /// Mean seconds between fdi swaps.
+        #[arg(long, default_value_t = 40.0)]
+        swap_every: f64,
+        /// Mean seconds between process faults (kill or stop).
+        #[arg(long, default_value_t = 60.0)]
+        kill_every: f64,
+    },
     /// Talk to a running supervisor.
     Ctl {
         #[command(subcommand)]
@@ -154,6 +168,43 @@ fn real_main() -> anyhow::Result<()> {
             }
             for f in set.files {
                 println!("{}", f.display());
+            }
+        }
+        Cmd::Soak {
+            run: a,
+            fault_every,
+            swap_every,
+            kill_every,
+        } => {
+            let mut a = a;
+            if a.out == std::path::Path::new("out/run") {
+                a.out = PathBuf::from("out/soak");
+            }
+            let mut cfg = build_config(&a)?;
+            if a.config.is_none() {
+                // The paper's M-ANFIS latches its alarm (a partial fault is taken as permanent),
+                // so a soak of faults that come and go starts on the observer, which re-arms.
+                cfg.fdi.active = "observer".into();
+            }
+            let duration = a.duration.unwrap_or(600.0);
+            let plan = supervisor::soak::SoakPlan {
+                fault_every_s: fault_every,
+                swap_every_s: swap_every,
+                kill_every_s: kill_every,
+            };
+            let s = supervisor::soak::soak(
+                &cfg,
+                duration,
+                cfg.run.seed,
+                &plan,
+                &a.out,
+                &a.namespace,
+                !a.quiet,
+            )?;
+            print!("{}", supervisor::soak::summary_text(&s));
+            println!("report: {}", a.out.join("soak.json").display());
+            if !s.invariants_ok {
+                std::process::exit(3);
             }
         }
         Cmd::Config => print!("{}", supervisor::config::DEFAULT_TOML),

@@ -1,0 +1,376 @@
+//! `supervisor soak`: a long run full of seeded random trouble — partial joint faults (some
+//! cleared again), fdi swaps, and process faults (SIGKILL or SIGSTOP of the controller or the fdi,
+//! a crash of the plant) — and the invariants a user checks before trusting the stack.
+
+use crate::config::{Config, SwapSpec};
+use crate::record::Recording;
+use crate::run::{self, ProcessFault, RunOptions};
+use controller::scenario::FaultSpec;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// How much trouble per minute.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct SoakPlan {
+    /// Mean gap between joint-fault episodes (s).
+    pub fault_every_s: f64,
+    /// Mean gap between fdi swaps (s).
+    pub swap_every_s: f64,
+    /// Mean gap between process faults (s).
+    pub kill_every_s: f64,
+}
+
+impl Default for SoakPlan {
+    fn default() -> Self {
+        Self {
+            fault_every_s: 6.0,
+            swap_every_s: 40.0,
+            kill_every_s: 60.0,
+        }
+    }
+}
+
+/// The seeded schedule of one soak.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct Schedule {
+    pub faults: Vec<FaultSpec>,
+    pub swaps: Vec<SwapSpec>,
+    pub process_faults: Vec<(f64, String, String)>,
+}
+
+/// Draws the schedule: one joint fault at a time (α in [0.2, 0.8]) lasting 3–8 s, three in four
+/// cleared again (the others stay until the next episode replaces them), then 2–4 s healthy.
+pub fn schedule(seed: u64, duration: f64, plan: &SoakPlan, variants: &[String]) -> Schedule {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut faults = vec![];
+    let mut t = 3.0;
+    while t < duration - 4.0 {
+        let joint = rng.random_range(1..=2u32);
+        let alpha = (rng.random_range(0.2..=0.8f64) * 100.0).round() / 100.0;
+        let start = (t * 100.0).round() / 100.0;
+        faults.push(FaultSpec {
+            time: start,
+            joint,
+            alpha,
+        });
+        let len = rng.random_range(3.0..8.0f64);
+        let end = ((start + len).min(duration - 0.5) * 100.0).round() / 100.0;
+        if rng.random_bool(0.75) || end >= duration - 0.5 {
+            faults.push(FaultSpec {
+                time: end,
+                joint,
+                alpha: 0.0,
+            });
+        } else {
+            // Not cleared by itself: the next episode's joint may differ, so clear it at the
+            // start of the next one to keep one fault at a time.
+            faults.push(FaultSpec {
+                time: end + 2.0,
+                joint,
+                alpha: 0.0,
+            });
+        }
+        let gap = rng.random_range(2.0..4.0f64) * plan.fault_every_s / 6.0;
+        t = faults.last().map(|f| f.time).unwrap_or(t) + gap;
+    }
+    let mut swaps = vec![];
+    if variants.len() >= 2 {
+        let mut t = rng.random_range(0.5..1.5) * plan.swap_every_s;
+        let mut i = 0;
+        while t < duration - 2.0 {
+            i += 1;
+            swaps.push(SwapSpec {
+                time: (t * 100.0).round() / 100.0,
+                to: variants[i % variants.len()].clone(),
+            });
+            t += rng.random_range(0.5..1.5) * plan.swap_every_s;
+        }
+    }
+    let mut process_faults = vec![];
+    let mut t = rng.random_range(0.5..1.5) * plan.kill_every_s;
+    while t < duration - 2.0 {
+        let target = ["controller", "fdi", "plant"][rng.random_range(0..3usize)];
+        let kind = if target != "plant" && rng.random_bool(0.5) {
+            "stop"
+        } else {
+            "kill"
+        };
+        process_faults.push(((t * 100.0).round() / 100.0, target.into(), kind.into()));
+        t += rng.random_range(0.5..1.5) * plan.kill_every_s;
+    }
+    Schedule {
+        faults,
+        swaps,
+        process_faults,
+    }
+}
+
+/// What the soak checks, from the recording and the report.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+pub struct SoakSummary {
+    pub duration_s: f64,
+    pub seed: u64,
+    pub ticks: u64,
+    pub ticks_recorded: u64,
+    pub faults_injected: usize,
+    pub faults_detected: usize,
+    pub faults_isolated: usize,
+    pub faults_missed: Vec<FaultSpec>,
+    /// Missed faults with α ≥ 0.3 (the bar: none).
+    pub missed_alpha_ge_0_3: usize,
+    pub false_alarms: usize,
+    pub detection_delay_s_mean: Option<f64>,
+    pub detection_delay_s_max: Option<f64>,
+    pub deadline_misses: u64,
+    pub lost_samples: u64,
+    pub restarts: usize,
+    pub restarts_recovered: usize,
+    pub recovery_ms_max: Option<f64>,
+    pub swaps_done: usize,
+    pub swaps_refused: usize,
+    /// Largest RSS growth of any process from its first to its last sample (kB).
+    pub rss_growth_kb_max: i64,
+    /// Ticks with the plant in its safe policy (holding or braking).
+    pub safe_state_ticks: u64,
+    pub invariants_ok: bool,
+    pub violations: Vec<String>,
+}
+
+/// Runs a soak and writes `report.json`, `soak.json` and the recording into `out`.
+pub fn soak(
+    base: &Config,
+    duration: f64,
+    seed: u64,
+    plan: &SoakPlan,
+    out: &Path,
+    namespace: &str,
+    status_line: bool,
+) -> anyhow::Result<SoakSummary> {
+    let variants: Vec<String> = base.fdi.variants.keys().cloned().collect();
+    let sched = schedule(seed, duration, plan, &variants);
+    let mut cfg = base.clone();
+    cfg.run.duration = duration;
+    cfg.scenario.faults = sched.faults.clone();
+    cfg.scenario.swaps = sched.swaps.clone();
+    cfg.validate().map_err(anyhow::Error::msg)?;
+    std::fs::create_dir_all(out)?;
+    std::fs::write(out.join("schedule.json"), serde_json::to_string_pretty(&sched)?)?;
+    let pf: Vec<ProcessFault> = sched
+        .process_faults
+        .iter()
+        .map(|(time, target, kind)| ProcessFault {
+            time: *time,
+            target: target.clone(),
+            kind: kind.clone(),
+        })
+        .collect();
+    let opts = RunOptions {
+        config: cfg,
+        out: out.to_path_buf(),
+        namespace: namespace.to_string(),
+        status_line,
+        plots: false,
+    };
+    let report = run::run_with(&opts, &pf)?;
+    let rec = Recording::read(&out.join("recording.csv"))?;
+    let mut s = evaluate(&rec, &sched.faults)?;
+    s.duration_s = duration;
+    s.seed = seed;
+    s.ticks = report.ticks;
+    s.deadline_misses = report.deadline_misses;
+    s.lost_samples = report.lost_samples;
+    s.restarts = report.restarts.len();
+    s.restarts_recovered = report
+        .restarts
+        .iter()
+        .filter(|r| r.recovery_ms.is_some())
+        .count();
+    s.recovery_ms_max = report
+        .restarts
+        .iter()
+        .filter_map(|r| r.recovery_ms)
+        .reduce(f64::max);
+    s.swaps_done = report.fdi_swaps.len();
+    s.swaps_refused = report.fdi_swap_refusals.len();
+    s.rss_growth_kb_max = report
+        .processes
+        .values()
+        .map(|p| p.rss_kb_last as i64 - p.rss_kb_first as i64)
+        .max()
+        .unwrap_or(0);
+    let expected_ticks = (duration / ipc_types::DT).round() as u64;
+    let mut v = vec![];
+    if s.ticks != expected_ticks || s.ticks_recorded != expected_ticks {
+        v.push(format!(
+            "{} ticks run and {} recorded of {expected_ticks}",
+            s.ticks, s.ticks_recorded
+        ));
+    }
+    if s.lost_samples > 0 {
+        v.push(format!("{} lost samples", s.lost_samples));
+    }
+    if s.restarts_recovered < s.restarts {
+        v.push(format!(
+            "{} of {} restarts never recovered",
+            s.restarts - s.restarts_recovered,
+            s.restarts
+        ));
+    }
+    if s.missed_alpha_ge_0_3 > 0 {
+        v.push(format!("{} faults with α ≥ 0.3 missed", s.missed_alpha_ge_0_3));
+    }
+    if report.ended_by != "duration" {
+        v.push(format!("run ended by {}", report.ended_by));
+    }
+    s.invariants_ok = v.is_empty();
+    s.violations = v;
+    std::fs::write(out.join("soak.json"), serde_json::to_string_pretty(&s)?)?;
+    Ok(s)
+}
+
+/// Scores the fdi against the injected faults from a recording.
+pub fn evaluate(rec: &Recording, faults: &[FaultSpec]) -> anyhow::Result<SoakSummary> {
+    let t = rec.col("t")?;
+    let alarm = rec.col("alarm")?;
+    let iso = rec.col("isolated_joint")?;
+    let present = rec.col("fdi_present")?;
+    let mode = rec.col("safety_mode")?;
+    let mut s = SoakSummary {
+        ticks_recorded: rec.len() as u64,
+        safe_state_ticks: mode.iter().filter(|m| **m > 0.0).count() as u64,
+        ..Default::default()
+    };
+    // Episodes: a fault start and the next command on the same joint (its clear).
+    let episodes: Vec<(FaultSpec, f64)> = faults
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| f.alpha > 0.0)
+        .map(|(i, f)| {
+            let end = faults[i + 1..]
+                .iter()
+                .find(|g| g.joint == f.joint)
+                .map(|g| g.time)
+                .unwrap_or(f64::INFINITY);
+            (*f, end)
+        })
+        .collect();
+    s.faults_injected = episodes.len();
+    let mut delays = vec![];
+    for (f, end) in &episodes {
+        let win = |x: f64| x + 1e-9 >= f.time && x < end + 0.5;
+        let first = (0..rec.len()).find(|&i| win(t[i]) && present[i] > 0.0 && alarm[i] > 0.0);
+        match first {
+            Some(i) => {
+                s.faults_detected += 1;
+                delays.push(t[i] - f.time);
+                if (i..rec.len())
+                    .take_while(|&k| win(t[k]))
+                    .any(|k| iso[k] as u32 == f.joint)
+                {
+                    s.faults_isolated += 1;
+                }
+            }
+            None => {
+                if t.last().is_some_and(|&last| last > f.time + 1.0) {
+                    s.faults_missed.push(*f);
+                    if f.alpha >= 0.3 {
+                        s.missed_alpha_ge_0_3 += 1;
+                    }
+                } else {
+                    s.faults_injected -= 1; // started too close to the end to be judged
+                }
+            }
+        }
+    }
+    // False alarms: a rising alarm edge with no fault in force (nor just cleared: the fdi needs
+    // its clear time to see a fault is gone).
+    let in_fault = |x: f64| {
+        episodes
+            .iter()
+            .any(|(f, end)| x + 1e-9 >= f.time && x < end + 5.0)
+    };
+    let mut prev = 0.0;
+    for i in 0..rec.len() {
+        if present[i] == 0.0 {
+            continue;
+        }
+        if alarm[i] > 0.0 && prev == 0.0 && !in_fault(t[i]) {
+            s.false_alarms += 1;
+        }
+        prev = alarm[i];
+    }
+    if !delays.is_empty() {
+        s.detection_delay_s_mean = Some(delays.iter().sum::<f64>() / delays.len() as f64);
+        s.detection_delay_s_max = delays.iter().copied().reduce(f64::max);
+    }
+    Ok(s)
+}
+
+pub fn summary_text(s: &SoakSummary) -> String {
+    let o = |v: Option<f64>, unit: &str| {
+        v.map(|v| format!("{v:.2} {unit}"))
+            .unwrap_or_else(|| "-".into())
+    };
+    let mut t = format!(
+        "soak: {:.0} s, seed {}: {} ticks ({} recorded), {} deadline misses, {} lost samples\n\
+         joint faults: {} injected, {} detected, {} isolated, {} missed ({} with α ≥ 0.3), {} false alarms\n\
+         detection delay: mean {}, max {}\n\
+         restarts: {} ({} recovered, slowest {}), swaps: {} done, {} refused\n\
+         safe-state ticks: {}, largest RSS growth: {} kB\n",
+        s.duration_s,
+        s.seed,
+        s.ticks,
+        s.ticks_recorded,
+        s.deadline_misses,
+        s.lost_samples,
+        s.faults_injected,
+        s.faults_detected,
+        s.faults_isolated,
+        s.faults_missed.len(),
+        s.missed_alpha_ge_0_3,
+        s.false_alarms,
+        o(s.detection_delay_s_mean, "s"),
+        o(s.detection_delay_s_max, "s"),
+        s.restarts,
+        s.restarts_recovered,
+        o(s.recovery_ms_max, "ms"),
+        s.swaps_done,
+        s.swaps_refused,
+        s.safe_state_ticks,
+        s.rss_growth_kb_max
+    );
+    if s.invariants_ok {
+        t += "invariants: OK\n";
+    } else {
+        for v in &s.violations {
+            t += &format!("VIOLATION: {v}\n");
+        }
+    }
+    t
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedule_is_seeded_one_fault_at_a_time_and_in_range() {
+        let v = vec!["manfis".to_string(), "observer".to_string()];
+        let a = schedule(5, 600.0, &SoakPlan::default(), &v);
+        let b = schedule(5, 600.0, &SoakPlan::default(), &v);
+        assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
+        let starts: Vec<_> = a.faults.iter().filter(|f| f.alpha > 0.0).collect();
+        assert!(starts.len() > 50, "{} faults in 10 min", starts.len());
+        assert!(starts.iter().all(|f| (0.2..=0.8).contains(&f.alpha)));
+        // Strictly alternating start / clear: never two faults at once.
+        for w in a.faults.chunks(2) {
+            assert!(w[0].alpha > 0.0 && w[1].alpha == 0.0 && w[0].joint == w[1].joint);
+            assert!(w[1].time > w[0].time);
+        }
+        assert!(a.faults.windows(2).all(|w| w[1].time >= w[0].time));
+        assert!((8..=12).contains(&a.process_faults.len()), "{}", a.process_faults.len());
+        assert!(!a.swaps.is_empty());
+    }
+}
