@@ -26,7 +26,7 @@ pub struct ServeArgs {
     /// Instance id carried in every sample; the supervisor tells instances apart by it.
     #[arg(long, default_value_t = 1)]
     pub instance: u32,
-    /// Test hook: misbehave on purpose (nan-after:N, stale-after:N, crash-after:N, hang-after:N).
+    /// Test hook: misbehave on purpose (nan-after:N, stale-after:N, crash-after:N, hang-after:N, layout-version:V).
     #[arg(long, hide = true)]
     pub misbehave: Option<String>,
 }
@@ -38,6 +38,7 @@ enum Misbehave {
     StaleAfter(u64),
     CrashAfter(u64),
     HangAfter(u64),
+    LayoutVersion(u32),
 }
 
 fn parse_misbehave(s: &Option<String>) -> anyhow::Result<Misbehave> {
@@ -53,6 +54,7 @@ fn parse_misbehave(s: &Option<String>) -> anyhow::Result<Misbehave> {
         "stale-after" => Misbehave::StaleAfter(n),
         "crash-after" => Misbehave::CrashAfter(n),
         "hang-after" => Misbehave::HangAfter(n),
+        "layout-version" => Misbehave::LayoutVersion(n as u32),
         _ => anyhow::bail!("--misbehave kind '{kind}' is unknown"),
     })
 }
@@ -109,6 +111,7 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
             out.compute_ns = monotonic_ns() - c0;
             match misbehave {
                 Misbehave::NanAfter(n) if answered >= n => out.f_hat[0] = f64::NAN,
+                Misbehave::LayoutVersion(v) => out.header.layout_version = v,
                 Misbehave::StaleAfter(n) if answered >= n => {
                     out = *stale.get_or_insert(out);
                 }

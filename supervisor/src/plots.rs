@@ -2,7 +2,7 @@
 //!
 //! Every time plot shares the time axis `t` (s) of the recording and marks, where known, the
 //! first fault (first tick with `alpha1_true` or `alpha2_true` > 0, dashed black line), the first
-//! alarm of the fdi (dashed purple) and the first isolation (solid green).
+//! alarm of the fdi (dotted purple) and the first isolation (solid green).
 //!
 //! The plots are meant to be read by a control engineer: each panel names the quantity and its
 //! unit, legends sit beside the panel (never on top of the data), a start-up transient that would
@@ -618,19 +618,63 @@ fn fmt_sig(v: f64) -> String {
 
 type Plot<'a> = DrawingArea<BitMapBackend<'a>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
 
+/// Draws a polyline, solid or dashed. Plotters strokes a path wider than one pixel as one polygon
+/// with mitred joins, and a join that turns back on itself (a min/max-decimated trace, or noise
+/// denser than the pixels) throws a spike across the whole image; so the path is drawn in pieces
+/// that never turn by more than 90° on screen, and points that fall on the same pixel are
+/// merged.
 fn draw_dashed_path(pa: &Plot, pts: &[(f64, f64)], style: &LineStyle) -> Result<()> {
-    if style.dash == Dash::Solid {
-        pa.draw(&PathElement::new(pts.to_vec(), style.shape()))?;
-    } else {
-        let (on, off) = style.dash_pattern();
-        pa.draw(&DashedPathElement::new(
-            pts.iter().copied(),
-            on,
-            off,
-            style.shape(),
-        ))?;
+    for piece in split_sharp_turns(pts, |p| pa.map_coordinate(p)) {
+        if piece.len() < 2 {
+            continue;
+        }
+        if style.dash == Dash::Solid {
+            pa.draw(&PathElement::new(piece, style.shape()))?;
+        } else {
+            let (on, off) = style.dash_pattern();
+            pa.draw(&DashedPathElement::new(
+                piece.iter().copied(),
+                on,
+                off,
+                style.shape(),
+            ))?;
+        }
     }
     Ok(())
+}
+
+/// Splits a polyline (in data coordinates) where, in pixels, it turns by more than 90°; drops
+/// points that land on the pixel of the point before.
+fn split_sharp_turns(pts: &[(f64, f64)], to_px: impl Fn(&(f64, f64)) -> (i32, i32)) -> Segs {
+    let mut out: Segs = Vec::new();
+    let Some(&first) = pts.first() else {
+        return out;
+    };
+    let mut cur = vec![first];
+    let mut last = first;
+    let mut last_px = to_px(&first);
+    let mut last_dir: Option<(i64, i64)> = None;
+    for &p in &pts[1..] {
+        let px = to_px(&p);
+        let dir = (
+            i64::from(px.0) - i64::from(last_px.0),
+            i64::from(px.1) - i64::from(last_px.1),
+        );
+        if dir == (0, 0) {
+            continue;
+        }
+        if let Some(ld) = last_dir {
+            if ld.0 * dir.0 + ld.1 * dir.1 < 0 {
+                out.push(std::mem::replace(&mut cur, vec![last]));
+            }
+        }
+        cur.push(p);
+        last = p;
+        last_px = px;
+        last_dir = Some(dir);
+    }
+    out.push(cur);
+    out
 }
 
 fn draw_panel(area: &Area, p: &Panel, d: &Data) -> Result<()> {
@@ -1828,6 +1872,12 @@ mod tests {
         let dec = decimate(&long, (0.0, 99_999.0));
         assert!(dec.len() <= 4 * BUCKETS + 4);
         assert!(dec.iter().any(|p| p.1 == 7.0));
+        // A zigzag is cut at every reversal; same-pixel points are merged.
+        let zig = [(0.0, 0.0), (1.0, 10.0), (2.0, 0.0), (2.0, 0.01), (3.0, 10.0)];
+        let px = |p: &(f64, f64)| ((p.0 * 10.0) as i32, (p.1 * -10.0) as i32);
+        let pieces = split_sharp_turns(&zig, px);
+        assert_eq!(pieces.len(), 3);
+        assert!(pieces.iter().all(|p| p.len() == 2));
         let s = stats(&[1.0, 2.0, 3.0, 4.0]).expect("stats");
         assert_eq!((s.p50, s.p99, s.max), (2.0, 4.0, 4.0));
         assert!(stats(&[]).is_none());
