@@ -165,7 +165,10 @@ mod tests {
         assert!(healthy < 0.01, "healthy RMS {healthy}");
         // The literal reading of the paper's gains is far worse: the preset stays reproducible.
         let (literal, _) = tracking(Gains::paper_literal(), vec![]);
-        assert!(literal > 5.0 * healthy, "literal {literal} vs damped {healthy}");
+        assert!(
+            literal > 5.0 * healthy,
+            "literal {literal} vs damped {healthy}"
+        );
     }
 
     #[test]

@@ -79,7 +79,9 @@ pub const FAULT_LEAD_S: f64 = 0.1;
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Phase {
     Healthy,
-    Detected { t_det: f64 },
+    Detected {
+        t_det: f64,
+    },
     Isolated {
         joint: usize,
         alpha: f64,
@@ -328,7 +330,11 @@ mod tests {
             header: Header::new(k, 0),
             alarm: alarm as u32,
             isolated_joint: joint,
-            alpha_hat: if joint == 1 { [alpha, 0.0] } else { [0.0, alpha] },
+            alpha_hat: if joint == 1 {
+                [alpha, 0.0]
+            } else {
+                [0.0, alpha]
+            },
             detection_tick: if alarm { det } else { ipc_types::NO_TICK },
             valid: 1,
             ..Default::default()
@@ -352,7 +358,9 @@ mod tests {
     #[test]
     fn none_never_changes_gains() {
         let g = run(FtcRule::None);
-        assert!(g.iter().all(|g| g.seq == 0 && g.kp == [100.0; 2] && g.comp == [1.0; 2]));
+        assert!(g
+            .iter()
+            .all(|g| g.seq == 0 && g.kp == [100.0; 2] && g.comp == [1.0; 2]));
     }
 
     #[test]
@@ -431,14 +439,19 @@ mod tests {
         for k in 0..800 {
             s.on_tick(&state(k), Some(&fdi(k, true, 1, 0.5, 0)));
         }
-        let before = s.on_tick(&state(800), Some(&fdi(800, true, 1, 0.5, 0))).comp[0];
+        let before = s
+            .on_tick(&state(800), Some(&fdi(800, true, 1, 0.5, 0)))
+            .comp[0];
         s.fdi_swapped();
         // The new fdi has not seen the fault yet: its silence is not a clear.
         let mut g = before;
         for k in 801..1500 {
             g = s.on_tick(&state(k), Some(&fdi(k, false, 0, 0.0, 0))).comp[0];
         }
-        assert!((g - before).abs() < 0.02, "comp {before} → {g} across the swap");
+        assert!(
+            (g - before).abs() < 0.02,
+            "comp {before} → {g} across the swap"
+        );
         // Once it alarms and later clears, the clear counts again.
         s.on_tick(&state(1500), Some(&fdi(1500, true, 1, 0.5, 1500)));
         for k in 1501..3000 {

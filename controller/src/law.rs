@@ -272,7 +272,12 @@ mod tests {
         let r = tr.at(s.t);
         // Only the feed-forward of the blend acts at the first tick: far from the
         // M·Kp·e ≈ 5·100·0.5 N·m a fresh controller would apply at once.
-        assert!((out.tau[0] - hold[0]).abs() < 30.0, "tau {:?} vs hold {:?}", out.tau, hold);
+        assert!(
+            (out.tau[0] - hold[0]).abs() < 30.0,
+            "tau {:?} vs hold {:?}",
+            out.tau,
+            hold
+        );
         assert!((out.q_ref[0] + 0.5).abs() < 1e-12 && (out.q_ref[0] - r.q[0]).abs() > 0.1);
         // And the reference converges back onto the trajectory.
         let late = c.step(&state(1500 + 600, [0.0, 0.0], [0.0, 0.0]));

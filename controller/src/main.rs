@@ -7,7 +7,10 @@ use controller::{Gains, Trajectory};
 use ipc_types::cli::CommonArgs;
 
 #[derive(Debug, Parser)]
-#[command(name = "controller", about = "Computed-torque PID of eq. (3) as an event-driven iceoryx2 process")]
+#[command(
+    name = "controller",
+    about = "Computed-torque PID of eq. (3) as an event-driven iceoryx2 process"
+)]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
@@ -31,11 +34,17 @@ struct Args {
 fn parse_pair(s: &str) -> Result<[f64; 2], String> {
     let v: Vec<f64> = s
         .split(',')
-        .map(|x| x.trim().parse::<f64>().map_err(|_| format!("'{x}' is not a number")))
+        .map(|x| {
+            x.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("'{x}' is not a number"))
+        })
         .collect::<Result<_, _>>()?;
     match v.as_slice() {
         [a, b] if a.is_finite() && b.is_finite() && *a >= 0.0 && *b >= 0.0 => Ok([*a, *b]),
-        _ => Err(format!("'{s}' must be two non-negative numbers: joint1,joint2")),
+        _ => Err(format!(
+            "'{s}' must be two non-negative numbers: joint1,joint2"
+        )),
     }
 }
 

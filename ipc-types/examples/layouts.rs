@@ -24,81 +24,165 @@ macro_rules! table {
 
 fn main() {
     println!("Header (first 24 bytes of every sample): layout_version u32 @0, instance u32 @4, tick u64 @8, stamp_ns u64 @16 (CLOCK_MONOTONIC ns at publish).");
-    table!(StateSample, "ftc.StateSample.v1", [
-        (header, "Header", "see above"),
-        (deadline_ns, "u64", "absolute deadline of tick k, CLOCK_MONOTONIC ns"),
-        (wake_ns, "u64", "plant wake time, ns"),
-        (t, "f64", "simulated time k·0.01, s"),
-        (q, "[f64; 2]", "joint positions, rad"),
-        (qd, "[f64; 2]", "joint velocities, rad/s"),
-        (tau_cmd_prev, "[f64; 2]", "torque commanded over [t_{k-1}, t_k], N·m"),
-        (tau_applied_prev, "[f64; 2]", "torque applied over [t_{k-1}, t_k] after faults, N·m"),
-        (fault_alpha, "[f64; 2]", "ground-truth fault factor α in force (recording only)"),
-        (torque_tick_prev, "u64", "tick of the torque used over the last interval (u64::MAX: none)"),
-        (deadline_misses, "u64", "misses since plant start"),
-        (safety_mode, "u64", "0 normal, 1 holding last torque, 2 braking"),
-        (compute_ns, "u64", "plant integration time of the last tick, ns"),
-        (rtt_prev_ns, "u64", "state→torque round trip of the last tick, ns"),
-    ]);
-    table!(TorqueSample, "ftc.TorqueSample.v1", [
-        (header, "Header", ""),
-        (state_stamp_ns, "u64", "stamp of the state answered, ns"),
-        (tau, "[f64; 2]", "commanded torque τ_k, N·m"),
-        (q_ref, "[f64; 2]", "reference q_d(t_k), rad"),
-        (qd_ref, "[f64; 2]", "reference q̇_d(t_k), rad/s"),
-        (kp, "[f64; 2]", "Kp in force, 1/s²"),
-        (ki, "[f64; 2]", "Ki in force, 1/s³"),
-        (kv, "[f64; 2]", "Kv in force, 1/s"),
-        (comp, "[f64; 2]", "torque-loss compensation factor in force (1 = none)"),
-        (gains_seq, "u64", "sequence number of the gains in force"),
-        (compute_ns, "u64", "controller compute time, ns"),
-    ]);
-    table!(FdiSample, "ftc.FdiSample.v1", [
-        (header, "Header", "instance = the fdi's --instance"),
-        (state_stamp_ns, "u64", "stamp of the state answered, ns"),
-        (r_q, "[f64; 2]", "position residual q − q̂, rad"),
-        (r_qd, "[f64; 2]", "velocity residual q̇ − q̂̇, rad/s"),
-        (r_q_dot, "[f64; 2]", "derivative of r_q, rad/s"),
-        (f_hat, "[f64; 2]", "fault function estimate (torque lost), N·m"),
-        (alpha_hat, "[f64; 2]", "α̂ of the isolated joint (0 elsewhere)"),
-        (alarm, "u32", "1 = fault detected"),
-        (isolated_joint, "u32", "0 none, 1 or 2"),
-        (detection_tick, "u64", "tick of the alarm (u64::MAX: none)"),
-        (valid, "u32", "1 = output valid (warm-up counts these)"),
-        (method, "u32", "1 M-ANFIS, 2 observer, other: external"),
-        (compute_ns, "u64", "fdi compute time, ns"),
-    ]);
-    table!(GainsSample, "ftc.GainsSample.v1", [
-        (header, "Header", "tick = the tick this decision answers"),
-        (seq, "u64", "gain-set sequence number (changes only when values change)"),
-        (effective_tick, "u64", "first tick the gains apply to"),
-        (kp, "[f64; 2]", "1/s²"),
-        (ki, "[f64; 2]", "1/s³"),
-        (kv, "[f64; 2]", "1/s"),
-        (comp, "[f64; 2]", "τ_j is multiplied by this (≥ 1)"),
-        (fdi_stamp_ns, "u64", "stamp of the fdi sample that caused the change, ns"),
-    ]);
-    table!(FaultCommand, "ftc.FaultCommand.v1", [
-        (header, "Header", ""),
-        (joint, "u32", "1 or 2"),
-        (_reserved, "u32", ""),
-        (alpha, "f64", "torque-loss factor α in [0, 1); 0 clears"),
-        (start_time, "f64", "simulated time T of u(t − T), s"),
-        (seq, "u64", "command number"),
-    ]);
-    table!(ControlRequest, "ftc.ControlRequest.v1", [
-        (header, "Header", ""),
-        (request_id, "u64", "echoed in the response"),
-        (kind, "u32", "1 = swap fdi"),
-        (name_len, "u32", "bytes of name used"),
-        (name, "[u8; 32]", "target variant, UTF-8"),
-    ]);
-    table!(ControlResponse, "ftc.ControlResponse.v1", [
-        (header, "Header", ""),
-        (request_id, "u64", ""),
-        (status, "u32", "0 done, 1 refused, 2 in progress"),
-        (message_len, "u32", ""),
-        (effective_tick, "u64", "tick the swap took effect (u64::MAX: none)"),
-        (message, "[u8; 128]", "outcome, UTF-8"),
-    ]);
+    table!(
+        StateSample,
+        "ftc.StateSample.v1",
+        [
+            (header, "Header", "see above"),
+            (
+                deadline_ns,
+                "u64",
+                "absolute deadline of tick k, CLOCK_MONOTONIC ns"
+            ),
+            (wake_ns, "u64", "plant wake time, ns"),
+            (t, "f64", "simulated time k·0.01, s"),
+            (q, "[f64; 2]", "joint positions, rad"),
+            (qd, "[f64; 2]", "joint velocities, rad/s"),
+            (
+                tau_cmd_prev,
+                "[f64; 2]",
+                "torque commanded over [t_{k-1}, t_k], N·m"
+            ),
+            (
+                tau_applied_prev,
+                "[f64; 2]",
+                "torque applied over [t_{k-1}, t_k] after faults, N·m"
+            ),
+            (
+                fault_alpha,
+                "[f64; 2]",
+                "ground-truth fault factor α in force (recording only)"
+            ),
+            (
+                torque_tick_prev,
+                "u64",
+                "tick of the torque used over the last interval (u64::MAX: none)"
+            ),
+            (deadline_misses, "u64", "misses since plant start"),
+            (
+                safety_mode,
+                "u64",
+                "0 normal, 1 holding last torque, 2 braking"
+            ),
+            (
+                compute_ns,
+                "u64",
+                "plant integration time of the last tick, ns"
+            ),
+            (
+                rtt_prev_ns,
+                "u64",
+                "state→torque round trip of the last tick, ns"
+            ),
+        ]
+    );
+    table!(
+        TorqueSample,
+        "ftc.TorqueSample.v1",
+        [
+            (header, "Header", ""),
+            (state_stamp_ns, "u64", "stamp of the state answered, ns"),
+            (tau, "[f64; 2]", "commanded torque τ_k, N·m"),
+            (q_ref, "[f64; 2]", "reference q_d(t_k), rad"),
+            (qd_ref, "[f64; 2]", "reference q̇_d(t_k), rad/s"),
+            (kp, "[f64; 2]", "Kp in force, 1/s²"),
+            (ki, "[f64; 2]", "Ki in force, 1/s³"),
+            (kv, "[f64; 2]", "Kv in force, 1/s"),
+            (
+                comp,
+                "[f64; 2]",
+                "torque-loss compensation factor in force (1 = none)"
+            ),
+            (gains_seq, "u64", "sequence number of the gains in force"),
+            (compute_ns, "u64", "controller compute time, ns"),
+        ]
+    );
+    table!(
+        FdiSample,
+        "ftc.FdiSample.v1",
+        [
+            (header, "Header", "instance = the fdi's --instance"),
+            (state_stamp_ns, "u64", "stamp of the state answered, ns"),
+            (r_q, "[f64; 2]", "position residual q − q̂, rad"),
+            (r_qd, "[f64; 2]", "velocity residual q̇ − q̂̇, rad/s"),
+            (r_q_dot, "[f64; 2]", "derivative of r_q, rad/s"),
+            (
+                f_hat,
+                "[f64; 2]",
+                "fault function estimate (torque lost), N·m"
+            ),
+            (
+                alpha_hat,
+                "[f64; 2]",
+                "α̂ of the isolated joint (0 elsewhere)"
+            ),
+            (alarm, "u32", "1 = fault detected"),
+            (isolated_joint, "u32", "0 none, 1 or 2"),
+            (detection_tick, "u64", "tick of the alarm (u64::MAX: none)"),
+            (valid, "u32", "1 = output valid (warm-up counts these)"),
+            (method, "u32", "1 M-ANFIS, 2 observer, other: external"),
+            (compute_ns, "u64", "fdi compute time, ns"),
+        ]
+    );
+    table!(
+        GainsSample,
+        "ftc.GainsSample.v1",
+        [
+            (header, "Header", "tick = the tick this decision answers"),
+            (
+                seq,
+                "u64",
+                "gain-set sequence number (changes only when values change)"
+            ),
+            (effective_tick, "u64", "first tick the gains apply to"),
+            (kp, "[f64; 2]", "1/s²"),
+            (ki, "[f64; 2]", "1/s³"),
+            (kv, "[f64; 2]", "1/s"),
+            (comp, "[f64; 2]", "τ_j is multiplied by this (≥ 1)"),
+            (
+                fdi_stamp_ns,
+                "u64",
+                "stamp of the fdi sample that caused the change, ns"
+            ),
+        ]
+    );
+    table!(
+        FaultCommand,
+        "ftc.FaultCommand.v1",
+        [
+            (header, "Header", ""),
+            (joint, "u32", "1 or 2"),
+            (_reserved, "u32", ""),
+            (alpha, "f64", "torque-loss factor α in [0, 1); 0 clears"),
+            (start_time, "f64", "simulated time T of u(t − T), s"),
+            (seq, "u64", "command number"),
+        ]
+    );
+    table!(
+        ControlRequest,
+        "ftc.ControlRequest.v1",
+        [
+            (header, "Header", ""),
+            (request_id, "u64", "echoed in the response"),
+            (kind, "u32", "1 = swap fdi"),
+            (name_len, "u32", "bytes of name used"),
+            (name, "[u8; 32]", "target variant, UTF-8"),
+        ]
+    );
+    table!(
+        ControlResponse,
+        "ftc.ControlResponse.v1",
+        [
+            (header, "Header", ""),
+            (request_id, "u64", ""),
+            (status, "u32", "0 done, 1 refused, 2 in progress"),
+            (message_len, "u32", ""),
+            (
+                effective_tick,
+                "u64",
+                "tick the swap took effect (u64::MAX: none)"
+            ),
+            (message, "[u8; 128]", "outcome, UTF-8"),
+        ]
+    );
 }

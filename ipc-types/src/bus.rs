@@ -217,11 +217,8 @@ impl Bus {
     }
 }
 
-type PortFactoryPubSub<T> = iceoryx2::service::port_factory::publish_subscribe::PortFactory<
-    ipc::Service,
-    T,
-    (),
->;
+type PortFactoryPubSub<T> =
+    iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
 type PortFactoryEvent = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
 /// Publishes a sample, stamping its header with the send time. Copies 100–200 bytes into the

@@ -19,12 +19,14 @@ pub fn apply(core: Option<usize>, rt: bool, priority: i32) -> RtOutcome {
         // Not core_affinity::get_core_ids(): it lists only the cores of the inherited affinity
         // mask, so a child of a pinned parent could never move to another core.
         if c >= online_cores() {
-            out.warnings
-                .push(format!("core {c} does not exist on this machine; not pinned"));
+            out.warnings.push(format!(
+                "core {c} does not exist on this machine; not pinned"
+            ));
         } else if core_affinity::set_for_current(core_affinity::CoreId { id: c }) {
             out.pinned_core = Some(c);
         } else {
-            out.warnings.push(format!("pinning to core {c} was refused"));
+            out.warnings
+                .push(format!("pinning to core {c} was refused"));
         }
     }
     if rt {

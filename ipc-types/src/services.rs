@@ -132,9 +132,7 @@ pub mod event {
 /// Checks a user-given namespace: iceoryx2 service names are paths, so keep it to a safe alphabet.
 pub fn validate_namespace(ns: &str) -> Result<(), String> {
     if ns.is_empty() || ns.len() > 64 {
-        return Err(format!(
-            "namespace '{ns}' must be 1 to 64 characters long"
-        ));
+        return Err(format!("namespace '{ns}' must be 1 to 64 characters long"));
     }
     if let Some(c) = ns
         .chars()
@@ -155,7 +153,10 @@ mod tests {
     fn names_carry_the_namespace() {
         assert_eq!(Topic::State.service_name("a"), "a/state");
         assert_eq!(Inbox::Plant.service_name("b"), "b/wake/plant");
-        assert_ne!(Topic::State.service_name("a"), Topic::State.service_name("b"));
+        assert_ne!(
+            Topic::State.service_name("a"),
+            Topic::State.service_name("b")
+        );
     }
 
     #[test]

@@ -52,7 +52,15 @@ pub fn request_termination() {
 /// Returns false when the parent is already gone.
 pub fn die_with_parent() -> bool {
     // SAFETY: prctl(PR_SET_PDEATHSIG) takes a signal number only.
-    unsafe { libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM as libc::c_ulong, 0, 0, 0) };
+    unsafe {
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGTERM as libc::c_ulong,
+            0,
+            0,
+            0,
+        )
+    };
     // The parent may have died before the prctl: then we were re-parented already.
     // SAFETY: getppid has no preconditions.
     unsafe { libc::getppid() != 1 }

@@ -147,9 +147,15 @@ mod tests {
         };
         assert!(state(&s).is_ok());
         s.q[1] = f64::NAN;
-        assert!(matches!(state(&s), Err(SampleError::NotFinite { field: "q", .. })));
+        assert!(matches!(
+            state(&s),
+            Err(SampleError::NotFinite { field: "q", .. })
+        ));
         s.q[1] = 1e9;
-        assert!(matches!(state(&s), Err(SampleError::Absurd { field: "q", .. })));
+        assert!(matches!(
+            state(&s),
+            Err(SampleError::Absurd { field: "q", .. })
+        ));
         s.q[1] = 0.0;
         s.qd[0] = f64::INFINITY;
         assert!(state(&s).is_err());

@@ -43,7 +43,10 @@ impl ArmParams {
     #[inline]
     pub fn coriolis(&self, q: &Vector2<f64>, qd: &Vector2<f64>) -> Vector2<f64> {
         let h = self.m2 * self.a1 * self.a2 * q[1].sin();
-        Vector2::new(-h * (2.0 * qd[0] * qd[1] + qd[1] * qd[1]), h * qd[0] * qd[0])
+        Vector2::new(
+            -h * (2.0 * qd[0] * qd[1] + qd[1] * qd[1]),
+            h * qd[0] * qd[0],
+        )
     }
 
     /// Gravity vector G(q) (angles from the horizontal, as the paper's cosines imply).

@@ -8,7 +8,10 @@ use plant::PlantConfig;
 use std::time::Duration;
 
 #[derive(Debug, Parser)]
-#[command(name = "plant", about = "Two-link arm of eq. (6) as an iceoryx2 process that owns the 100 Hz tick")]
+#[command(
+    name = "plant",
+    about = "Two-link arm of eq. (6) as an iceoryx2 process that owns the 100 Hz tick"
+)]
 struct Args {
     #[command(flatten)]
     common: CommonArgs,
@@ -58,16 +61,26 @@ fn parse_fault(s: &str) -> Result<(u32, f64, f64), String> {
     if f.len() != 3 {
         return Err(format!("'{s}' must be joint:alpha:start_time"));
     }
-    let joint = f[0].parse().map_err(|_| format!("joint '{}' is not 1 or 2", f[0]))?;
-    let alpha = f[1].parse().map_err(|_| format!("alpha '{}' is not a number", f[1]))?;
-    let start = f[2].parse().map_err(|_| format!("start time '{}' is not a number", f[2]))?;
+    let joint = f[0]
+        .parse()
+        .map_err(|_| format!("joint '{}' is not 1 or 2", f[0]))?;
+    let alpha = f[1]
+        .parse()
+        .map_err(|_| format!("alpha '{}' is not a number", f[1]))?;
+    let start = f[2]
+        .parse()
+        .map_err(|_| format!("start time '{}' is not a number", f[2]))?;
     Ok((joint, alpha, start))
 }
 
 fn parse_pair(s: &str) -> Result<[f64; 2], String> {
     let v: Vec<f64> = s
         .split(',')
-        .map(|x| x.trim().parse::<f64>().map_err(|_| format!("'{x}' is not a number")))
+        .map(|x| {
+            x.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("'{x}' is not a number"))
+        })
         .collect::<Result<_, _>>()?;
     match v.as_slice() {
         [a, b] if a.is_finite() && b.is_finite() => Ok([*a, *b]),

@@ -161,11 +161,7 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
     Ok(stats)
 }
 
-fn drain_faults(
-    sub: &bus::Sub<FaultCommand>,
-    sim: &mut PlantSim,
-    stats: &mut PlantStats,
-) {
+fn drain_faults(sub: &bus::Sub<FaultCommand>, sim: &mut PlantSim, stats: &mut PlantStats) {
     while let Ok(Some(c)) = sub.receive() {
         if c.header.layout_version != ipc_types::LAYOUT_VERSION {
             stats.rejected += 1;

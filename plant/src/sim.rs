@@ -177,9 +177,8 @@ impl PlantSim {
     fn rk4(&mut self, t: f64, h: f64, tau: &Vector2<f64>) {
         let arm = &self.cfg.arm;
         let unc = &self.unc;
-        let f = |t: f64, q: &Vector2<f64>, qd: &Vector2<f64>| {
-            arm.forward(q, qd, tau, &unc.factors(t))
-        };
+        let f =
+            |t: f64, q: &Vector2<f64>, qd: &Vector2<f64>| arm.forward(q, qd, tau, &unc.factors(t));
         let (q, qd) = (self.q, self.qd);
         let k1v = qd;
         let k1a = f(t, &q, &qd);
@@ -253,7 +252,8 @@ mod tests {
             let mut p = PlantSim::new(PlantConfig::default());
             let alpha = 0.3;
             let fault_tick = 50u64;
-            p.schedule_fault(joint, alpha, fault_tick as f64 * DT).unwrap();
+            p.schedule_fault(joint, alpha, fault_tick as f64 * DT)
+                .unwrap();
             let tau = [4.0, -2.5];
             for k in 0..100u64 {
                 p.advance(Some(tau));
@@ -268,7 +268,10 @@ mod tests {
                 };
                 assert_eq!(s.tau_applied_prev[j], expect, "tick {k}");
                 assert_eq!(s.tau_applied_prev[o], tau[o]);
-                assert_eq!(s.fault_alpha[j], if k + 1 >= fault_tick { alpha } else { 0.0 });
+                assert_eq!(
+                    s.fault_alpha[j],
+                    if k + 1 >= fault_tick { alpha } else { 0.0 }
+                );
             }
         }
     }
@@ -316,7 +319,11 @@ mod tests {
         assert_eq!(s.safety_mode, 2);
         assert_eq!(s.deadline_misses, 305);
         // Held still under gravity: velocities near zero, no fall.
-        assert!(s.qd[0].abs() < 1e-2 && s.qd[1].abs() < 1e-2, "qd {:?}", s.qd);
+        assert!(
+            s.qd[0].abs() < 1e-2 && s.qd[1].abs() < 1e-2,
+            "qd {:?}",
+            s.qd
+        );
     }
 
     #[test]

@@ -76,7 +76,11 @@ mod tests {
         }
         // It really varies: each term spans most of its band over 1000 s.
         for j in 0..3 {
-            assert!(hi[j] - lo[j] > 0.05, "term {j} spans only {}", hi[j] - lo[j]);
+            assert!(
+                hi[j] - lo[j] > 0.05,
+                "term {j} spans only {}",
+                hi[j] - lo[j]
+            );
         }
     }
 

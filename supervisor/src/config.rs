@@ -193,12 +193,11 @@ impl Config {
             message,
         };
         let mut base: toml::Table = DEFAULT_TOML.parse().expect("embedded default parses");
-        let user: toml::Table = text.parse().map_err(|e: toml::de::Error| err(e.to_string()))?;
+        let user: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| err(e.to_string()))?;
         // Variants are a set the user names, not a patch of the default set.
-        let replaces_variants = user
-            .get("fdi")
-            .and_then(|f| f.get("variants"))
-            .is_some();
+        let replaces_variants = user.get("fdi").and_then(|f| f.get("variants")).is_some();
         if replaces_variants {
             if let Some(toml::Value::Table(f)) = base.get_mut("fdi") {
                 f.remove("variants");
@@ -227,7 +226,10 @@ impl Config {
         self.scenario()?.validate()?;
         let p = &self.plant;
         if !(0.0..=0.5).contains(&p.uncertainty) {
-            return Err(format!("plant.uncertainty {} is outside [0, 0.5]", p.uncertainty));
+            return Err(format!(
+                "plant.uncertainty {} is outside [0, 0.5]",
+                p.uncertainty
+            ));
         }
         if !p.q0.iter().all(|v| v.is_finite()) {
             return Err("plant.q0 must be finite".into());

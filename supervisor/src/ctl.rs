@@ -24,8 +24,12 @@ pub fn swap_fdi(namespace: &str, to: &str, timeout: Duration) -> anyhow::Result<
         anyhow::bail!("no supervisor is running in namespace '{namespace}'");
     }
     let id = ((std::process::id() as u64) << 32) | (ipc_types::time::monotonic_ns() & 0xffff_ffff);
-    let req = ControlRequest::swap(id, to)
-        .ok_or_else(|| anyhow::anyhow!("variant name '{to}' is longer than {} bytes", ipc_types::NAME_LEN))?;
+    let req = ControlRequest::swap(id, to).ok_or_else(|| {
+        anyhow::anyhow!(
+            "variant name '{to}' is longer than {} bytes",
+            ipc_types::NAME_LEN
+        )
+    })?;
     bus::publish(&req_pub, req).map_err(anyhow::Error::msg)?;
     let _ = wake_sup.notify();
     let start = Instant::now();

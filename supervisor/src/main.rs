@@ -147,7 +147,11 @@ fn real_main() -> anyhow::Result<()> {
                 let rec = supervisor::record::Recording::read(&a.out.join("recording.csv"))?;
                 let set = supervisor::plots::render(&rec, Some(&report), &a.out)
                     .context("rendering plots")?;
-                println!("plots: {} PNG files in {}", set.files.len(), a.out.display());
+                println!(
+                    "plots: {} PNG files in {}",
+                    set.files.len(),
+                    a.out.display()
+                );
             }
             if report.ended_by.starts_with("signal") {
                 std::process::exit(130);
@@ -209,11 +213,12 @@ fn real_main() -> anyhow::Result<()> {
         }
         Cmd::Config => print!("{}", supervisor::config::DEFAULT_TOML),
         Cmd::Ctl {
-            cmd: CtlCmd::SwapFdi {
-                to,
-                namespace,
-                timeout,
-            },
+            cmd:
+                CtlCmd::SwapFdi {
+                    to,
+                    namespace,
+                    timeout,
+                },
         } => {
             let o = supervisor::ctl::swap_fdi(
                 &namespace,

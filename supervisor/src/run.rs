@@ -14,9 +14,8 @@ use ipc_types::cli::Clock;
 use ipc_types::services::{event, Inbox, Topic};
 use ipc_types::time::monotonic_ns;
 use ipc_types::{
-    signals, validate, ControlRequest, ControlResponse, FaultCommand, FdiSample, GainsSample, Header,
-    StateSample, TorqueSample,
-    DT, NO_TICK,
+    signals, validate, ControlRequest, ControlResponse, FaultCommand, FdiSample, GainsSample,
+    Header, StateSample, TorqueSample, DT, NO_TICK,
 };
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -671,7 +670,11 @@ impl<'o> Session<'o> {
     }
 
     fn recovered(&mut self, role: Role) {
-        if let Some(i) = self.awaiting_recovery.iter().position(|(r, _, _)| *r == role) {
+        if let Some(i) = self
+            .awaiting_recovery
+            .iter()
+            .position(|(r, _, _)| *r == role)
+        {
             let (_, died, idx) = self.awaiting_recovery.remove(i);
             if let Some(r) = self.report.restarts.get_mut(idx) {
                 r.recovery_ms = Some(died.elapsed().as_secs_f64() * 1e3);
@@ -680,7 +683,10 @@ impl<'o> Session<'o> {
     }
 
     fn active_fdi_alive(&self) -> bool {
-        self.children.fdi.as_ref().is_some_and(|f| f.proc.exit.is_none())
+        self.children
+            .fdi
+            .as_ref()
+            .is_some_and(|f| f.proc.exit.is_none())
     }
 
     fn finalize(&mut self, p: &Ports, overdue_ns: u64) -> anyhow::Result<()> {
@@ -794,9 +800,8 @@ impl<'o> Session<'o> {
                 }
                 if let Some((fault_deadline, seq0)) = self.fault_pending {
                     if t.gains_seq > seq0 {
-                        self.report.latency_us.fault_to_gains_ms = Some(
-                            t.header.stamp_ns.saturating_sub(fault_deadline) as f64 / 1e6,
-                        );
+                        self.report.latency_us.fault_to_gains_ms =
+                            Some(t.header.stamp_ns.saturating_sub(fault_deadline) as f64 / 1e6);
                         self.fault_pending = None;
                     }
                 }
@@ -1041,7 +1046,10 @@ impl<'o> Session<'o> {
         let plant_alive = self.children.plant.as_mut().is_some_and(|c| c.alive());
         let states_flow = self.last_seen[0].elapsed() < hang;
         let checks = [
-            (Role::Plant, self.last_seen[0].elapsed() > hang && plant_alive),
+            (
+                Role::Plant,
+                self.last_seen[0].elapsed() > hang && plant_alive,
+            ),
             (
                 Role::Controller,
                 states_flow && self.last_seen[1].elapsed() > hang,
@@ -1082,7 +1090,9 @@ impl<'o> Session<'o> {
                 Role::Fdi => self.children.fdi.as_mut().map(|f| &mut f.proc),
             };
             let Some(c) = c else { continue };
-            let Some(status) = c.poll_exit() else { continue };
+            let Some(status) = c.poll_exit() else {
+                continue;
+            };
             let reason = if let Some(i) = self.hung.iter().position(|r| *r == role) {
                 self.hung.remove(i);
                 "hung (no answer), killed".to_string()
@@ -1182,7 +1192,8 @@ impl<'o> Session<'o> {
             }
             let role_idx = r.role as usize;
             self.last_seen[role_idx] = Instant::now();
-            self.awaiting_recovery.push((r.role, r.died, r.restart_index));
+            self.awaiting_recovery
+                .push((r.role, r.died, r.restart_index));
         }
         // Retired processes: reap; SIGKILL whoever ignores SIGTERM for 2 s.
         let mut reaped = false;
@@ -1209,7 +1220,10 @@ impl<'o> Session<'o> {
         self.last_sample = Instant::now();
         let pids = [
             ("plant", self.children.plant.as_ref().map(|c| c.pid)),
-            ("controller", self.children.controller.as_ref().map(|c| c.pid)),
+            (
+                "controller",
+                self.children.controller.as_ref().map(|c| c.pid),
+            ),
             ("fdi", self.children.fdi.as_ref().map(|c| c.proc.pid)),
             ("supervisor", Some(std::process::id())),
         ];

@@ -156,7 +156,10 @@ pub fn soak(
     cfg.scenario.swaps = sched.swaps.clone();
     cfg.validate().map_err(anyhow::Error::msg)?;
     std::fs::create_dir_all(out)?;
-    std::fs::write(out.join("schedule.json"), serde_json::to_string_pretty(&sched)?)?;
+    std::fs::write(
+        out.join("schedule.json"),
+        serde_json::to_string_pretty(&sched)?,
+    )?;
     let pf: Vec<ProcessFault> = sched
         .process_faults
         .iter()
@@ -219,7 +222,10 @@ pub fn soak(
         ));
     }
     if s.missed_alpha_ge_0_3 > 0 {
-        v.push(format!("{} faults with α ≥ 0.3 missed", s.missed_alpha_ge_0_3));
+        v.push(format!(
+            "{} faults with α ≥ 0.3 missed",
+            s.missed_alpha_ge_0_3
+        ));
     }
     if report.ended_by != "duration" {
         v.push(format!("run ended by {}", report.ended_by));
@@ -360,7 +366,10 @@ mod tests {
         let v = vec!["manfis".to_string(), "observer".to_string()];
         let a = schedule(5, 600.0, &SoakPlan::default(), &v);
         let b = schedule(5, 600.0, &SoakPlan::default(), &v);
-        assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
+        assert_eq!(
+            serde_json::to_string(&a).unwrap(),
+            serde_json::to_string(&b).unwrap()
+        );
         let starts: Vec<_> = a.faults.iter().filter(|f| f.alpha > 0.0).collect();
         assert!(starts.len() > 50, "{} faults in 10 min", starts.len());
         assert!(starts.iter().all(|f| (0.2..=0.8).contains(&f.alpha)));
@@ -370,7 +379,11 @@ mod tests {
             assert!(w[1].time > w[0].time);
         }
         assert!(a.faults.windows(2).all(|w| w[1].time >= w[0].time));
-        assert!((8..=12).contains(&a.process_faults.len()), "{}", a.process_faults.len());
+        assert!(
+            (8..=12).contains(&a.process_faults.len()),
+            "{}",
+            a.process_faults.len()
+        );
         assert!(!a.swaps.is_empty());
     }
 }

@@ -16,14 +16,24 @@ fn python_has_iceoryx2() -> bool {
 #[test]
 fn python_example_reads_live_state_samples() {
     if !python_has_iceoryx2() {
-        eprintln!("SKIPPED: the iceoryx2 Python package is not installed (pip install iceoryx2==0.10.0)");
+        eprintln!(
+            "SKIPPED: the iceoryx2 Python package is not installed (pip install iceoryx2==0.10.0)"
+        );
         return;
     }
     let out = out_dir("py");
     let ns = namespace("py");
     let cfg = config(&out, "[fdi]\nactive = \"none\"\n");
     let mut sup = Command::new(bin("supervisor"))
-        .args(["run", "--duration", "5", "--config", cfg.to_str().unwrap(), "--namespace", &ns])
+        .args([
+            "run",
+            "--duration",
+            "5",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--namespace",
+            &ns,
+        ])
         .args(["--out", out.to_str().unwrap(), "--no-plots", "--quiet"])
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
@@ -38,7 +48,12 @@ fn python_example_reads_live_state_samples() {
     let o = sup.wait().unwrap();
     assert!(o.success());
     let text = String::from_utf8_lossy(&py.stdout);
-    assert!(py.status.success(), "python failed: {}{}", text, String::from_utf8_lossy(&py.stderr));
+    assert!(
+        py.status.success(),
+        "python failed: {}{}",
+        text,
+        String::from_utf8_lossy(&py.stderr)
+    );
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(lines.len(), 10, "{text}");
     // Consecutive ticks with plausible joint angles, as the Rust side recorded them.
@@ -51,5 +66,9 @@ fn python_example_reads_live_state_samples() {
     let q1 = rec.col("q1").unwrap();
     let first = ticks[0] as usize;
     let printed_q1: f64 = lines[0].split_whitespace().nth(5).unwrap().parse().unwrap();
-    assert!((printed_q1 - q1[first]).abs() < 1e-5, "python {printed_q1} vs recording {}", q1[first]);
+    assert!(
+        (printed_q1 - q1[first]).abs() < 1e-5,
+        "python {printed_q1} vs recording {}",
+        q1[first]
+    );
 }

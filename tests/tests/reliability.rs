@@ -10,21 +10,38 @@ fn twenty_controller_kills_in_a_row_all_restart_and_recover() {
     let out = out_dir("kill20");
     let ns = namespace("kill20");
     let kills: Vec<String> = (1..=20)
-        .map(|i| format!("{{ time = {:.1}, target = \"controller\", kind = \"kill\" }}", i as f64 * 0.5))
+        .map(|i| {
+            format!(
+                "{{ time = {:.1}, target = \"controller\", kind = \"kill\" }}",
+                i as f64 * 0.5
+            )
+        })
         .collect();
     let text = format!(
         "[run]\nduration = 11.0\n[fdi]\nactive = \"none\"\n[restart.controller]\npolicy = \"on-failure\"\nmax = 25\nbackoff_ms = 1\n[scenario]\nfaults = []\nprocess_faults = [{}]\n",
         kills.join(", ")
     );
     let cfg = config(&out, &text);
-    let o = supervisor(&["run", "--config", cfg.to_str().unwrap(), "--namespace", &ns, "--out", out.to_str().unwrap(), "--no-plots", "--quiet"]);
+    let o = supervisor(&[
+        "run",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--namespace",
+        &ns,
+        "--out",
+        out.to_str().unwrap(),
+        "--no-plots",
+        "--quiet",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let r = report(&out);
     let restarts = r["restarts"].as_array().unwrap();
     assert_eq!(restarts.len(), 20, "{restarts:?}");
     for x in restarts {
         assert_eq!(x["process"], "controller");
-        let ms = x["recovery_ms"].as_f64().unwrap_or_else(|| panic!("never recovered: {x}"));
+        let ms = x["recovery_ms"]
+            .as_f64()
+            .unwrap_or_else(|| panic!("never recovered: {x}"));
         assert!(ms < 1000.0, "recovery took {ms} ms");
     }
     assert_eq!(r["ticks"], 1100);
@@ -43,10 +60,24 @@ fn a_hung_controller_is_killed_the_plant_brakes_and_control_resumes_without_a_ju
     let ns = namespace("hang");
     let text = "[run]\nduration = 8.0\n[fdi]\nactive = \"none\"\n[scenario]\nfaults = []\nprocess_faults = [{ time = 3.0, target = \"controller\", kind = \"stop\" }]\n";
     let cfg = config(&out, text);
-    let o = supervisor(&["run", "--config", cfg.to_str().unwrap(), "--namespace", &ns, "--out", out.to_str().unwrap(), "--no-plots", "--quiet"]);
+    let o = supervisor(&[
+        "run",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--namespace",
+        &ns,
+        "--out",
+        out.to_str().unwrap(),
+        "--no-plots",
+        "--quiet",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let r = report(&out);
-    assert_eq!(r["restarts"][0]["reason"], "hung (no answer), killed", "{}", r["restarts"]);
+    assert_eq!(
+        r["restarts"][0]["reason"], "hung (no answer), killed",
+        "{}",
+        r["restarts"]
+    );
     assert!(r["restarts"][0]["recovery_ms"].as_f64().is_some());
     let rec = Recording::read(&out.join("recording.csv")).unwrap();
     let mode = rec.col("safety_mode").unwrap();
@@ -55,12 +86,18 @@ fn a_hung_controller_is_killed_the_plant_brakes_and_control_resumes_without_a_ju
     let qd = rec.col("qd1").unwrap();
     assert!(mode.iter().any(|m| *m == 2.0), "the plant never braked");
     // First torque after the outage and the brake torque before it: no jump.
-    let back = (301..rec.len()).find(|&i| present[i] == 1.0 && present[i - 1] == 0.0).expect("control resumed");
+    let back = (301..rec.len())
+        .find(|&i| present[i] == 1.0 && present[i - 1] == 0.0)
+        .expect("control resumed");
     let first = tau[back];
     let brake_hold = rec.col("tau_applied1_prev").unwrap()[back];
-    assert!((first - brake_hold).abs() < 30.0, "torque jumped from {brake_hold} to {first} N·m");
+    assert!(
+        (first - brake_hold).abs() < 30.0,
+        "torque jumped from {brake_hold} to {first} N·m"
+    );
     // And it settles: the arm follows again by the end.
-    let e = (rec.col("q1_ref").unwrap()[rec.len() - 1] - rec.col("q1").unwrap()[rec.len() - 1]).abs();
+    let e =
+        (rec.col("q1_ref").unwrap()[rec.len() - 1] - rec.col("q1").unwrap()[rec.len() - 1]).abs();
     assert!(e < 0.02, "tracking error {e} rad at the end");
     assert!(qd[back].abs() < 0.5);
 }
@@ -68,10 +105,20 @@ fn a_hung_controller_is_killed_the_plant_brakes_and_control_resumes_without_a_ju
 fn children_of(pid: u32) -> Vec<u32> {
     let mut v = vec![];
     for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else { continue };
-        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else { continue };
-        let Some(rest) = stat.rfind(')').map(|i| &stat[i + 2..]) else { continue };
-        let ppid: u32 = rest.split_whitespace().nth(1).and_then(|x| x.parse().ok()).unwrap_or(0);
+        let Ok(p) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        let Ok(stat) = std::fs::read_to_string(format!("/proc/{p}/stat")) else {
+            continue;
+        };
+        let Some(rest) = stat.rfind(')').map(|i| &stat[i + 2..]) else {
+            continue;
+        };
+        let ppid: u32 = rest
+            .split_whitespace()
+            .nth(1)
+            .and_then(|x| x.parse().ok())
+            .unwrap_or(0);
         if ppid == pid {
             v.push(p);
         }
@@ -84,7 +131,17 @@ fn a_sigkilled_supervisor_leaves_nothing_running_and_a_fresh_run_starts() {
     let out = out_dir("supkill");
     let ns = namespace("supkill");
     let mut sup = Command::new(bin("supervisor"))
-        .args(["run", "--duration", "60", "--namespace", &ns, "--out", out.to_str().unwrap(), "--no-plots", "--quiet"])
+        .args([
+            "run",
+            "--duration",
+            "60",
+            "--namespace",
+            &ns,
+            "--out",
+            out.to_str().unwrap(),
+            "--no-plots",
+            "--quiet",
+        ])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -99,8 +156,17 @@ fn a_sigkilled_supervisor_leaves_nothing_running_and_a_fresh_run_starts() {
         std::thread::sleep(Duration::from_millis(20));
     }
     let left: Vec<_> = kids.iter().filter(|&&k| pid_exists(k)).collect();
-    assert!(left.is_empty(), "still running {:?} after {:?}", left, t0.elapsed());
-    assert!(t0.elapsed() < Duration::from_millis(1500), "children took {:?}", t0.elapsed());
+    assert!(
+        left.is_empty(),
+        "still running {:?} after {:?}",
+        left,
+        t0.elapsed()
+    );
+    assert!(
+        t0.elapsed() < Duration::from_millis(1500),
+        "children took {:?}",
+        t0.elapsed()
+    );
     // Every tick the supervisor saw is on disk and readable.
     let rec = Recording::read(&out.join("recording.csv")).unwrap();
     assert!(rec.len() > 200, "{} rows", rec.len());
@@ -108,7 +174,17 @@ fn a_sigkilled_supervisor_leaves_nothing_running_and_a_fresh_run_starts() {
     assert!(ticks.windows(2).all(|w| w[1] == w[0] + 1));
     // A fresh run in the same namespace starts and finishes.
     let out2 = out_dir("supkill2");
-    let o = supervisor(&["run", "--duration", "2", "--namespace", &ns, "--out", out2.to_str().unwrap(), "--no-plots", "--quiet"]);
+    let o = supervisor(&[
+        "run",
+        "--duration",
+        "2",
+        "--namespace",
+        &ns,
+        "--out",
+        out2.to_str().unwrap(),
+        "--no-plots",
+        "--quiet",
+    ]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert_eq!(report(&out2)["ticks"], 200);
 }
@@ -118,12 +194,27 @@ fn short_lockstep_soak_keeps_its_invariants() {
     let out = out_dir("soak");
     let ns = namespace("soak");
     let o = supervisor(&[
-        "soak", "--duration", "40", "--clock", "lockstep", "--seed", "7", "--kill-every", "10", "--swap-every", "12",
-        "--namespace", &ns, "--out", out.to_str().unwrap(), "--quiet",
+        "soak",
+        "--duration",
+        "40",
+        "--clock",
+        "lockstep",
+        "--seed",
+        "7",
+        "--kill-every",
+        "10",
+        "--swap-every",
+        "12",
+        "--namespace",
+        &ns,
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
     ]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{text}\n{}", stderr(&o));
-    let s: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("soak.json")).unwrap()).unwrap();
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("soak.json")).unwrap()).unwrap();
     assert_eq!(s["invariants_ok"], true, "{s}");
     assert_eq!(s["lost_samples"], 0);
     assert_eq!(s["ticks_recorded"], 4000);

@@ -50,7 +50,11 @@ fn realtime_run_of_three_seconds_ends_by_itself_with_300_ticks_and_reaps_everyth
 }
 
 /// Reads the per-tick values a lockstep run recorded and the same ticks of the in-process loop.
-fn assert_recording_equals_in_process(out: &std::path::Path, cfg: &Config, diag: Option<&mut dyn closed_loop::Diagnoser>) {
+fn assert_recording_equals_in_process(
+    out: &std::path::Path,
+    cfg: &Config,
+    diag: Option<&mut dyn closed_loop::Diagnoser>,
+) {
     let rec = Recording::read(&out.join("recording.csv")).unwrap();
     let mut records: Vec<TickRecord> = vec![];
     closed_loop::run(&cfg.loop_config().unwrap(), diag, |r| records.push(*r));
@@ -66,9 +70,15 @@ fn assert_recording_equals_in_process(out: &std::path::Path, cfg: &Config, diag:
         ("kp1", Box::new(|r| r.gains.kp[0])),
         ("comp1", Box::new(|r| r.gains.comp[0])),
         ("alpha1_true", Box::new(|r| r.state.fault_alpha[0])),
-        ("f_hat1", Box::new(|r| r.fdi.map(|f| f.f_hat[0]).unwrap_or(0.0))),
+        (
+            "f_hat1",
+            Box::new(|r| r.fdi.map(|f| f.f_hat[0]).unwrap_or(0.0)),
+        ),
         ("r_q1", Box::new(|r| r.fdi.map(|f| f.r_q[0]).unwrap_or(0.0))),
-        ("alarm", Box::new(|r| r.fdi.map(|f| f.alarm as f64).unwrap_or(0.0))),
+        (
+            "alarm",
+            Box::new(|r| r.fdi.map(|f| f.alarm as f64).unwrap_or(0.0)),
+        ),
     ];
     for (name, f) in checks {
         let got = col(name);
@@ -91,7 +101,15 @@ fn lockstep_run_equals_the_in_process_closed_loop_bit_for_bit() {
     let text = format!("{NO_FDI}[run]\nclock = \"lockstep\"\nduration = 6.0\nseed = 9\n[scenario]\nfaults = [{{ time = 3.0, joint = 2, alpha = 0.3 }}]\n");
     let cfg_path = config(&out, &text);
     let o = supervisor(&[
-        "run", "--config", cfg_path.to_str().unwrap(), "--namespace", &ns, "--out", out.to_str().unwrap(), "--no-plots", "--quiet",
+        "run",
+        "--config",
+        cfg_path.to_str().unwrap(),
+        "--namespace",
+        &ns,
+        "--out",
+        out.to_str().unwrap(),
+        "--no-plots",
+        "--quiet",
     ]);
     assert!(o.status.success(), "supervisor failed: {}", stderr(&o));
     let r = report(&out);
@@ -109,7 +127,15 @@ fn lockstep_with_the_observer_fdi_and_ftc_equals_the_in_process_loop() {
     let text = "[run]\nclock = \"lockstep\"\nduration = 30.0\nftc = \"comp\"\n[fdi]\nactive = \"observer\"\n";
     let cfg_path = config(&out, text);
     let o = supervisor(&[
-        "run", "--config", cfg_path.to_str().unwrap(), "--namespace", &ns, "--out", out.to_str().unwrap(), "--no-plots", "--quiet",
+        "run",
+        "--config",
+        cfg_path.to_str().unwrap(),
+        "--namespace",
+        &ns,
+        "--out",
+        out.to_str().unwrap(),
+        "--no-plots",
+        "--quiet",
     ]);
     assert!(o.status.success(), "supervisor failed: {}", stderr(&o));
     let r = report(&out);
@@ -127,10 +153,21 @@ fn two_namespaces_at_once_do_not_see_each_other() {
         .map(|(name, seed)| {
             let out = out_dir(name);
             let ns = namespace(name);
-            let text = format!("{NO_FDI}[run]\nclock = \"lockstep\"\nduration = 4.0\nseed = {seed}\n");
+            let text =
+                format!("{NO_FDI}[run]\nclock = \"lockstep\"\nduration = 4.0\nseed = {seed}\n");
             let cfg_path = config(&out, &text);
             let child = std::process::Command::new(bin("supervisor"))
-                .args(["run", "--config", cfg_path.to_str().unwrap(), "--namespace", &ns, "--out", out.to_str().unwrap(), "--no-plots", "--quiet"])
+                .args([
+                    "run",
+                    "--config",
+                    cfg_path.to_str().unwrap(),
+                    "--namespace",
+                    &ns,
+                    "--out",
+                    out.to_str().unwrap(),
+                    "--no-plots",
+                    "--quiet",
+                ])
                 .stdout(std::process::Stdio::null())
                 .stderr(std::process::Stdio::piped())
                 .spawn()
@@ -161,12 +198,26 @@ fn assert_one_clear_error(o: &std::process::Output, needle: &str) {
 fn bad_input_gives_one_clear_error_line() {
     let out = out_dir("bad");
     let cfg = config(&out, "[run]\ndurration = 3.0\n");
-    let o = supervisor(&["run", "--config", cfg.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    let o = supervisor(&[
+        "run",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
     assert_one_clear_error(&o, "durration");
     let o = supervisor(&["run", "--duration", "-2", "--out", out.to_str().unwrap()]);
     assert_one_clear_error(&o, "duration");
     let o = std::process::Command::new(bin("supervisor"))
-        .args(["run", "--duration", "1", "--out", out.to_str().unwrap(), "--namespace", &namespace("nobin")])
+        .args([
+            "run",
+            "--duration",
+            "1",
+            "--out",
+            out.to_str().unwrap(),
+            "--namespace",
+            &namespace("nobin"),
+        ])
         .env("FTC_BIN_DIR", "/nonexistent-bin-dir")
         .output()
         .unwrap();

@@ -8,7 +8,15 @@ fn run_cfg(test: &str, cfg_text: &str) -> (serde_json::Value, std::process::Outp
     let ns = namespace(test);
     let cfg = config(&out, cfg_text);
     let o = supervisor(&[
-        "run", "--config", cfg.to_str().unwrap(), "--namespace", &ns, "--out", out.to_str().unwrap(), "--no-plots", "--quiet",
+        "run",
+        "--config",
+        cfg.to_str().unwrap(),
+        "--namespace",
+        &ns,
+        "--out",
+        out.to_str().unwrap(),
+        "--no-plots",
+        "--quiet",
     ]);
     assert!(o.status.success(), "supervisor failed: {}", stderr(&o));
     (report(&out), o)
@@ -27,7 +35,12 @@ fn swaps(times: impl Iterator<Item = f64>) -> String {
 
 fn assert_swaps_clean(r: &serde_json::Value, n: usize) {
     let s = r["fdi_swaps"].as_array().unwrap();
-    assert_eq!(s.len(), n, "swaps {s:?} refusals {}", r["fdi_swap_refusals"]);
+    assert_eq!(
+        s.len(),
+        n,
+        "swaps {s:?} refusals {}",
+        r["fdi_swap_refusals"]
+    );
     for w in s {
         assert_eq!(w["gap_ticks"], 0, "{w}");
         assert!(w["duration_ms"].as_f64().unwrap() > 0.0);
@@ -72,7 +85,10 @@ fn refused(test: &str, variant: &str, expect: &str) {
     let refusals = r["fdi_swap_refusals"].as_array().unwrap();
     assert_eq!(refusals.len(), 1, "{r}");
     let why = refusals[0]["reason"].as_str().unwrap();
-    assert!(why.contains(expect), "reason '{why}' does not say '{expect}'");
+    assert!(
+        why.contains(expect),
+        "reason '{why}' does not say '{expect}'"
+    );
     assert!(r["fdi_swaps"].as_array().unwrap().is_empty());
     // The active fdi answered every tick throughout.
     assert_eq!(r["fdi_missing_ticks"], 0);
@@ -88,7 +104,11 @@ fn fdi_cmd(misbehave: &str) -> String {
 
 #[test]
 fn a_candidate_that_cannot_start_is_refused() {
-    refused("sw-nostart", "command = [\"/nonexistent/fdi\"]", "cannot start");
+    refused(
+        "sw-nostart",
+        "command = [\"/nonexistent/fdi\"]",
+        "cannot start",
+    );
 }
 
 #[test]
@@ -108,7 +128,11 @@ fn a_candidate_that_publishes_stale_samples_is_refused() {
 
 #[test]
 fn a_candidate_of_another_layout_version_is_refused() {
-    refused("sw-layout", &fdi_cmd("layout-version:2"), "layout version 2");
+    refused(
+        "sw-layout",
+        &fdi_cmd("layout-version:2"),
+        "layout version 2",
+    );
 }
 
 #[test]
@@ -126,7 +150,17 @@ fn ctl_swaps_a_running_supervisor_and_refuses_unknown_names() {
     let out = out_dir("ctl");
     let ns = namespace("ctl");
     let mut sup = std::process::Command::new(bin("supervisor"))
-        .args(["run", "--duration", "8", "--namespace", &ns, "--out", out.to_str().unwrap(), "--no-plots", "--quiet"])
+        .args([
+            "run",
+            "--duration",
+            "8",
+            "--namespace",
+            &ns,
+            "--out",
+            out.to_str().unwrap(),
+            "--no-plots",
+            "--quiet",
+        ])
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -134,17 +168,35 @@ fn ctl_swaps_a_running_supervisor_and_refuses_unknown_names() {
     std::thread::sleep(std::time::Duration::from_secs(2));
     let o = supervisor(&["ctl", "swap-fdi", "--to", "nope", "--namespace", &ns]);
     assert!(!o.status.success());
-    assert!(stderr(&o).contains("unknown fdi variant 'nope'"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("unknown fdi variant 'nope'"),
+        "{}",
+        stderr(&o)
+    );
     let o = supervisor(&["ctl", "swap-fdi", "--to", "observer", "--namespace", &ns]);
     let said = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", stderr(&o));
-    assert!(said.contains("swapped from manfis to observer at tick"), "{said}");
+    assert!(
+        said.contains("swapped from manfis to observer at tick"),
+        "{said}"
+    );
     assert!(sup.wait().unwrap().success());
     let r = report(&out);
     assert_eq!(r["fdi_swaps"][0]["to"], "observer");
     assert_eq!(r["fdi_swap_refusals"][0]["to"], "nope");
     assert_eq!(r["fdi_missing_ticks"], 0);
     // Without a supervisor, ctl says so.
-    let o = supervisor(&["ctl", "swap-fdi", "--to", "observer", "--namespace", &namespace("nobody")]);
-    assert!(stderr(&o).contains("no supervisor is running"), "{}", stderr(&o));
+    let o = supervisor(&[
+        "ctl",
+        "swap-fdi",
+        "--to",
+        "observer",
+        "--namespace",
+        &namespace("nobody"),
+    ]);
+    assert!(
+        stderr(&o).contains("no supervisor is running"),
+        "{}",
+        stderr(&o)
+    );
 }
