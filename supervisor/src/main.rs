@@ -145,8 +145,10 @@ fn real_main() -> anyhow::Result<()> {
             print!("{}", run::summary(&report, &a.out));
             if opts.plots {
                 let rec = supervisor::record::Recording::read(&a.out.join("recording.csv"))?;
-                let set = supervisor::plots::render(&rec, Some(&report), &a.out)
-                    .context("rendering plots")?;
+                let thr = run::residual_thresholds(&opts.config);
+                let set =
+                    supervisor::plots::render_with(&rec, Some(&report), thr.as_ref(), &a.out)
+                        .context("rendering plots")?;
                 println!(
                     "plots: {} PNG files in {}",
                     set.files.len(),
@@ -166,7 +168,11 @@ fn real_main() -> anyhow::Result<()> {
                     })?),
                     Err(_) => None,
                 };
-            let set = supervisor::plots::render(&rec, report.as_ref(), &dir)?;
+            let thr: Option<supervisor::plots::Thresholds> =
+                std::fs::read_to_string(dir.join("thresholds.json"))
+                    .ok()
+                    .and_then(|t| serde_json::from_str(&t).ok());
+            let set = supervisor::plots::render_with(&rec, report.as_ref(), thr.as_ref(), &dir)?;
             if let Some(r) = &report {
                 print!("{}", run::summary(r, &dir));
             }

@@ -31,12 +31,8 @@ pub struct PlotSet {
 
 /// Residual thresholds of the fdi, per joint as (low, high): position residual (rad), velocity
 /// residual (rad/s) and derivative of the position residual (rad/s).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Thresholds {
-    pub r_q: [(f64, f64); 2],
-    pub r_qd: [(f64, f64); 2],
-    pub r_q_dot: [(f64, f64); 2],
-}
+/// Residual bands of the fdi that ran (the same type the fdi calibrates).
+pub use fdi::detect::Thresholds;
 
 /// Renders every plot of a recorded run into `out_dir`. `report` may be None (then skip anything
 /// that needs it).
@@ -1126,14 +1122,15 @@ fn fig5_residuals(
             if let Some(l) = lims {
                 let (lo, hi) = l[j - 1];
                 let st = dashed(GREY, 2);
+                // One label for the band: the two lines are often a few pixels apart.
                 p.hlines.push(HLine {
                     y: lo,
-                    label: "low threshold".into(),
+                    label: String::new(),
                     style: st,
                 });
                 p.hlines.push(HLine {
                     y: hi,
-                    label: "high threshold".into(),
+                    label: format!("threshold band [{lo:.1e}, {hi:.1e}]"),
                     style: st,
                 });
             }
@@ -1873,7 +1870,13 @@ mod tests {
         assert!(dec.len() <= 4 * BUCKETS + 4);
         assert!(dec.iter().any(|p| p.1 == 7.0));
         // A zigzag is cut at every reversal; same-pixel points are merged.
-        let zig = [(0.0, 0.0), (1.0, 10.0), (2.0, 0.0), (2.0, 0.01), (3.0, 10.0)];
+        let zig = [
+            (0.0, 0.0),
+            (1.0, 10.0),
+            (2.0, 0.0),
+            (2.0, 0.01),
+            (3.0, 10.0),
+        ];
         let px = |p: &(f64, f64)| ((p.0 * 10.0) as i32, (p.1 * -10.0) as i32);
         let pieces = split_sharp_turns(&zig, px);
         assert_eq!(pieces.len(), 3);

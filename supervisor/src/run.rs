@@ -329,6 +329,9 @@ pub fn run_with(opts: &RunOptions, process_faults: &[ProcessFault]) -> anyhow::R
         eprintln!("supervisor: warning: {w}");
     }
 
+    if let Some(t) = residual_thresholds(cfg) {
+        std::fs::write(opts.out.join("thresholds.json"), serde_json::to_string_pretty(&t)?)?;
+    }
     let bus = Bus::new(&opts.namespace, "supervisor")?;
     // A killed earlier run may have left nodes behind in this namespace: clear them now, never
     // inside a tick.
@@ -1433,4 +1436,16 @@ fn wait_connected(bus: &Bus, expected: usize, children: &mut Children) -> anyhow
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+}
+
+/// The residual bands of the active fdi variant, for the residual plot (None for an external fdi
+/// or a model that cannot be read: the fdi process itself reports that).
+pub fn residual_thresholds(cfg: &Config) -> Option<fdi::detect::Thresholds> {
+    let v = cfg.fdi.variants.get(&cfg.fdi.active)?;
+    let method = fdi::methods::Method::parse(v.method.as_deref()?).ok()?;
+    let model = fdi::methods::load_model(v.model.as_deref()).ok()?;
+    Some(match method {
+        fdi::methods::Method::Observer => model.observer.residuals,
+        _ => model.manfis.thresholds,
+    })
 }

@@ -82,6 +82,11 @@ struct BenchOpts {
     /// Use the built-in timer-floor loop even where cyclictest is installed.
     #[arg(long)]
     no_cyclictest: bool,
+    /// Also measure where the stack's extra time goes: the iceoryx2 ping-pong with the stack's
+    /// notification fan-out, with that fan-out moved after the round trip, with the pair on two
+    /// cores, and the stack with the controller on another core than the plant.
+    #[arg(long)]
+    investigate: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -101,6 +106,9 @@ enum Role {
     /// Built-in timer floor.
     #[command(hide = true)]
     Floor(ChildArgs),
+    /// A listener standing in for the fdi or the supervisor (`--inbox fdi|supervisor`).
+    #[command(hide = true)]
+    Sink(ChildArgs),
 }
 
 #[derive(Debug, Clone, Args)]
@@ -121,6 +129,18 @@ struct ChildArgs {
     /// Where the measuring child writes its result (JSON).
     #[arg(long)]
     result: Option<PathBuf>,
+    /// Extra notifications of the iceoryx2 ping-pong: none (bare); stack (the plant notifies
+    /// controller, fdi and supervisor before it waits, the controller notifies plant and
+    /// supervisor, as the stack does today); deferred (only the pair notify each other inside
+    /// the round trip; the pinger notifies fdi and supervisor after the answer).
+    #[arg(long, default_value = "none", value_parser = ["none", "stack", "deferred"])]
+    fanout: String,
+    /// State subscribers besides the ponger (the sinks) the pinger waits for.
+    #[arg(long, default_value_t = 0)]
+    sinks: usize,
+    /// Inbox of a sink: fdi or supervisor.
+    #[arg(long, default_value = "supervisor", value_parser = ["fdi", "supervisor"])]
+    inbox: String,
 }
 
 /// The socket of a Unix-socket child is always this descriptor.
@@ -135,6 +155,7 @@ fn main() {
         Some(Role::UdsPing(a)) => uds_ping(a),
         Some(Role::UdsPong(a)) => uds_pong(a),
         Some(Role::Floor(a)) => floor(a),
+        Some(Role::Sink(a)) => sink(a),
     };
     if let Err(e) = r {
         eprintln!("bench: error: {e:#}");
@@ -343,12 +364,12 @@ fn write_result(a: &ChildArgs, r: &ChildResult) -> Result<()> {
 }
 
 /// Start-up only: polls until the ponger has subscribed to state and published torque.
-fn wait_for_pong(bus: &Bus) -> Result<()> {
+fn wait_for_pong(bus: &Bus, state_subscribers: usize) -> Result<()> {
     let start = Instant::now();
     loop {
         let subs = bus.subscriber_count::<StateSample>(Topic::State)?;
         let pubs = bus.publisher_count::<TorqueSample>(Topic::Torque)?;
-        if subs >= 1 && pubs >= 1 {
+        if subs >= state_subscribers && pubs >= 1 {
             return Ok(());
         }
         if signals::termination_requested() {
@@ -369,7 +390,18 @@ fn ping(a: &ChildArgs) -> Result<()> {
     let torque_sub = bus.subscriber::<TorqueSample>(Topic::Torque)?;
     let state_pub = bus.publisher::<StateSample>(Topic::State)?;
     let wake_pong = bus.notifier(Inbox::Controller, event::STATE)?;
-    wait_for_pong(&bus)?;
+    let fanout = a.fanout.as_str();
+    // The fdi's and the supervisor's inboxes, notified as the plant does (or after the answer).
+    let extra = if fanout == "none" {
+        vec![]
+    } else {
+        vec![
+            bus.notifier(Inbox::Fdi, event::STATE)?,
+            bus.notifier(Inbox::Supervisor, event::STATE)?,
+        ]
+    };
+    let inside = fanout == "stack";
+    wait_for_pong(&bus, 1 + a.sinks)?;
 
     let mut m = Meter::new();
     let total = a.warmup + a.ticks;
@@ -389,6 +421,11 @@ fn ping(a: &ChildArgs) -> Result<()> {
         };
         let stamp = bus::publish(&state_pub, s).map_err(anyhow::Error::msg)?;
         let _ = wake_pong.notify();
+        if inside {
+            for n in &extra {
+                let _ = n.notify();
+            }
+        }
         let budget_end = deadline + BUDGET_NS;
         let mut answer: Option<(u64, u64)> = None; // (rtt, pong's publish stamp)
         loop {
@@ -407,6 +444,11 @@ fn ping(a: &ChildArgs) -> Result<()> {
             let _ = bus::wait(&inbox, Duration::from_nanos(budget_end - now));
         }
         bus::drain(&inbox);
+        if !inside {
+            for n in &extra {
+                let _ = n.notify();
+            }
+        }
         if k < a.warmup {
             continue;
         }
@@ -429,6 +471,12 @@ fn pong(a: &ChildArgs) -> Result<()> {
     let inbox = bus.listener(Inbox::Controller)?;
     let state_sub = bus.subscriber::<StateSample>(Topic::State)?;
     let wake_ping = bus.notifier(Inbox::Plant, event::TORQUE)?;
+    // As the controller: wake the plant, then the supervisor, before waiting again.
+    let wake_sup = if a.fanout == "stack" {
+        Some(bus.notifier(Inbox::Supervisor, event::TORQUE)?)
+    } else {
+        None
+    };
     let torque_pub = bus.publisher::<TorqueSample>(Topic::Torque)?;
     while !signals::termination_requested() {
         let _ = bus::wait(&inbox, Duration::from_millis(200));
@@ -444,7 +492,41 @@ fn pong(a: &ChildArgs) -> Result<()> {
         };
         bus::publish(&torque_pub, t).map_err(anyhow::Error::msg)?;
         let _ = wake_ping.notify();
+        if let Some(n) = &wake_sup {
+            let _ = n.notify();
+        }
     }
+    Ok(())
+}
+
+/// Stands in for the fdi or the supervisor: wakes on its inbox and drains what it subscribes to.
+fn sink(a: &ChildArgs) -> Result<()> {
+    let _rt = child_setup(a);
+    let (inbox_id, name) = match a.inbox.as_str() {
+        "fdi" => (Inbox::Fdi, "sink-fdi"),
+        _ => (Inbox::Supervisor, "sink-supervisor"),
+    };
+    let bus = Bus::new(&a.namespace, name)?;
+    let inbox = bus.listener(inbox_id)?;
+    let torque_sub = if inbox_id == Inbox::Supervisor {
+        Some(bus.subscriber::<TorqueSample>(Topic::Torque)?)
+    } else {
+        None
+    };
+    let state_sub = bus.subscriber::<StateSample>(Topic::State)?;
+    let mut seen = 0u64;
+    while !signals::termination_requested() {
+        let _ = bus::wait(&inbox, Duration::from_millis(200));
+        while let Ok(Some(s)) = state_sub.receive() {
+            seen = seen.max(s.header.tick);
+        }
+        if let Some(t) = &torque_sub {
+            while let Ok(Some(x)) = t.receive() {
+                seen = seen.max(x.header.tick);
+            }
+        }
+    }
+    eprintln!("{name}: newest tick seen {seen}");
     Ok(())
 }
 
@@ -665,9 +747,22 @@ impl Kid {
                 Ok(())
             });
         }
-        let child = cmd
-            .spawn()
-            .with_context(|| format!("cannot start {name} ({})", program.display()))?;
+        // A child's *default* slack is its parent's current slack at fork, and cyclictest
+        // resets its current slack to that default: so lower ours around the fork.
+        // SAFETY: prctl on the calling thread with integer arguments only.
+        let old_slack =
+            timer_slack.then(|| unsafe { libc::prctl(libc::PR_GET_TIMERSLACK, 0, 0, 0, 0) });
+        if timer_slack {
+            // SAFETY: as above.
+            unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0) };
+        }
+        let spawned = cmd.spawn();
+        if let Some(old) = old_slack.filter(|&s| s > 0) {
+            // SAFETY: as above.
+            unsafe { libc::prctl(libc::PR_SET_TIMERSLACK, old as libc::c_ulong, 0, 0, 0) };
+        }
+        let child =
+            spawned.with_context(|| format!("cannot start {name} ({})", program.display()))?;
         Ok(Self {
             name: name.to_string(),
             child: Some(child),
@@ -939,6 +1034,27 @@ struct Variant {
     bars: Bars,
 }
 
+/// Where the stack's extra round-trip time goes (`--investigate`).
+#[derive(Debug, Clone, Serialize)]
+struct Investigation {
+    sched: String,
+    /// Whether an fdi sink stood in for an fdi (as in the stack run of the same scheduling).
+    with_fdi: bool,
+    /// The bare ping-pong plus the stack's fan-out inside the round trip: the pinger notifies
+    /// pong, fdi and supervisor inboxes before it waits; the ponger notifies pinger, then the
+    /// supervisor (sinks on the fdi and supervisor cores stand in for them).
+    fanout_stack: PingPong,
+    /// The same fan-out moved out of the round trip: the pair notify only each other; the pinger
+    /// notifies fdi and supervisor after the answer.
+    fanout_deferred: PingPong,
+    /// The bare ping-pong with the ponger on `split_core`.
+    split_cores: PingPong,
+    split_core: usize,
+    /// The stack with the controller on `split_core`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    stack_split: Option<Stack>,
+}
+
 #[derive(Debug, Clone, Serialize)]
 struct BenchJson {
     date_utc: String,
@@ -951,6 +1067,8 @@ struct BenchJson {
     #[serde(flatten)]
     rt: Option<Variant>,
     default_sched: Option<Variant>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    investigation: Vec<Investigation>,
     notes: Vec<String>,
 }
 
@@ -1007,19 +1125,69 @@ fn read_result(p: &Path) -> Result<ChildResult> {
 }
 
 fn run_bare(ctx: &Ctx, rt: bool) -> Result<PingPong> {
-    let ns = format!("bench-{}-{}", std::process::id(), tag(rt));
-    let res = ctx.raw.join(format!("iceoryx2-{}.json", tag(rt)));
+    run_iceoryx2(ctx, rt, "none", false, ctx.pinning.controller, "iceoryx2")
+}
+
+/// An iceoryx2 ping-pong: pinger on the plant's core, ponger on `pong_core`; with a fan-out,
+/// sinks stand in for the supervisor (never rt) and, `with_fdi`, the fdi (rt like the stack's).
+fn run_iceoryx2(
+    ctx: &Ctx,
+    rt: bool,
+    fanout: &str,
+    with_fdi: bool,
+    pong_core: Option<usize>,
+    name: &str,
+) -> Result<PingPong> {
+    let ns = format!("bench-{}-{}-{name}", std::process::id(), tag(rt));
+    let res = ctx.raw.join(format!("{name}-{}.json", tag(rt)));
     let _ = std::fs::remove_file(&res);
+    let unused = ctx.raw.join("unused");
+    let sinks = match (fanout, with_fdi) {
+        ("none", _) => 0,
+        (_, true) => 2,
+        (_, false) => 1,
+    };
+    let fan = [
+        "--fanout".to_string(),
+        fanout.to_string(),
+        "--sinks".into(),
+        sinks.to_string(),
+    ];
     let a0 = snapshot();
+    let mut sinks = vec![];
+    if fanout != "none" {
+        for (inbox, core, sink_rt) in [
+            ("fdi", ctx.pinning.fdi, rt),
+            ("supervisor", ctx.pinning.supervisor, false),
+        ] {
+            if inbox == "fdi" && !with_fdi {
+                continue;
+            }
+            let args = [
+                vec!["sink".to_string(), "--inbox".into(), inbox.into()],
+                ctx.child_args(&ns, core, sink_rt, &unused),
+            ]
+            .concat();
+            sinks.push(Kid::spawn(
+                &format!("{inbox} sink"),
+                &ctx.exe,
+                &args,
+                &ctx.raw.join(format!("{name}-sink-{inbox}-{}.log", tag(rt))),
+                None,
+                false,
+            )?);
+        }
+    }
     let mut pong = Kid::spawn(
         "iceoryx2 ponger",
         &ctx.exe,
         &[
             vec!["pong".to_string()],
-            ctx.child_args(&ns, ctx.pinning.controller, rt, &ctx.raw.join("unused")),
+            ctx.child_args(&ns, pong_core, rt, &unused),
+            fan.to_vec(),
         ]
         .concat(),
-        &ctx.raw.join(format!("iceoryx2-pong-{}.log", tag(rt))),
+        &ctx.raw.join(format!("{name}-pong-{}.log", tag(rt))),
         None,
         false,
     )?;
@@ -1029,25 +1197,25 @@ fn run_bare(ctx: &Ctx, rt: bool) -> Result<PingPong> {
         &[
             vec!["ping".to_string()],
             ctx.child_args(&ns, ctx.pinning.plant, rt, &res),
+            fan.to_vec(),
         ]
         .concat(),
-        &ctx.raw.join(format!("iceoryx2-ping-{}.log", tag(rt))),
+        &ctx.raw.join(format!("{name}-ping-{}.log", tag(rt))),
         None,
         false,
     )?;
     ping.wait_ok(ctx.timeout())?;
     pong.stop(Duration::from_secs(3));
+    for k in &mut sinks {
+        k.stop(Duration::from_secs(3));
+    }
     let b = snapshot();
     let r = read_result(&res)?;
     let mut rts = BTreeMap::new();
     rts.insert("ping".into(), r.rt.clone());
     rts.insert(
         "pong".into(),
-        rt_from_log(
-            &pong.log,
-            ctx.pinning.controller,
-            rt.then_some(ctx.opts.rt_priority),
-        ),
+        rt_from_log(&pong.log, pong_core, rt.then_some(ctx.opts.rt_priority)),
     );
     Ok(pingpong_from(r, rts, env_between(&a0, &b)))
 }
@@ -1413,23 +1581,47 @@ fn stack_recording(path: &Path) -> Result<(Hist, Hist, Vec<Outlier>, u64)> {
 }
 
 /// The config for a stack without fdi: the user's config (or none) with `[fdi] active = "none"`.
-fn no_fdi_config(ctx: &Ctx) -> Result<PathBuf> {
+/// The stack's config for one run: the user's (or none) with, where asked, the controller moved
+/// to `controller_core` and the fdi turned off (`[fdi] active = "none"`).
+fn stack_config(
+    ctx: &Ctx,
+    name: &str,
+    controller_core: Option<usize>,
+    no_fdi: bool,
+) -> Result<Option<PathBuf>> {
+    if controller_core.is_none() && !no_fdi {
+        return Ok(ctx.opts.config.clone());
+    }
     let mut t: toml::Table = match &ctx.opts.config {
         Some(p) => std::fs::read_to_string(p)?.parse()?,
         None => toml::Table::new(),
     };
-    let fdi = t
-        .entry("fdi")
-        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-    if let toml::Value::Table(f) = fdi {
-        f.insert("active".into(), toml::Value::String("none".into()));
+    let mut set = |table: &str, key: &str, v: toml::Value| {
+        let e = t
+            .entry(table)
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let toml::Value::Table(f) = e {
+            f.insert(key.into(), v);
+        }
+    };
+    if let Some(c) = controller_core {
+        set("pinning", "controller", toml::Value::Integer(c as i64));
     }
-    let p = ctx.raw.join("stack-no-fdi.toml");
+    if no_fdi {
+        set("fdi", "active", toml::Value::String("none".into()));
+    }
+    let p = ctx.raw.join(format!("{name}.toml"));
     std::fs::write(&p, toml::to_string(&t)?)?;
-    Ok(p)
+    Ok(Some(p))
 }
 
-fn run_stack(ctx: &Ctx, rt: bool, active_fdi: &str) -> Result<Stack> {
+fn run_stack(
+    ctx: &Ctx,
+    rt: bool,
+    active_fdi: &str,
+    name: &str,
+    controller_core: Option<usize>,
+) -> Result<Stack> {
     let sup = ctx
         .exe
         .parent()
@@ -1441,7 +1633,7 @@ fn run_stack(ctx: &Ctx, rt: bool, active_fdi: &str) -> Result<Stack> {
             sup.display()
         );
     }
-    let dir = ctx.opts.out.join(format!("stack-{}", tag(rt)));
+    let dir = ctx.opts.out.join(format!("{name}-{}", tag(rt)));
     let ns = format!("bench-stack-{}", std::process::id());
     let duration = ctx.ticks as f64 * TICK_NS as f64 / 1e9;
     let mut base: Vec<String> = vec![
@@ -1477,29 +1669,36 @@ fn run_stack(ctx: &Ctx, rt: bool, active_fdi: &str) -> Result<Stack> {
         k.wait_ok(timeout)?;
         Ok((env_between(&a0, &snapshot()), args))
     };
-    let user_cfg = ctx.opts.config.as_deref();
-    let (env, args, fdi, fallback) = match attempt(user_cfg, &format!("stack-{}.log", tag(rt))) {
-        Ok((env, args)) => (env, args, active_fdi.to_string(), None),
-        Err(e) => {
-            let msg = format!("{e:#}");
-            let fdi_related = active_fdi != "none"
-                && ["fdi", "manfis", "model"]
-                    .iter()
-                    .any(|w| msg.to_lowercase().contains(w));
-            if !fdi_related {
-                return Err(e);
-            }
-            eprintln!(
-                "bench: the stack with fdi '{active_fdi}' failed; retrying without fdi \
+    let cfg = stack_config(ctx, &format!("{name}-{}", tag(rt)), controller_core, false)?;
+    let (env, args, fdi, fallback) =
+        match attempt(cfg.as_deref(), &format!("{name}-{}.log", tag(rt))) {
+            Ok((env, args)) => (env, args, active_fdi.to_string(), None),
+            Err(e) => {
+                let msg = format!("{e:#}");
+                let fdi_related = active_fdi != "none"
+                    && ["fdi", "manfis", "model"]
+                        .iter()
+                        .any(|w| msg.to_lowercase().contains(w));
+                if !fdi_related {
+                    return Err(e);
+                }
+                eprintln!(
+                    "bench: the stack with fdi '{active_fdi}' failed; retrying without fdi \
                  ([fdi] active = \"none\")"
-            );
-            let cfg = no_fdi_config(ctx)?;
-            let (env, args) = attempt(Some(&cfg), &format!("stack-{}-no-fdi.log", tag(rt)))
-                .context("the stack failed without fdi too")?;
-            let reason: String = msg.lines().take(6).collect::<Vec<_>>().join(" | ");
-            (env, args, "none".to_string(), Some(reason))
-        }
-    };
+                );
+                let cfg = stack_config(
+                    ctx,
+                    &format!("{name}-{}-no-fdi", tag(rt)),
+                    controller_core,
+                    true,
+                )?;
+                let (env, args) =
+                    attempt(cfg.as_deref(), &format!("{name}-{}-no-fdi.log", tag(rt)))
+                        .context("the stack failed without fdi too")?;
+                let reason: String = msg.lines().take(6).collect::<Vec<_>>().join(" | ");
+                (env, args, "none".to_string(), Some(reason))
+            }
+        };
     let report_path = dir.join("report.json");
     let text = std::fs::read_to_string(&report_path)
         .with_context(|| format!("cannot read {}", report_path.display()))?;
@@ -1629,7 +1828,7 @@ fn measure_variant(
         None
     } else {
         say("full stack (supervisor run)");
-        Some(run_stack(ctx, rt, fdi)?)
+        Some(run_stack(ctx, rt, fdi, "stack", None)?)
     };
     let mut v = Variant {
         sched: name,
@@ -1642,6 +1841,55 @@ fn measure_variant(
     };
     judge(&mut v);
     Ok(v)
+}
+
+fn investigate(
+    ctx: &Ctx,
+    rt: bool,
+    step: &mut usize,
+    steps: usize,
+    fdi: &str,
+    with_fdi: bool,
+) -> Result<Investigation> {
+    let name = if rt {
+        format!("SCHED_FIFO {} + mlockall", ctx.opts.rt_priority)
+    } else {
+        "default scheduling".to_string()
+    };
+    let plant = ctx.pinning.plant.unwrap_or(0);
+    let split_core = (0..ipc_types::rt::online_cores())
+        .find(|&c| c != plant)
+        .unwrap_or(plant);
+    let mut say = |what: &str| {
+        *step += 1;
+        eprintln!(
+            "bench: [{}/{steps}] investigation: {what}, {name} (load {:.2})",
+            *step,
+            snapshot().load[0]
+        );
+    };
+    say("iceoryx2 ping-pong with the stack's fan-out");
+    let c = ctx.pinning.controller;
+    let fanout_stack = run_iceoryx2(ctx, rt, "stack", with_fdi, c, "fanout-stack")?;
+    say("iceoryx2 ping-pong with the fan-out after the round trip");
+    let fanout_deferred = run_iceoryx2(ctx, rt, "deferred", with_fdi, c, "fanout-deferred")?;
+    say(&format!("iceoryx2 ping-pong, ponger on core {split_core}"));
+    let split_cores = run_iceoryx2(ctx, rt, "none", false, Some(split_core), "split")?;
+    let stack_split = if ctx.opts.skip_stack {
+        None
+    } else {
+        say(&format!("stack with the controller on core {split_core}"));
+        Some(run_stack(ctx, rt, fdi, "stack-split", Some(split_core))?)
+    };
+    Ok(Investigation {
+        sched: name,
+        with_fdi,
+        fanout_stack,
+        fanout_deferred,
+        split_cores,
+        split_core,
+        stack_split,
+    })
 }
 
 fn bench(o: &BenchOpts) -> Result<()> {
@@ -1691,8 +1939,14 @@ fn bench(o: &BenchOpts) -> Result<()> {
                 .into(),
         );
     }
+    let per_variant = 3 + usize::from(!o.skip_stack);
+    let per_investigation = if o.investigate {
+        3 + usize::from(!o.skip_stack)
+    } else {
+        0
+    };
     let steps =
-        (3 + usize::from(!o.skip_stack)) * (usize::from(want_default) + usize::from(want_rt));
+        (per_variant + per_investigation) * (usize::from(want_default) + usize::from(want_rt));
     let mut step = 0;
     let started = snapshot();
     let default_sched = if want_default {
@@ -1700,13 +1954,31 @@ fn bench(o: &BenchOpts) -> Result<()> {
     } else {
         None
     };
-    let rt = if want_rt {
+    let rt_v = if want_rt {
         Some(measure_variant(&ctx, true, &mut step, steps, &fdi)?)
     } else {
         None
     };
+    let mut investigation = vec![];
+    if o.investigate {
+        for rt in [false, true] {
+            if (rt && want_rt) || (!rt && want_default) {
+                // Mirror the stack run of the same scheduling: with an fdi only if it had one.
+                let v = if rt {
+                    rt_v.as_ref()
+                } else {
+                    default_sched.as_ref()
+                };
+                let with_fdi = match v.and_then(|v| v.stack.as_ref()) {
+                    Some(st) => st.fdi != "none",
+                    None => fdi != "none",
+                };
+                investigation.push(investigate(&ctx, rt, &mut step, steps, &fdi, with_fdi)?);
+            }
+        }
+    }
     let ended = snapshot();
-    for v in rt.iter().chain(default_sched.iter()) {
+    for v in rt_v.iter().chain(default_sched.iter()) {
         if let Some(s) = &v.stack {
             if let Some(r) = &s.fdi_fallback_reason {
                 ctx.notes.push(format!(
@@ -1745,8 +2017,9 @@ fn bench(o: &BenchOpts) -> Result<()> {
         duration_s: o.duration,
         ticks_per_measurement: ctx.ticks,
         pinning,
-        rt,
+        rt: rt_v,
         default_sched,
+        investigation,
         notes: ctx.notes.clone(),
     };
     let path = o.out.join("bench.json");
@@ -1764,7 +2037,7 @@ fn bench(o: &BenchOpts) -> Result<()> {
 fn row(s: &mut String, what: &str, sched: &str, p: &Percentiles, n_out: u64) {
     let _ = writeln!(
         s,
-        "| {what:<34} | {sched:<7} | {:>8.1} | {:>8.1} | {:>8.1} | {:>8.1} | {:>6} |",
+        "| {what:<40} | {sched:<7} | {:>8.1} | {:>8.1} | {:>8.1} | {:>8.1} | {:>6} |",
         p.p50, p.p99, p.p999, p.max, n_out
     );
 }
@@ -1810,12 +2083,12 @@ fn render(j: &BenchJson, ctx: &Ctx) -> String {
     let _ = writeln!(s, "\nAll values in µs. >1ms = values above 1 ms.\n");
     let _ = writeln!(
         s,
-        "| {:<34} | {:<7} | {:>8} | {:>8} | {:>8} | {:>8} | {:>6} |",
+        "| {:<40} | {:<7} | {:>8} | {:>8} | {:>8} | {:>8} | {:>6} |",
         "measurement", "sched", "p50", "p99", "p99.9", "max", ">1ms"
     );
     let _ = writeln!(
         s,
-        "|{:-<36}|{:-<9}|{:->10}|{:->10}|{:->10}|{:->10}|{:->8}|",
+        "|{:-<42}|{:-<9}|{:->10}|{:->10}|{:->10}|{:->10}|{:->8}|",
         "", "", "", "", "", "", ""
     );
     let count = |o: &[Outlier], k: Kind| -> u64 {
@@ -1894,6 +2167,54 @@ fn render(j: &BenchJson, ctx: &Ctx) -> String {
             if let Some(f) = &st.state_to_fdi_us {
                 row(&mut s, "stack: state→fdi", tag, f, 0);
             }
+        }
+    }
+    for inv in &j.investigation {
+        let tag = if inv.sched.starts_with("SCHED_FIFO") {
+            "rt"
+        } else {
+            "default"
+        };
+        let f = &inv.fanout_stack;
+        row(
+            &mut s,
+            "investigate: iceoryx2 + stack fan-out",
+            tag,
+            &f.round_trip_us,
+            count(&f.outliers, Kind::RoundTrip),
+        );
+        row(&mut s, "  forward", tag, &f.forward_us, 0);
+        let d = &inv.fanout_deferred;
+        row(
+            &mut s,
+            "investigate: iceoryx2 + deferred fan",
+            tag,
+            &d.round_trip_us,
+            count(&d.outliers, Kind::RoundTrip),
+        );
+        let sp = &inv.split_cores;
+        row(
+            &mut s,
+            &format!("investigate: iceoryx2, pong on core {}", inv.split_core),
+            tag,
+            &sp.round_trip_us,
+            count(&sp.outliers, Kind::RoundTrip),
+        );
+        if let Some(st) = &inv.stack_split {
+            row(
+                &mut s,
+                &format!("investigate: stack, ctrl on core {}", inv.split_core),
+                tag,
+                &st.state_to_torque_us,
+                count(&st.outliers, Kind::RoundTrip),
+            );
+            row(
+                &mut s,
+                "  stack tick jitter",
+                tag,
+                &st.tick_jitter_us,
+                count(&st.outliers, Kind::TickJitter),
+            );
         }
     }
     let _ = writeln!(s, "\nRatios (like with like):");
