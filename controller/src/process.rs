@@ -42,14 +42,6 @@ pub fn run(cfg: &ControllerProcessConfig) -> anyhow::Result<ControllerStats> {
 
     while !signals::termination_requested() {
         let _ = bus::wait(&inbox, IDLE_WAKE);
-        // Gains first: a gains sample for tick k arrives before state k in lockstep.
-        while let Ok(Some(g)) = gains_sub.receive() {
-            if validate::gains(&g).is_ok() {
-                core.offer_gains(&g);
-            } else {
-                stats.rejected += 1;
-            }
-        }
         let mut newest: Option<StateSample> = None;
         while let Ok(Some(s)) = state_sub.receive() {
             let s = *s;
@@ -63,6 +55,16 @@ pub fn run(cfg: &ControllerProcessConfig) -> anyhow::Result<ControllerStats> {
             }
         }
         let Some(s) = newest else { continue };
+        // Gains after the state: the supervisor publishes the gains for tick k before the plant
+        // can publish state k, so once state k is here its gains are too. Draining them first
+        // could miss gains published between the two drains.
+        while let Ok(Some(g)) = gains_sub.receive() {
+            if validate::gains(&g).is_ok() {
+                core.offer_gains(&g);
+            } else {
+                stats.rejected += 1;
+            }
+        }
         if order.accept(s.header.tick).is_err() {
             stats.rejected += 1;
             continue;

@@ -42,7 +42,9 @@ enum Misbehave {
 }
 
 fn parse_misbehave(s: &Option<String>) -> anyhow::Result<Misbehave> {
-    let Some(s) = s else { return Ok(Misbehave::None) };
+    let Some(s) = s else {
+        return Ok(Misbehave::None);
+    };
     let (kind, n) = s
         .split_once(':')
         .ok_or_else(|| anyhow::anyhow!("--misbehave '{s}' must be kind:N"))?;
@@ -85,17 +87,19 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
 
     while !signals::termination_requested() {
         let _ = bus::wait(&inbox, IDLE_WAKE);
-        // Torque k − 1 was published before state k: drain torques first.
-        while let Ok(Some(t)) = torque_sub.receive() {
-            let t = *t;
-            if validate::torque(&t).is_ok() {
-                torques[t.header.tick as usize % TORQUE_RING] = t;
-            } else {
-                rejected += 1;
-            }
-        }
         while let Ok(Some(s)) = state_sub.receive() {
             let s = *s;
+            // Torque k − 1 was published before state k, so once state k is here so is its
+            // torque; drain after each state, not once per wake, or a state that arrives while
+            // we work would meet a ring without its torque.
+            while let Ok(Some(t)) = torque_sub.receive() {
+                let t = *t;
+                if validate::torque(&t).is_ok() {
+                    torques[t.header.tick as usize % TORQUE_RING] = t;
+                } else {
+                    rejected += 1;
+                }
+            }
             if validate::state(&s).is_err() || order.accept(s.header.tick).is_err() {
                 rejected += 1;
                 continue;

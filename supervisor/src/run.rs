@@ -330,7 +330,10 @@ pub fn run_with(opts: &RunOptions, process_faults: &[ProcessFault]) -> anyhow::R
     }
 
     if let Some(t) = residual_thresholds(cfg) {
-        std::fs::write(opts.out.join("thresholds.json"), serde_json::to_string_pretty(&t)?)?;
+        std::fs::write(
+            opts.out.join("thresholds.json"),
+            serde_json::to_string_pretty(&t)?,
+        )?;
     }
     let bus = Bus::new(&opts.namespace, "supervisor")?;
     // A killed earlier run may have left nodes behind in this namespace: clear them now, never
@@ -422,6 +425,8 @@ struct Swap {
     spawned: Instant,
     start_tick: u64,
     consecutive_valid: u32,
+    /// Tick of the candidate's last valid output in the current run of valid outputs.
+    last_valid: Option<u64>,
     answered: bool,
     gap_ticks: u64,
     order: validate::TickOrder,
@@ -650,6 +655,19 @@ impl<'o> Session<'o> {
             if idx == 1 {
                 if let Some(sw) = &mut self.swap {
                     sw.answered = true;
+                    // Warm-up counts on receipt: in realtime the candidate may answer a tick
+                    // after the supervisor finalized it with the active fdi's output.
+                    let k = f.header.tick;
+                    if f.valid == 1 && k >= sw.start_tick {
+                        sw.consecutive_valid = match sw.last_valid {
+                            Some(p) if p + 1 == k => sw.consecutive_valid + 1,
+                            _ => 1,
+                        };
+                        sw.last_valid = Some(k);
+                    } else if f.valid != 1 {
+                        sw.consecutive_valid = 0;
+                        sw.last_valid = None;
+                    }
                     if sw.order.accept(f.header.tick).is_err() {
                         sw.stale += 1;
                         if sw.stale >= 10 {
@@ -776,7 +794,7 @@ impl<'o> Session<'o> {
         self.rec.row(&record, slot.torque.is_some())?;
         self.last_misses = self.misses_base + state.deadline_misses;
 
-        self.swap_progress(p, next, &slot)?;
+        self.swap_progress(p, next)?;
         self.scheduled(p, state.t)?;
         Ok(())
     }
@@ -901,6 +919,7 @@ impl<'o> Session<'o> {
             spawned: Instant::now(),
             start_tick: self.next + 1,
             consecutive_valid: 0,
+            last_valid: None,
             answered: false,
             gap_ticks: 0,
             order: validate::TickOrder::default(),
@@ -909,17 +928,13 @@ impl<'o> Session<'o> {
         Ok(())
     }
 
-    fn swap_progress(&mut self, p: &Ports, tick: u64, slot: &Slot) -> anyhow::Result<()> {
+    fn swap_progress(&mut self, p: &Ports, tick: u64) -> anyhow::Result<()> {
         let warmup = self.opts.config.fdi.warmup_ticks.max(1);
         let Some(sw) = &mut self.swap else {
             return Ok(());
         };
         if tick < sw.start_tick {
             return Ok(());
-        }
-        match slot.fdi[1] {
-            Some(f) if f.valid == 1 => sw.consecutive_valid += 1,
-            _ => sw.consecutive_valid = 0,
         }
         if tick - sw.start_tick > WARMUP_TIMEOUT_TICKS {
             let msg = format!(
@@ -929,7 +944,9 @@ impl<'o> Session<'o> {
             self.fail_swap(&msg);
             return Ok(());
         }
-        if sw.consecutive_valid < warmup {
+        // Switch once the candidate has given `warmup` valid outputs in a row and keeps up
+        // (its last one at most two ticks behind the tick being finalized).
+        if sw.consecutive_valid < warmup || sw.last_valid.is_none_or(|l| l + 2 < tick) {
             return Ok(());
         }
         // Switch at this tick boundary: from tick + 1 on, the candidate's outputs are used.

@@ -65,7 +65,7 @@ fn python_example_reads_live_state_samples() {
     let rec = supervisor::record::Recording::read(&out.join("recording.csv")).unwrap();
     let q1 = rec.col("q1").unwrap();
     let first = ticks[0] as usize;
-    let printed_q1: f64 = lines[0].split_whitespace().nth(5).unwrap().parse().unwrap();
+    let printed_q1: f64 = lines[0].split_whitespace().nth(6).unwrap().parse().unwrap();
     assert!(
         (printed_q1 - q1[first]).abs() < 1e-5,
         "python {printed_q1} vs recording {}",

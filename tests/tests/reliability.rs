@@ -171,7 +171,7 @@ fn a_sigkilled_supervisor_leaves_nothing_running_and_a_fresh_run_starts() {
     let rec = Recording::read(&out.join("recording.csv")).unwrap();
     assert!(rec.len() > 200, "{} rows", rec.len());
     let ticks = rec.col("tick").unwrap();
-    assert!(ticks.windows(2).all(|w| w[1] == w[0] + 1));
+    assert!(ticks.windows(2).all(|w| w[1] == w[0] + 1.0));
     // A fresh run in the same namespace starts and finishes.
     let out2 = out_dir("supkill2");
     let o = supervisor(&[

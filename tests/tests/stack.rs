@@ -34,7 +34,7 @@ fn realtime_run_of_three_seconds_ends_by_itself_with_300_ticks_and_reaps_everyth
     let rec = Recording::read(&out.join("recording.csv")).unwrap();
     assert_eq!(rec.len(), 300);
     let ticks = rec.col("tick").unwrap();
-    assert!(ticks.windows(2).all(|w| w[1] == w[0] + 1));
+    assert!(ticks.windows(2).all(|w| w[1] == w[0] + 1.0));
     // Latency and jitter were measured.
     let p = &r["latency_us"]["state_to_torque"];
     assert!(p["count"].as_u64().unwrap() >= 290, "{p}");
