@@ -113,18 +113,12 @@ impl ControllerCore {
         }
     }
 
-    /// Applies waiting gains at a tick boundary. A change of Ki rescales the integrator so that
-    /// Ki·∫e, the integral action, is continuous: the switch adds no torque step of its own.
-    fn apply_pending(&mut self, tick: u64) {
-        let Some(g) = self.next else { return };
-        if g.effective_tick > tick {
-            return;
-        }
-        for j in 0..2 {
-            if g.ki[j] > 0.0 {
-                self.integral[j] *= self.gains.ki[j] / g.ki[j];
-            }
-        }
+    /// The waiting gains sample, if it is due at `tick`.
+    fn due(&self, tick: u64) -> Option<GainsSample> {
+        self.next.filter(|g| g.effective_tick <= tick)
+    }
+
+    fn take(&mut self, g: GainsSample) {
         self.gains = Gains {
             kp: g.kp,
             ki: g.ki,
@@ -138,7 +132,6 @@ impl ControllerCore {
     /// One tick: the torque for state k. Allocation-free.
     pub fn step(&mut self, s: &StateSample) -> TorqueSample {
         let k = s.header.tick;
-        self.apply_pending(k);
         let mut r = self.trajectory.at(s.t);
         if !self.started {
             self.started = true;
@@ -162,7 +155,7 @@ impl ControllerCore {
                 self.resume = None;
             }
         }
-        let tau = self.law(&r, s.q, s.qd);
+        let tau = self.law(k, &r, s.q, s.qd);
         TorqueSample {
             header: Header::new(k, 0),
             state_stamp_ns: s.header.stamp_ns,
@@ -178,19 +171,52 @@ impl ControllerCore {
         }
     }
 
-    fn law(&mut self, r: &Reference, q: [f64; 2], qd: [f64; 2]) -> [f64; 2] {
-        let g = &self.gains;
-        let mut acc = Vector2::zeros();
+    /// Integrates this tick's error, applies due gains bumplessly, and returns the torque.
+    fn law(&mut self, tick: u64, r: &Reference, q: [f64; 2], qd: [f64; 2]) -> [f64; 2] {
         for j in 0..2 {
             let e = r.q[j] - q[j];
-            let ed = r.qd[j] - qd[j];
             self.integral[j] = (self.integral[j] + e * DT).clamp(-INTEGRAL_LIMIT, INTEGRAL_LIMIT);
-            acc[j] = r.qdd[j] + g.kv[j] * ed + g.kp[j] * e + g.ki[j] * self.integral[j];
         }
+        if let Some(g) = self.due(tick) {
+            let before = self.torque(r, q, qd);
+            self.take(g);
+            self.bumpless(r, q, qd, before);
+        }
+        self.torque(r, q, qd)
+    }
+
+    fn torque(&self, r: &Reference, q: [f64; 2], qd: [f64; 2]) -> [f64; 2] {
+        let g = &self.gains;
+        let acc = Vector2::from_fn(|j, _| {
+            let (e, ed) = (r.q[j] - q[j], r.qd[j] - qd[j]);
+            r.qdd[j] + g.kv[j] * ed + g.kp[j] * e + g.ki[j] * self.integral[j]
+        });
+        let tau = self.arm.inverse(&Vector2::new(q[0], q[1]), &Vector2::new(qd[0], qd[1]), &acc);
+        [tau[0] * self.comp[0], tau[1] * self.comp[1]]
+    }
+
+    /// Bumpless transfer: sets the integrator so that the new gains and compensation give, at
+    /// the switching tick, exactly the torque the old ones gave. Whatever the integrator had
+    /// built up against a torque loss becomes the new compensation's job instead of being
+    /// counted twice; from the next tick on the new law acts on its own.
+    fn bumpless(&mut self, r: &Reference, q: [f64; 2], qd: [f64; 2], target: [f64; 2]) {
         let qv = Vector2::new(q[0], q[1]);
         let qdv = Vector2::new(qd[0], qd[1]);
-        let tau = self.arm.inverse(&qv, &qdv, &acc);
-        [tau[0] * self.comp[0], tau[1] * self.comp[1]]
+        let n = self.arm.coriolis(&qv, &qdv) + self.arm.gravity(&qv);
+        let want = Vector2::new(target[0] / self.comp[0] - n[0], target[1] / self.comp[1] - n[1]);
+        // M(q) is positive definite: the 2×2 inverse exists.
+        let Some(u) = self.arm.mass(&qv).try_inverse().map(|mi| mi * want) else {
+            return;
+        };
+        let g = self.gains;
+        for j in 0..2 {
+            if g.ki[j] > 0.0 {
+                let (e, ed) = (r.q[j] - q[j], r.qd[j] - qd[j]);
+                let rest = r.qdd[j] + g.kv[j] * ed + g.kp[j] * e;
+                self.integral[j] =
+                    ((u[j] - rest) / g.ki[j]).clamp(-INTEGRAL_LIMIT, INTEGRAL_LIMIT);
+            }
+        }
     }
 }
 
@@ -224,7 +250,7 @@ mod tests {
     }
 
     #[test]
-    fn gains_take_effect_at_their_tick_and_ki_changes_are_bumpless() {
+    fn gains_take_effect_at_their_tick_and_the_switch_is_bumpless() {
         let tr = Trajectory::eq10();
         let mut c = ControllerCore::new(ArmParams::default(), tr, Gains::damped());
         // Build up some integral with a steady error.
@@ -235,29 +261,35 @@ mod tests {
             header: Header::new(49, 0),
             seq: 1,
             effective_tick: 52,
-            kp: [100.0; 2],
+            kp: [150.0, 100.0],
             ki: [1000.0, 500.0],
-            kv: [20.0; 2],
-            comp: [1.0; 2],
+            kv: [30.0, 20.0],
+            comp: [2.0, 1.0],
             fdi_stamp_ns: 0,
         };
         c.offer_gains(&g);
         let before = c.step(&state(50, [0.0, 0.0], [0.0, 0.0]));
         assert_eq!(before.gains_seq, 0, "applied before its tick");
         c.step(&state(51, [0.0, 0.0], [0.0, 0.0]));
-        let ki_int = c.gains.ki[0] * c.integral[0];
-        let after = c.step(&state(52, [0.0, 0.0], [0.0, 0.0]));
-        assert_eq!(after.gains_seq, 1);
-        assert_eq!(after.ki[0], 1000.0);
-        // Integral action continuous across the switch: only one tick of new error was added.
-        let e = tr.at(52.0 * DT).q[0];
-        let jump = c.gains.ki[0] * c.integral[0] - ki_int;
-        assert!((jump - 1000.0 * e * DT).abs() < 1e-9, "jump {jump}");
+        // What the old law would have commanded at tick 52.
+        let mut old = c.clone();
+        old.next = None;
+        let expect = old.step(&state(52, [0.0, 0.0], [0.0, 0.0])).tau;
+        let at = c.step(&state(52, [0.0, 0.0], [0.0, 0.0]));
+        assert_eq!(at.gains_seq, 1);
+        assert_eq!((at.kp[0], at.ki[0], at.comp[0]), (150.0, 1000.0, 2.0));
+        for j in 0..2 {
+            assert!((at.tau[j] - expect[j]).abs() < 1e-9, "torque stepped: {:?} vs {expect:?}", at.tau);
+        }
+        // The new law acts from the next tick on: a different torque than the old one's.
+        let next_new = c.step(&state(53, [0.0, 0.0], [0.0, 0.0])).tau;
+        let next_old = old.step(&state(53, [0.0, 0.0], [0.0, 0.0])).tau;
+        assert!((next_new[0] - next_old[0]).abs() > 1e-6);
         // An older sequence number is ignored.
         g.seq = 0;
         g.kp = [1.0; 2];
         c.offer_gains(&g);
-        assert_eq!(c.step(&state(53, [0.0; 2], [0.0; 2])).kp[0], 100.0);
+        assert_eq!(c.step(&state(54, [0.0; 2], [0.0; 2])).kp[0], 150.0);
     }
 
     #[test]

@@ -75,7 +75,13 @@ pub struct Detector {
 
 impl Detector {
     /// Residuals of tick k from the measured and estimated state.
-    pub fn residuals(&mut self, q: [f64; 2], qd: [f64; 2], q_hat: [f64; 2], qd_hat: [f64; 2]) -> Residuals {
+    pub fn residuals(
+        &mut self,
+        q: [f64; 2],
+        qd: [f64; 2],
+        q_hat: [f64; 2],
+        qd_hat: [f64; 2],
+    ) -> Residuals {
         let r_q = [q[0] - q_hat[0], q[1] - q_hat[1]];
         let r_qd = [qd[0] - qd_hat[0], qd[1] - qd_hat[1]];
         let r_q_dot = match self.prev_r_q {
@@ -99,7 +105,9 @@ impl Detector {
 pub fn crosses(r: &Residuals, thr: &Thresholds) -> bool {
     let out = |v: f64, (lo, hi): (f64, f64)| v < lo || v > hi;
     (0..2).any(|j| {
-        out(r.r_q[j], thr.r_q[j]) || out(r.r_qd[j], thr.r_qd[j]) || out(r.r_q_dot[j], thr.r_q_dot[j])
+        out(r.r_q[j], thr.r_q[j])
+            || out(r.r_qd[j], thr.r_qd[j])
+            || out(r.r_q_dot[j], thr.r_q_dot[j])
     })
 }
 

@@ -250,7 +250,11 @@ impl Diagnoser for Observer {
                 self.iso_score[j] += outside(j);
             }
             if self.iso_until.is_some_and(|u| s.t + 1e-9 >= u) {
-                let best = if self.iso_score[0] >= self.iso_score[1] { 0 } else { 1 };
+                let best = if self.iso_score[0] >= self.iso_score[1] {
+                    0
+                } else {
+                    1
+                };
                 if self.iso_score[best] > 0.0 {
                     self.isolated = best as u32 + 1;
                     self.alpha_num = [0.0; 2];
@@ -362,7 +366,11 @@ mod tests {
         let t = first_alarm.expect("no alarm");
         assert!((24.0..25.0).contains(&t), "alarm at {t}");
         assert_eq!(last.isolated_joint, 1);
-        assert!((last.alpha_hat[0] - 0.5).abs() < 0.1, "α̂ {}", last.alpha_hat[0]);
+        assert!(
+            (last.alpha_hat[0] - 0.5).abs() < 0.1,
+            "α̂ {}",
+            last.alpha_hat[0]
+        );
     }
 
     #[test]

@@ -38,6 +38,9 @@ pub struct PlantStats {
     pub rejected: u64,
 }
 
+/// Torque budget of a tick the plant starts late (after a stall of its own).
+const CATCH_UP_BUDGET_NS: u64 = 1_000_000;
+
 pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
     let bus = Bus::new(&cfg.namespace, "plant")?;
     let state_pub = bus.publisher::<StateSample>(Topic::State)?;
@@ -96,10 +99,13 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
         let _ = wake_sup.notify();
 
         // Torque k: wait until it arrives or the budget runs out.
+        // A plant that itself woke late (the host stalled it; tick_jitter shows it) still gives
+        // the controller a fair chance at each tick of the backlog: a miss is the controller's
+        // lateness, not the plant's.
         let budget_end = if lockstep {
             wake + cfg.stall_timeout.as_nanos() as u64
         } else {
-            deadline + cfg.budget_ns
+            (deadline + cfg.budget_ns).max(wake + cfg.budget_ns.min(CATCH_UP_BUDGET_NS))
         };
         let mut torque: Option<[f64; 2]> = None;
         let mut acked = !(lockstep && cfg.await_ack);

@@ -33,6 +33,10 @@ pub struct RunCfg {
     pub ftc: String,
     pub rt: bool,
     pub rt_priority: i32,
+    /// Re-apply the FTC rule with the newest α̂ every this many seconds (absent: once after
+    /// isolation, the paper's finding).
+    #[serde(default)]
+    pub ftc_period: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -221,8 +225,7 @@ impl Config {
 
     pub fn validate(&self) -> Result<(), String> {
         self.clock()?;
-        self.ftc_rule()?;
-        self.gains()?;
+        self.ftc_config()?;
         self.scenario()?.validate()?;
         let p = &self.plant;
         if !(0.0..=0.5).contains(&p.uncertainty) {
@@ -355,6 +358,17 @@ impl Config {
         FtcRule::parse(&self.run.ftc).map_err(|e| format!("run.ftc: {e}"))
     }
 
+    pub fn ftc_config(&self) -> Result<controller::ftc::FtcConfig, String> {
+        let mut f = controller::ftc::FtcConfig::new(self.ftc_rule()?, self.gains()?);
+        if let Some(p) = self.run.ftc_period {
+            if !(p.is_finite() && p >= 0.01) {
+                return Err(format!("run.ftc_period {p} must be ≥ 0.01 s"));
+            }
+            f.period_s = Some(p);
+        }
+        Ok(f)
+    }
+
     pub fn gains(&self) -> Result<Gains, String> {
         let c = &self.controller;
         let mut g = Gains::preset(&c.gains).ok_or_else(|| {
@@ -405,7 +419,7 @@ impl Config {
                 ..Default::default()
             },
             gains,
-            ftc: controller::ftc::FtcConfig::new(self.ftc_rule()?, gains),
+            ftc: self.ftc_config()?,
             scenario: self.scenario()?,
         })
     }

@@ -8,7 +8,7 @@ use crate::record::Recorder;
 use crate::spawn::{self, ChildProc};
 use anyhow::{bail, Context};
 use controller::closed_loop::{RmsWindow, TickRecord};
-use controller::ftc::{FtcConfig, FtcSupervisor};
+use controller::ftc::FtcSupervisor;
 use ipc_types::bus::{self, Bus};
 use ipc_types::cli::Clock;
 use ipc_types::services::{event, Inbox, Topic};
@@ -310,7 +310,6 @@ pub fn run_with(opts: &RunOptions, process_faults: &[ProcessFault]) -> anyhow::R
     let clock = cfg.clock().map_err(anyhow::Error::msg)?;
     let scenario = cfg.scenario().map_err(anyhow::Error::msg)?;
     let gains = cfg.gains().map_err(anyhow::Error::msg)?;
-    let rule = cfg.ftc_rule().map_err(anyhow::Error::msg)?;
     ipc_types::services::validate_namespace(&opts.namespace).map_err(anyhow::Error::msg)?;
     std::fs::create_dir_all(&opts.out)
         .with_context(|| format!("cannot create --out {}", opts.out.display()))?;
@@ -352,7 +351,10 @@ pub fn run_with(opts: &RunOptions, process_faults: &[ProcessFault]) -> anyhow::R
         wake_ctl: bus.notifier(Inbox::Control, event::CONTROL)?,
     };
 
-    let ftc = FtcSupervisor::new(FtcConfig::new(rule, gains), scenario.faults.clone());
+    let ftc = FtcSupervisor::new(
+        cfg.ftc_config().map_err(anyhow::Error::msg)?,
+        scenario.faults.clone(),
+    );
     // The start-up gains, kept as history for a controller that connects (or reconnects) later.
     let initial = GainsSample {
         header: Header::new(0, 0),

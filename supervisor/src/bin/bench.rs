@@ -133,7 +133,7 @@ struct ChildArgs {
     /// controller, fdi and supervisor before it waits, the controller notifies plant and
     /// supervisor, as the stack does today); deferred (only the pair notify each other inside
     /// the round trip; the pinger notifies fdi and supervisor after the answer).
-    #[arg(long, default_value = "none", value_parser = ["none", "stack", "deferred"])]
+    #[arg(long, default_value = "none", value_parser = ["none", "stack", "deferred", "interleaved"])]
     fanout: String,
     /// State subscribers besides the ponger (the sinks) the pinger waits for.
     #[arg(long, default_value_t = 0)]
@@ -334,6 +334,7 @@ impl Meter {
                 .collect(),
             outliers_total: self.outliers_total,
             rt,
+            modes: BTreeMap::new(),
         }
     }
 }
@@ -350,6 +351,9 @@ struct ChildResult {
     outliers: Vec<Outlier>,
     outliers_total: u64,
     rt: RtInfo,
+    /// With `--fanout interleaved`: the result of each fan-out mode.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    modes: BTreeMap<String, ChildResult>,
 }
 
 fn write_result(a: &ChildArgs, r: &ChildResult) -> Result<()> {
@@ -400,10 +404,17 @@ fn ping(a: &ChildArgs) -> Result<()> {
             bus.notifier(Inbox::Supervisor, event::STATE)?,
         ]
     };
-    let inside = fanout == "stack";
+    // interleaved: tick k runs fan-out mode k % 3 (0 bare, 1 stack, 2 deferred), so that the
+    // three compare under the same load.
+    let interleaved = fanout == "interleaved";
+    let fixed_mode = match fanout {
+        "stack" => 1,
+        "deferred" => 2,
+        _ => 0,
+    };
     wait_for_pong(&bus, 1 + a.sinks)?;
 
-    let mut m = Meter::new();
+    let mut meters = [Meter::new(), Meter::new(), Meter::new()];
     let total = a.warmup + a.ticks;
     let t0 = monotonic_ns() + 2 * TICK_NS;
     for k in 0..total {
@@ -419,9 +430,14 @@ fn ping(a: &ChildArgs) -> Result<()> {
             wake_ns: wake,
             ..Default::default()
         };
+        let mode = if interleaved {
+            (k % 3) as usize
+        } else {
+            fixed_mode
+        };
         let stamp = bus::publish(&state_pub, s).map_err(anyhow::Error::msg)?;
         let _ = wake_pong.notify();
-        if inside {
+        if mode == 1 {
             for n in &extra {
                 let _ = n.notify();
             }
@@ -444,7 +460,7 @@ fn ping(a: &ChildArgs) -> Result<()> {
             let _ = bus::wait(&inbox, Duration::from_nanos(budget_end - now));
         }
         bus::drain(&inbox);
-        if !inside {
+        if mode == 2 {
             for n in &extra {
                 let _ = n.notify();
             }
@@ -452,6 +468,7 @@ fn ping(a: &ChildArgs) -> Result<()> {
         if k < a.warmup {
             continue;
         }
+        let m = &mut meters[mode];
         m.tick(k, deadline, wake);
         match answer {
             Some((rtt, pong_stamp)) => {
@@ -460,7 +477,18 @@ fn ping(a: &ChildArgs) -> Result<()> {
             None => m.miss(k, monotonic_ns()),
         }
     }
-    write_result(a, &m.result(true, rt))
+    if interleaved {
+        let mut r = meters[0].result(true, rt.clone());
+        for (name, m) in ["bare", "stack_fanout", "deferred_fanout"]
+            .iter()
+            .zip(&meters)
+        {
+            r.modes.insert(name.to_string(), m.result(true, rt.clone()));
+        }
+        write_result(a, &r)
+    } else {
+        write_result(a, &meters[fixed_mode].result(true, rt))
+    }
 }
 
 /// The controller's half: wakes on its inbox, answers the newest state with torque k.
@@ -472,7 +500,8 @@ fn pong(a: &ChildArgs) -> Result<()> {
     let state_sub = bus.subscriber::<StateSample>(Topic::State)?;
     let wake_ping = bus.notifier(Inbox::Plant, event::TORQUE)?;
     // As the controller: wake the plant, then the supervisor, before waiting again.
-    let wake_sup = if a.fanout == "stack" {
+    let interleaved = a.fanout == "interleaved";
+    let wake_sup = if a.fanout == "stack" || interleaved {
         Some(bus.notifier(Inbox::Supervisor, event::TORQUE)?)
     } else {
         None
@@ -493,7 +522,9 @@ fn pong(a: &ChildArgs) -> Result<()> {
         bus::publish(&torque_pub, t).map_err(anyhow::Error::msg)?;
         let _ = wake_ping.notify();
         if let Some(n) = &wake_sup {
-            let _ = n.notify();
+            if !interleaved || s.header.tick % 3 == 1 {
+                let _ = n.notify();
+            }
         }
     }
     Ok(())
@@ -1040,13 +1071,13 @@ struct Investigation {
     sched: String,
     /// Whether an fdi sink stood in for an fdi (as in the stack run of the same scheduling).
     with_fdi: bool,
-    /// The bare ping-pong plus the stack's fan-out inside the round trip: the pinger notifies
-    /// pong, fdi and supervisor inboxes before it waits; the ponger notifies pinger, then the
-    /// supervisor (sinks on the fdi and supervisor cores stand in for them).
-    fanout_stack: PingPong,
-    /// The same fan-out moved out of the round trip: the pair notify only each other; the pinger
-    /// notifies fdi and supervisor after the answer.
-    fanout_deferred: PingPong,
+    /// One iceoryx2 ping-pong with sinks standing in for the fdi and the supervisor (so state
+    /// has the stack's subscribers) whose ticks take turns (k mod 3), all under the same load:
+    /// `bare`: the pair notify only each other; `stack_fanout`: as the stack today, the pinger
+    /// notifies pong, fdi and supervisor before it waits and the ponger notifies pinger, then
+    /// supervisor; `deferred_fanout`: the pair notify only each other inside the round trip and
+    /// the pinger notifies fdi and supervisor after the answer.
+    interleaved: BTreeMap<String, PingPong>,
     /// The bare ping-pong with the ponger on `split_core`.
     split_cores: PingPong,
     split_core: usize,
@@ -1125,7 +1156,7 @@ fn read_result(p: &Path) -> Result<ChildResult> {
 }
 
 fn run_bare(ctx: &Ctx, rt: bool) -> Result<PingPong> {
-    run_iceoryx2(ctx, rt, "none", false, ctx.pinning.controller, "iceoryx2")
+    Ok(run_iceoryx2(ctx, rt, "none", false, ctx.pinning.controller, "iceoryx2")?.0)
 }
 
 /// An iceoryx2 ping-pong: pinger on the plant's core, ponger on `pong_core`; with a fan-out,
@@ -1137,8 +1168,10 @@ fn run_iceoryx2(
     with_fdi: bool,
     pong_core: Option<usize>,
     name: &str,
-) -> Result<PingPong> {
+) -> Result<(PingPong, BTreeMap<String, PingPong>)> {
     let ns = format!("bench-{}-{}-{name}", std::process::id(), tag(rt));
+    // Interleaved runs three modes in turn: three times the ticks, so each gets the duration.
+    let mult = if fanout == "interleaved" { 3 } else { 1 };
     let res = ctx.raw.join(format!("{name}-{}.json", tag(rt)));
     let _ = std::fs::remove_file(&res);
     let unused = ctx.raw.join("unused");
@@ -1191,20 +1224,24 @@ fn run_iceoryx2(
         None,
         false,
     )?;
+    let mut ping_args = [
+        vec!["ping".to_string()],
+        ctx.child_args(&ns, ctx.pinning.plant, rt, &res),
+        fan.to_vec(),
+    ]
+    .concat();
+    if let Some(i) = ping_args.iter().position(|a| a == "--ticks") {
+        ping_args[i + 1] = (ctx.ticks * mult).to_string();
+    }
     let mut ping = Kid::spawn(
         "iceoryx2 pinger",
         &ctx.exe,
-        &[
-            vec!["ping".to_string()],
-            ctx.child_args(&ns, ctx.pinning.plant, rt, &res),
-            fan.to_vec(),
-        ]
-        .concat(),
+        &ping_args,
         &ctx.raw.join(format!("{name}-ping-{}.log", tag(rt))),
         None,
         false,
     )?;
-    ping.wait_ok(ctx.timeout())?;
+    ping.wait_ok(ctx.timeout() * mult as u32)?;
     pong.stop(Duration::from_secs(3));
     for k in &mut sinks {
         k.stop(Duration::from_secs(3));
@@ -1217,7 +1254,14 @@ fn run_iceoryx2(
         "pong".into(),
         rt_from_log(&pong.log, pong_core, rt.then_some(ctx.opts.rt_priority)),
     );
-    Ok(pingpong_from(r, rts, env_between(&a0, &b)))
+    let env = env_between(&a0, &b);
+    let modes = r
+        .modes
+        .clone()
+        .into_iter()
+        .map(|(k, m)| (k, pingpong_from(m, rts.clone(), env.clone())))
+        .collect();
+    Ok((pingpong_from(r, rts, env), modes))
 }
 
 /// The ponger does not write a result: what it managed is read from its warnings.
@@ -1868,13 +1912,11 @@ fn investigate(
             snapshot().load[0]
         );
     };
-    say("iceoryx2 ping-pong with the stack's fan-out");
+    say("iceoryx2 ping-pong, bare / stack fan-out / deferred fan-out interleaved (3× duration)");
     let c = ctx.pinning.controller;
-    let fanout_stack = run_iceoryx2(ctx, rt, "stack", with_fdi, c, "fanout-stack")?;
-    say("iceoryx2 ping-pong with the fan-out after the round trip");
-    let fanout_deferred = run_iceoryx2(ctx, rt, "deferred", with_fdi, c, "fanout-deferred")?;
+    let interleaved = run_iceoryx2(ctx, rt, "interleaved", with_fdi, c, "interleaved")?.1;
     say(&format!("iceoryx2 ping-pong, ponger on core {split_core}"));
-    let split_cores = run_iceoryx2(ctx, rt, "none", false, Some(split_core), "split")?;
+    let split_cores = run_iceoryx2(ctx, rt, "none", false, Some(split_core), "split")?.0;
     let stack_split = if ctx.opts.skip_stack {
         None
     } else {
@@ -1884,8 +1926,7 @@ fn investigate(
     Ok(Investigation {
         sched: name,
         with_fdi,
-        fanout_stack,
-        fanout_deferred,
+        interleaved,
         split_cores,
         split_core,
         stack_split,
@@ -2175,23 +2216,22 @@ fn render(j: &BenchJson, ctx: &Ctx) -> String {
         } else {
             "default"
         };
-        let f = &inv.fanout_stack;
-        row(
-            &mut s,
-            "investigate: iceoryx2 + stack fan-out",
-            tag,
-            &f.round_trip_us,
-            count(&f.outliers, Kind::RoundTrip),
-        );
-        row(&mut s, "  forward", tag, &f.forward_us, 0);
-        let d = &inv.fanout_deferred;
-        row(
-            &mut s,
-            "investigate: iceoryx2 + deferred fan",
-            tag,
-            &d.round_trip_us,
-            count(&d.outliers, Kind::RoundTrip),
-        );
+        for (mode, label) in [
+            ("bare", "interleaved: pair-only notify"),
+            ("stack_fanout", "interleaved: stack fan-out"),
+            ("deferred_fanout", "interleaved: deferred fan-out"),
+        ] {
+            if let Some(f) = inv.interleaved.get(mode) {
+                row(
+                    &mut s,
+                    label,
+                    tag,
+                    &f.round_trip_us,
+                    count(&f.outliers, Kind::RoundTrip),
+                );
+                row(&mut s, "  forward", tag, &f.forward_us, 0);
+            }
+        }
         let sp = &inv.split_cores;
         row(
             &mut s,

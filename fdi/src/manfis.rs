@@ -1,0 +1,717 @@
+//! The paper's M-ANFIS fdi (Section II, Section IV): four ANFIS state estimators, residuals and
+//! the derivative of the position residual against calibrated bands (eqs. 1–2), then two
+//! fault-function ANFIS that start 3.2 s after the alarm, with the 0.8 s continuity filter,
+//! giving the isolated joint, f̂ and α̂.
+//!
+//! Signals at tick k (what [`Diagnoser::step`] receives): τ(t) is the torque commanded over
+//! [t_{k−1}, t_k] (the torque sample of tick k − 1), q(t), q̇(t) the state of tick k and
+//! q(t − 1), q̇(t − 1) the state of tick k − 1.
+//!
+//! - Estimators: each ANFIS has the paper's six inputs τ1(t), τ2(t), q1(t−1), q2(t−1),
+//!   q̇1(t−1), q̇2(t−1) and predicts the residual over a physics-free base, q(t−1) + dt·q̇(t−1)
+//!   (Euler) for positions and q̇(t−1) for velocities: a 64-rule model fitted on the raw
+//!   q(t) overfits by orders of magnitude (PAPER-NOTES.md); the residual generalizes.
+//! - Fault-function approximators ([`Variant`]): f_j = α_j·τ_j, the torque the fault takes away
+//!   from joint j (0 on a healthy joint).
+//!   * `Paper` (`manfis-paper`): the paper's inputs, instantaneous τ(t), q(t), q̇(t).
+//!   * `Best` (`manfis`): τ(t), q(t) and the measured acceleration (q̇(t) − q̇(t−1))/dt in
+//!     place of q̇(t) (see [`approximator_inputs`]), and a domain guard: an output whose inputs
+//!     lie well outside the approximator's training range (a runaway arm) is not trusted.
+//! - Detection: any residual outside its band from [`ManfisModel::arm_after_s`] on latches the
+//!   alarm (the paper latches; there is no clearing). Bands, on-thresholds and the domain are
+//!   calibrated by [`crate::training`].
+//! - Isolation: the first joint whose filtered output turns on (both at once: the one further
+//!   above its threshold), latched. α̂ = Σf̂τ/Στ² of that joint, with exponential forgetting.
+//! - Both variants share the estimators and the detection; the method id is 1 for both.
+
+use crate::anfis::Anfis;
+use crate::detect::{Continuity, Detector, Residuals, Thresholds};
+use controller::closed_loop::Diagnoser;
+use ipc_types::{FdiSample, Header, StateSample, TorqueSample, DT, NO_TICK};
+use serde::{Deserialize, Serialize};
+
+/// `FdiSample.method` of both M-ANFIS variants.
+pub const METHOD_ID: u32 = 1;
+/// Inputs of every ANFIS of the scheme (the paper's six).
+pub const N_INPUTS: usize = 6;
+/// The paper's delay from the alarm to the approximators' activation (s).
+pub const ACTIVATION_DELAY_S: f64 = 3.2;
+/// The paper's continuity filter: shorter "on" stretches are ignored (s).
+pub const CONTINUITY_S: f64 = 0.8;
+
+/// Which fault-function approximators a diagnoser runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Variant {
+    /// The paper's approximators (inputs τ, q, q̇ at t): method name `manfis-paper`.
+    Paper,
+    /// Residual-input approximators: method name `manfis` (the default).
+    Best,
+}
+
+impl Variant {
+    pub const ALL: [Variant; 2] = [Variant::Best, Variant::Paper];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Variant::Paper => "manfis-paper",
+            Variant::Best => "manfis",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|v| v.name() == s)
+            .ok_or_else(|| format!("unknown M-ANFIS variant '{s}' (manfis, manfis-paper)"))
+    }
+
+    /// Position in [`ManfisModel::approximators`].
+    pub fn index(self) -> usize {
+        match self {
+            Variant::Best => 0,
+            Variant::Paper => 1,
+        }
+    }
+}
+
+/// What the state estimators and approximators see at one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct TickSignals {
+    /// τ(t): torque commanded over the last interval.
+    pub tau: [f64; 2],
+    pub q_prev: [f64; 2],
+    pub qd_prev: [f64; 2],
+    pub q: [f64; 2],
+    pub qd: [f64; 2],
+}
+
+impl TickSignals {
+    pub fn from_row(r: &crate::dataset::Row) -> Self {
+        Self {
+            tau: r.tau,
+            q_prev: r.q_prev,
+            qd_prev: r.qd_prev,
+            q: r.q,
+            qd: r.qd,
+        }
+    }
+
+    /// The estimators' inputs: τ1(t), τ2(t), q1(t−1), q2(t−1), q̇1(t−1), q̇2(t−1).
+    pub fn estimator_inputs(&self) -> [f64; N_INPUTS] {
+        [
+            self.tau[0],
+            self.tau[1],
+            self.q_prev[0],
+            self.q_prev[1],
+            self.qd_prev[0],
+            self.qd_prev[1],
+        ]
+    }
+}
+
+/// The quantity an estimator predicts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EstimatorOutput {
+    /// q_j(t) for joint index 0 or 1, as a residual over q_j(t−1) + dt·q̇_j(t−1).
+    Position(usize),
+    /// q̇_j(t), as a residual over q̇_j(t−1).
+    Velocity(usize),
+}
+
+impl EstimatorOutput {
+    pub const ALL: [EstimatorOutput; 4] = [
+        EstimatorOutput::Position(0),
+        EstimatorOutput::Position(1),
+        EstimatorOutput::Velocity(0),
+        EstimatorOutput::Velocity(1),
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            EstimatorOutput::Position(0) => "q1",
+            EstimatorOutput::Position(_) => "q2",
+            EstimatorOutput::Velocity(0) => "qd1",
+            EstimatorOutput::Velocity(_) => "qd2",
+        }
+    }
+
+    /// The physics-free base prediction the ANFIS corrects.
+    pub fn base(self, s: &TickSignals) -> f64 {
+        match self {
+            EstimatorOutput::Position(j) => s.q_prev[j] + DT * s.qd_prev[j],
+            EstimatorOutput::Velocity(j) => s.qd_prev[j],
+        }
+    }
+
+    /// The measured value at t.
+    pub fn truth(self, s: &TickSignals) -> f64 {
+        match self {
+            EstimatorOutput::Position(j) => s.q[j],
+            EstimatorOutput::Velocity(j) => s.qd[j],
+        }
+    }
+
+    /// The training target: truth − base.
+    pub fn target(self, s: &TickSignals) -> f64 {
+        self.truth(s) - self.base(s)
+    }
+}
+
+/// One state estimator of the M-ANFIS.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Estimator {
+    pub output: EstimatorOutput,
+    pub anfis: Anfis,
+}
+
+impl Estimator {
+    #[inline]
+    pub fn predict(&self, s: &TickSignals) -> f64 {
+        self.output.base(s) + self.anfis.predict(&s.estimator_inputs())
+    }
+}
+
+/// The inputs of the approximators (both joints') of a variant.
+///
+/// The best variant replaces q̇(t) by the measured acceleration over the last tick,
+/// (q̇(t) − q̇(t−1))/dt: with τ(t) and q(t) it fixes the torque that actually acted,
+/// M(q)·q̈ + V + G (V, of order q̇², is the smallest term), so that the fault function
+/// τ − τ_applied becomes a smooth function of the inputs. From τ, q, q̇ alone a torque loss and
+/// a demanding stretch of trajectory look alike.
+#[inline]
+pub fn approximator_inputs(v: Variant, s: &TickSignals) -> [f64; N_INPUTS] {
+    match v {
+        Variant::Paper => [s.tau[0], s.tau[1], s.q[0], s.q[1], s.qd[0], s.qd[1]],
+        Variant::Best => [
+            s.tau[0],
+            s.tau[1],
+            s.q[0],
+            s.q[1],
+            (s.qd[0] - s.qd_prev[0]) / DT,
+            (s.qd[1] - s.qd_prev[1]) / DT,
+        ],
+    }
+}
+
+/// The fault-function M-ANFIS of one variant.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Approximators {
+    pub variant: Variant,
+    /// f̂_1 and f̂_2 (N·m).
+    pub anfis: [Anfis; 2],
+    /// An output is "on" while |f̂_j| exceeds this (N·m).
+    pub on_threshold: [f64; 2],
+    /// Per approximator, the [min, max] of each input over its training rows.
+    pub domain: [[(f64, f64); N_INPUTS]; 2],
+    /// Outside its domain widened by this fraction of the range on each side, an output is
+    /// not trusted (not "on", not used for α̂). None: always trusted (the paper's variant).
+    pub guard: Option<f64>,
+}
+
+impl Approximators {
+    /// Whether input `x` of approximator `j` lies within its guarded domain.
+    #[inline]
+    pub fn trusted(&self, j: usize, x: &[f64; N_INPUTS]) -> bool {
+        let Some(g) = self.guard else { return true };
+        x.iter().zip(&self.domain[j]).all(|(v, (lo, hi))| {
+            let w = (hi - lo) * g;
+            *v >= lo - w && *v <= hi + w
+        })
+    }
+}
+
+/// Everything `fdi train` produces for M-ANFIS.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ManfisModel {
+    /// q1, q2, q̇1, q̇2 (the order of [`EstimatorOutput::ALL`]).
+    pub estimators: Vec<Estimator>,
+    /// Bands of r_q, r_q̇ and (r_q)'.
+    pub thresholds: Thresholds,
+    /// Residuals are checked from this time on (s): the start transient from q(0) = (0.1, 0)
+    /// onto the reference is outside anything the estimators learned.
+    pub arm_after_s: f64,
+    /// The approximators of [`Variant::Best`] and [`Variant::Paper`], in that order.
+    pub approximators: Vec<Approximators>,
+    /// Alarm → approximators active (s).
+    pub activation_delay_s: f64,
+    /// Continuity filter length (s).
+    pub continuity_s: f64,
+    /// Time constant of the forgetting in the least-squares α̂ (s).
+    pub alpha_tau_s: f64,
+}
+
+impl ManfisModel {
+    pub fn approximators(&self, v: Variant) -> &Approximators {
+        &self.approximators[v.index()]
+    }
+
+    /// q̂(t), q̂̇(t).
+    #[inline]
+    pub fn estimate(&self, s: &TickSignals) -> ([f64; 2], [f64; 2]) {
+        let e = &self.estimators;
+        (
+            [e[0].predict(s), e[1].predict(s)],
+            [e[2].predict(s), e[3].predict(s)],
+        )
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.estimators.len() != 4 {
+            return Err(format!(
+                "{} state estimators, expected 4",
+                self.estimators.len()
+            ));
+        }
+        for (e, want) in self.estimators.iter().zip(EstimatorOutput::ALL) {
+            if e.output != want {
+                return Err(format!(
+                    "estimator for {} where {} was expected",
+                    e.output.name(),
+                    want.name()
+                ));
+            }
+            check_anfis(&e.anfis, want.name())?;
+        }
+        if self.approximators.len() != 2 {
+            return Err(format!(
+                "{} approximator sets, expected 2",
+                self.approximators.len()
+            ));
+        }
+        for v in Variant::ALL {
+            let a = self.approximators(v);
+            if a.variant != v {
+                return Err(format!(
+                    "approximators of {} out of place",
+                    a.variant.name()
+                ));
+            }
+            for (j, m) in a.anfis.iter().enumerate() {
+                check_anfis(m, &format!("{} f{}", v.name(), j + 1))?;
+            }
+            let ordered = a.domain.iter().flatten().all(|(lo, hi)| lo <= hi);
+            if !ordered || a.guard.is_some_and(|g| !(g.is_finite() && g >= 0.0)) {
+                return Err(format!("{} approximator domain is invalid", v.name()));
+            }
+            if !a.on_threshold.iter().all(|t| t.is_finite() && *t > 0.0) {
+                return Err(format!("{} on-thresholds {:?}", v.name(), a.on_threshold));
+            }
+        }
+        let t = &self.thresholds;
+        let bands = t.r_q.iter().chain(&t.r_qd).chain(&t.r_q_dot);
+        if !bands
+            .clone()
+            .all(|b| !b.0.is_nan() && !b.1.is_nan() && b.0 < b.1)
+        {
+            return Err("residual thresholds are not ordered low < high".into());
+        }
+        for (name, v) in [
+            ("arm_after_s", self.arm_after_s),
+            ("activation_delay_s", self.activation_delay_s),
+            ("continuity_s", self.continuity_s),
+            ("alpha_tau_s", self.alpha_tau_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{name} = {v}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check_anfis(m: &Anfis, name: &str) -> Result<(), String> {
+    m.validate().map_err(|e| format!("{name}: {e}"))?;
+    if m.n_inputs() != N_INPUTS {
+        return Err(format!(
+            "{name}: {} inputs, expected {N_INPUTS}",
+            m.n_inputs()
+        ));
+    }
+    Ok(())
+}
+
+/// Residual bands that never fire: the estimators' and approximators' signals can be recorded
+/// with it before calibration.
+pub fn open_thresholds() -> Thresholds {
+    let inf = (f64::NEG_INFINITY, f64::INFINITY);
+    Thresholds {
+        r_q: [inf; 2],
+        r_qd: [inf; 2],
+        r_q_dot: [inf; 2],
+    }
+}
+
+/// The M-ANFIS fdi as a step function. Allocation-free per step: the model is cloned once at
+/// construction and every other state is a fixed-size array.
+#[derive(Debug, Clone)]
+pub struct ManfisDiagnoser {
+    model: ManfisModel,
+    variant: Variant,
+    instance: u32,
+    prev: Option<StateSample>,
+    detector: Detector,
+    alarm_t: f64,
+    continuity: [Continuity; 2],
+    isolated: u32,
+    alpha_num: [f64; 2],
+    alpha_den: [f64; 2],
+    /// Raw approximator outputs of the last tick (0 while inactive), before the filter.
+    pub raw_f: [f64; 2],
+}
+
+impl ManfisDiagnoser {
+    pub fn new(model: &ManfisModel, variant: Variant, instance: u32) -> Self {
+        Self {
+            model: model.clone(),
+            variant,
+            instance,
+            prev: None,
+            detector: Detector::default(),
+            alarm_t: f64::INFINITY,
+            continuity: [Continuity::default(); 2],
+            isolated: 0,
+            alpha_num: [0.0; 2],
+            alpha_den: [0.0; 2],
+            raw_f: [0.0; 2],
+        }
+    }
+
+    pub fn variant(&self) -> Variant {
+        self.variant
+    }
+
+    pub fn model(&self) -> &ManfisModel {
+        &self.model
+    }
+}
+
+impl Diagnoser for ManfisDiagnoser {
+    fn step(&mut self, s: &StateSample, prev_torque: &TorqueSample) -> FdiSample {
+        let k = s.header.tick;
+        let mut out = FdiSample {
+            header: Header::new(k, self.instance),
+            state_stamp_ns: s.header.stamp_ns,
+            detection_tick: NO_TICK,
+            method: METHOD_ID,
+            ..Default::default()
+        };
+        let prev = match self.prev.replace(*s) {
+            Some(p)
+                if p.header.tick.wrapping_add(1) == k
+                    && prev_torque.header.tick.wrapping_add(1) == k =>
+            {
+                p
+            }
+            _ => {
+                // First tick or a gap: no one-step prediction is possible. The alarm and the
+                // isolation survive (a fault does not go away with a lost sample); the
+                // derivative restarts.
+                let alarm = self.detector.alarm_tick;
+                self.detector = Detector::default();
+                self.detector.alarm_tick = alarm;
+                self.fill_status(&mut out);
+                return out;
+            }
+        };
+        let sig = TickSignals {
+            tau: prev_torque.tau,
+            q_prev: prev.q,
+            qd_prev: prev.qd,
+            q: s.q,
+            qd: s.qd,
+        };
+        let m = &self.model;
+        let (q_hat, qd_hat) = m.estimate(&sig);
+        if !(q_hat.iter().chain(&qd_hat).all(|v| v.is_finite())) {
+            // Far outside anything the estimators know (no rule fires): say so, decide nothing.
+            self.fill_status(&mut out);
+            return out;
+        }
+        let res: Residuals = self.detector.residuals(s.q, s.qd, q_hat, qd_hat);
+        out.r_q = res.r_q;
+        out.r_qd = res.r_qd;
+        out.r_q_dot = res.r_q_dot;
+        if self.detector.alarm_tick.is_none()
+            && s.t + 1e-9 >= m.arm_after_s
+            && self.detector.check(k, s.t, &res, &m.thresholds)
+        {
+            self.alarm_t = s.t;
+        }
+        self.raw_f = [0.0; 2];
+        if self.detector.alarm_tick.is_some() && s.t + 1e-9 >= self.alarm_t + m.activation_delay_s {
+            let a = m.approximators(self.variant);
+            let lambda = (-DT / m.alpha_tau_s.max(DT)).exp();
+            let x = approximator_inputs(self.variant, &sig);
+            let mut passed = [false; 2];
+            for (j, passed) in passed.iter_mut().enumerate() {
+                let f = a.anfis[j].predict(&x);
+                let trusted = f.is_finite() && a.trusted(j, &x);
+                let f = if f.is_finite() { f } else { 0.0 };
+                self.raw_f[j] = f;
+                *passed = self.continuity[j].update(
+                    s.t,
+                    trusted && f.abs() > a.on_threshold[j],
+                    m.continuity_s,
+                );
+                if *passed {
+                    out.f_hat[j] = f;
+                }
+                // α̂ = Σ f̂τ / Σ τ² with forgetting: the fault function is α·τ.
+                if trusted {
+                    let tau = sig.tau[j];
+                    self.alpha_num[j] = lambda * self.alpha_num[j] + f * tau;
+                    self.alpha_den[j] = lambda * self.alpha_den[j] + tau * tau;
+                }
+            }
+            if self.isolated == 0 {
+                self.isolated = match passed {
+                    [true, false] => 1,
+                    [false, true] => 2,
+                    [true, true] => {
+                        let r = |j: usize| self.raw_f[j].abs() / a.on_threshold[j];
+                        if r(0) >= r(1) {
+                            1
+                        } else {
+                            2
+                        }
+                    }
+                    [false, false] => 0,
+                };
+            }
+        }
+        self.fill_status(&mut out);
+        out.valid = 1;
+        out
+    }
+}
+
+impl ManfisDiagnoser {
+    /// Alarm, isolation and α̂ as they stand (valid stays as the caller set it).
+    fn fill_status(&self, out: &mut FdiSample) {
+        if let Some(t) = self.detector.alarm_tick {
+            out.alarm = 1;
+            out.detection_tick = t;
+        }
+        out.isolated_joint = self.isolated;
+        if self.isolated != 0 {
+            let j = self.isolated as usize - 1;
+            if self.alpha_den[j] > 1e-9 {
+                out.alpha_hat[j] = (self.alpha_num[j] / self.alpha_den[j]).clamp(0.0, 0.95);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model_file::ModelFile;
+    use crate::protocol::{Case, Protocol, DEFAULT_SEED, TEST};
+    use controller::closed_loop::{run, LoopConfig};
+    use controller::ftc::FtcRule;
+
+    fn committed() -> ModelFile {
+        ModelFile::from_bytes(crate::methods::DEFAULT_MODEL, "default.fdim")
+            .expect("the committed model decodes")
+    }
+
+    /// Every output of a run with the diagnoser in the loop.
+    fn outputs(cfg: &LoopConfig, v: Variant) -> Vec<FdiSample> {
+        let model = committed();
+        let mut d = ManfisDiagnoser::new(&model.manfis, v, 7);
+        let mut out = Vec::new();
+        run(cfg, Some(&mut d), |r| {
+            out.push(r.fdi.expect("an fdi in the loop"))
+        });
+        out
+    }
+
+    #[test]
+    fn committed_model_is_valid_and_its_estimators_beat_euler() {
+        let m = committed();
+        assert_eq!(m.meta.seed, DEFAULT_SEED);
+        m.validate().unwrap();
+        assert_eq!(m.manfis.activation_delay_s, ACTIVATION_DELAY_S);
+        assert_eq!(m.manfis.continuity_s, CONTINUITY_S);
+        for e in &m.manfis.estimators {
+            assert_eq!(e.anfis.n_rules(), 64, "{}", e.output.name());
+            let n = e.output.name();
+            let held = m.meta.metrics[&format!("estimator.{n}.heldout_rmse")];
+            let euler = m.meta.metrics[&format!("estimator.{n}.heldout_euler_rmse")];
+            assert!(held < 0.6 * euler, "{n}: {held} vs Euler {euler}");
+        }
+        for v in Variant::ALL {
+            let a = m.manfis.approximators(v);
+            assert_eq!(a.variant, v);
+            assert_eq!(a.guard.is_some(), v == Variant::Best);
+        }
+    }
+
+    /// The bar: eq. (10) with f2 (50 % on joint 1) at 24 s, plant seed 1, default method.
+    #[test]
+    fn default_scenario_is_detected_and_isolated_to_joint_1_with_alpha_near_half() {
+        for v in Variant::ALL {
+            let out = outputs(&LoopConfig::paper(1, FtcRule::None), v);
+            let alarm = out.iter().find(|o| o.alarm == 1).expect("an alarm");
+            let t_alarm = alarm.header.tick as f64 * DT;
+            assert!((24.0..24.1).contains(&t_alarm), "{v:?}: alarm at {t_alarm}");
+            assert_eq!(alarm.detection_tick, alarm.header.tick);
+            let iso = out
+                .iter()
+                .find(|o| o.isolated_joint != 0)
+                .expect("isolated");
+            assert_eq!(iso.isolated_joint, 1, "{v:?}");
+            let t_iso = iso.header.tick as f64 * DT;
+            // Not before the activation delay plus the continuity filter.
+            assert!(
+                t_iso + 1e-9 >= t_alarm + ACTIVATION_DELAY_S + CONTINUITY_S,
+                "{v:?}: isolated at {t_iso}, alarm at {t_alarm}"
+            );
+            assert!(t_iso < 30.0, "{v:?}: isolated only at {t_iso}");
+            // Never the healthy joint, and α̂ within 0.1 of 0.5 from isolation to the end.
+            for o in out.iter().filter(|o| o.header.tick >= iso.header.tick) {
+                assert_eq!(o.isolated_joint, 1);
+                assert_eq!(
+                    o.f_hat[1], 0.0,
+                    "{v:?}: joint 2 output on at {}",
+                    o.header.tick
+                );
+                assert!(
+                    (o.alpha_hat[0] - 0.5).abs() < 0.1,
+                    "{v:?}: α̂ {} at tick {}",
+                    o.alpha_hat[0],
+                    o.header.tick
+                );
+                assert_eq!(o.alpha_hat[1], 0.0);
+            }
+        }
+    }
+
+    #[test]
+    fn healthy_test_runs_raise_no_alarm_and_joint_2_faults_isolate_to_2() {
+        let p = Protocol::default_protocol();
+        for traj in [TEST.start, TEST.start + 17] {
+            let cfg = p.loop_config(
+                &Case {
+                    trajectory: traj,
+                    fault: None,
+                },
+                FtcRule::None,
+            );
+            let out = outputs(&cfg, Variant::Best);
+            assert!(out.iter().all(|o| o.alarm == 0 && o.isolated_joint == 0));
+            let cfg = p.loop_config(
+                &Case {
+                    trajectory: traj,
+                    fault: Some((2, 0.3)),
+                },
+                FtcRule::None,
+            );
+            let out = outputs(&cfg, Variant::Best);
+            let last = out.last().unwrap();
+            assert_eq!(last.isolated_joint, 2, "trajectory {traj}");
+            assert!(
+                (last.alpha_hat[1] - 0.3).abs() < 0.1,
+                "α̂ {}",
+                last.alpha_hat[1]
+            );
+            assert!(out.iter().all(|o| o.f_hat[0] == 0.0));
+        }
+    }
+
+    #[test]
+    fn output_contract_validity_instance_and_gaps() {
+        let model = committed();
+        let mut d = ManfisDiagnoser::new(&model.manfis, Variant::Best, 7);
+        let cfg = LoopConfig::paper(1, FtcRule::None);
+        let mut recs = Vec::new();
+        run(&cfg, None, |r| recs.push(*r));
+        let mut prev = controller::closed_loop::no_torque();
+        let mut outs = Vec::new();
+        for (k, r) in recs.iter().enumerate() {
+            // Drop tick 1000 (a lost sample): the diagnoser never sees it.
+            if k != 1000 {
+                outs.push(d.step(&r.state, &prev));
+            }
+            prev = r.torque;
+        }
+        assert_eq!(outs[0].valid, 0, "no previous state at tick 0");
+        assert!(outs[1..999].iter().all(|o| o.valid == 1));
+        // Tick 1001 follows a gap: no one-step prediction, then valid again.
+        assert_eq!(outs[1000].header.tick, 1001);
+        assert_eq!(outs[1000].valid, 0);
+        assert_eq!(outs[1001].valid, 1);
+        for o in &outs {
+            assert_eq!(o.method, METHOD_ID);
+            assert_eq!(o.header.instance, 7);
+            assert_eq!(o.alarm == 1, o.detection_tick != NO_TICK);
+        }
+        // The residuals are those of eq. (1): measured minus estimated.
+        let k = 500;
+        let s = TickSignals {
+            tau: recs[k - 1].torque.tau,
+            q_prev: recs[k - 1].state.q,
+            qd_prev: recs[k - 1].state.qd,
+            q: recs[k].state.q,
+            qd: recs[k].state.qd,
+        };
+        let (q_hat, qd_hat) = model.manfis.estimate(&s);
+        assert_eq!(outs[k].r_q, [s.q[0] - q_hat[0], s.q[1] - q_hat[1]]);
+        assert_eq!(outs[k].r_qd, [s.qd[0] - qd_hat[0], s.qd[1] - qd_hat[1]]);
+        // A gap after the alarm keeps it.
+        let mut d = ManfisDiagnoser::new(&model.manfis, Variant::Best, 0);
+        let mut prev = controller::closed_loop::no_torque();
+        let mut last = FdiSample::default();
+        for (k, r) in recs.iter().enumerate() {
+            if k != 3000 {
+                last = d.step(&r.state, &prev);
+                if k == 3001 {
+                    assert_eq!((last.alarm, last.valid), (1, 0));
+                }
+            }
+            prev = r.torque;
+        }
+        assert_eq!((last.alarm, last.isolated_joint), (1, 1));
+    }
+
+    #[test]
+    fn the_domain_guard_distrusts_inputs_far_outside_training() {
+        let m = committed();
+        let a = m.manfis.approximators(Variant::Best);
+        let mid: [f64; N_INPUTS] = std::array::from_fn(|i| {
+            let (lo, hi) = a.domain[0][i];
+            0.5 * (lo + hi)
+        });
+        assert!(a.trusted(0, &mid));
+        let mut far = mid;
+        let (lo, hi) = a.domain[0][5];
+        far[5] = hi + (hi - lo);
+        assert!(!a.trusted(0, &far));
+        assert!(m.manfis.approximators(Variant::Paper).trusted(0, &far));
+    }
+
+    #[test]
+    fn a_damaged_model_is_refused() {
+        let m = committed().manfis;
+        let mut bad = m.clone();
+        bad.estimators.pop();
+        assert!(bad.validate().unwrap_err().contains("3 state estimators"));
+        let mut bad = m.clone();
+        bad.estimators.swap(0, 1);
+        assert!(bad.validate().is_err());
+        let mut bad = m.clone();
+        bad.approximators[0].on_threshold[1] = f64::NAN;
+        assert!(bad.validate().is_err());
+        let mut bad = m;
+        bad.thresholds.r_qd[0] = (1.0, -1.0);
+        assert!(bad.validate().is_err());
+    }
+
+    #[test]
+    fn variant_names_round_trip() {
+        for v in Variant::ALL {
+            assert_eq!(Variant::parse(v.name()).unwrap(), v);
+        }
+        assert!(Variant::parse("anfis").unwrap_err().contains("anfis"));
+    }
+}
