@@ -173,9 +173,8 @@ impl ControllerCore {
 
     /// Integrates this tick's error, applies due gains bumplessly, and returns the torque.
     fn law(&mut self, tick: u64, r: &Reference, q: [f64; 2], qd: [f64; 2]) -> [f64; 2] {
-        for j in 0..2 {
-            let e = r.q[j] - q[j];
-            self.integral[j] = (self.integral[j] + e * DT).clamp(-INTEGRAL_LIMIT, INTEGRAL_LIMIT);
+        for ((i, rq), q) in self.integral.iter_mut().zip(r.q).zip(q) {
+            *i = (*i + (rq - q) * DT).clamp(-INTEGRAL_LIMIT, INTEGRAL_LIMIT);
         }
         if let Some(g) = self.due(tick) {
             let before = self.torque(r, q, qd);
@@ -191,7 +190,9 @@ impl ControllerCore {
             let (e, ed) = (r.q[j] - q[j], r.qd[j] - qd[j]);
             r.qdd[j] + g.kv[j] * ed + g.kp[j] * e + g.ki[j] * self.integral[j]
         });
-        let tau = self.arm.inverse(&Vector2::new(q[0], q[1]), &Vector2::new(qd[0], qd[1]), &acc);
+        let tau = self
+            .arm
+            .inverse(&Vector2::new(q[0], q[1]), &Vector2::new(qd[0], qd[1]), &acc);
         [tau[0] * self.comp[0], tau[1] * self.comp[1]]
     }
 
@@ -203,7 +204,10 @@ impl ControllerCore {
         let qv = Vector2::new(q[0], q[1]);
         let qdv = Vector2::new(qd[0], qd[1]);
         let n = self.arm.coriolis(&qv, &qdv) + self.arm.gravity(&qv);
-        let want = Vector2::new(target[0] / self.comp[0] - n[0], target[1] / self.comp[1] - n[1]);
+        let want = Vector2::new(
+            target[0] / self.comp[0] - n[0],
+            target[1] / self.comp[1] - n[1],
+        );
         // M(q) is positive definite: the 2×2 inverse exists.
         let Some(u) = self.arm.mass(&qv).try_inverse().map(|mi| mi * want) else {
             return;
@@ -213,8 +217,7 @@ impl ControllerCore {
             if g.ki[j] > 0.0 {
                 let (e, ed) = (r.q[j] - q[j], r.qd[j] - qd[j]);
                 let rest = r.qdd[j] + g.kv[j] * ed + g.kp[j] * e;
-                self.integral[j] =
-                    ((u[j] - rest) / g.ki[j]).clamp(-INTEGRAL_LIMIT, INTEGRAL_LIMIT);
+                self.integral[j] = ((u[j] - rest) / g.ki[j]).clamp(-INTEGRAL_LIMIT, INTEGRAL_LIMIT);
             }
         }
     }
@@ -279,7 +282,11 @@ mod tests {
         assert_eq!(at.gains_seq, 1);
         assert_eq!((at.kp[0], at.ki[0], at.comp[0]), (150.0, 1000.0, 2.0));
         for j in 0..2 {
-            assert!((at.tau[j] - expect[j]).abs() < 1e-9, "torque stepped: {:?} vs {expect:?}", at.tau);
+            assert!(
+                (at.tau[j] - expect[j]).abs() < 1e-9,
+                "torque stepped: {:?} vs {expect:?}",
+                at.tau
+            );
         }
         // The new law acts from the next tick on: a different torque than the old one's.
         let next_new = c.step(&state(53, [0.0, 0.0], [0.0, 0.0])).tau;

@@ -35,10 +35,15 @@ impl Default for Calibrator {
 
 impl Calibrator {
     pub fn add(&mut self, r: &Residuals) {
-        for (i, v) in [r.r_q, r.r_qd, r.r_q_dot].iter().enumerate() {
-            for j in 0..2 {
-                self.lo[i][j] = self.lo[i][j].min(v[j]);
-                self.hi[i][j] = self.hi[i][j].max(v[j]);
+        for ((lo, hi), v) in self
+            .lo
+            .iter_mut()
+            .zip(&mut self.hi)
+            .zip([r.r_q, r.r_qd, r.r_q_dot])
+        {
+            for ((l, h), x) in lo.iter_mut().zip(hi.iter_mut()).zip(v) {
+                *l = l.min(x);
+                *h = h.max(x);
             }
         }
     }

@@ -122,6 +122,6 @@ mod tests {
             p.faults(),
             vec![(1, 0.7), (1, 0.5), (1, 0.3), (2, 0.7), (2, 0.5), (2, 0.3)]
         );
-        assert!(TEST.start >= CALIBRATE.end && TEST.start >= TRAIN.end);
+        const { assert!(TEST.start >= CALIBRATE.end && TEST.start >= TRAIN.end) };
     }
 }

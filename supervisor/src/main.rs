@@ -146,9 +146,8 @@ fn real_main() -> anyhow::Result<()> {
             if opts.plots {
                 let rec = supervisor::record::Recording::read(&a.out.join("recording.csv"))?;
                 let thr = run::residual_thresholds(&opts.config);
-                let set =
-                    supervisor::plots::render_with(&rec, Some(&report), thr.as_ref(), &a.out)
-                        .context("rendering plots")?;
+                let set = supervisor::plots::render_with(&rec, Some(&report), thr.as_ref(), &a.out)
+                    .context("rendering plots")?;
                 println!(
                     "plots: {} PNG files in {}",
                     set.files.len(),

@@ -49,7 +49,7 @@ fn twenty_controller_kills_in_a_row_all_restart_and_recover() {
     // While the controller was down the plant held, then braked; every tick is recorded.
     let rec = Recording::read(&out.join("recording.csv")).unwrap();
     assert_eq!(rec.len(), 1100);
-    assert!(rec.col("torque_present").unwrap().iter().any(|p| *p == 0.0));
+    assert!(rec.col("torque_present").unwrap().contains(&0.0));
     let end_mode = *rec.col("safety_mode").unwrap().last().unwrap();
     assert_eq!(end_mode, 0.0, "control resumed after the last restart");
 }
@@ -84,7 +84,7 @@ fn a_hung_controller_is_killed_the_plant_brakes_and_control_resumes_without_a_ju
     let present = rec.col("torque_present").unwrap();
     let tau = rec.col("tau1").unwrap();
     let qd = rec.col("qd1").unwrap();
-    assert!(mode.iter().any(|m| *m == 2.0), "the plant never braked");
+    assert!(mode.contains(&2.0), "the plant never braked");
     // First torque after the outage and the brake torque before it: no jump.
     let back = (301..rec.len())
         .find(|&i| present[i] == 1.0 && present[i - 1] == 0.0)

@@ -60,25 +60,20 @@ fn assert_recording_equals_in_process(
     closed_loop::run(&cfg.loop_config().unwrap(), diag, |r| records.push(*r));
     assert_eq!(rec.len(), records.len(), "tick count");
     let col = |n: &str| rec.col(n).unwrap().to_vec();
-    let checks: Vec<(&str, Box<dyn Fn(&TickRecord) -> f64>)> = vec![
-        ("q1", Box::new(|r| r.state.q[0])),
-        ("q2", Box::new(|r| r.state.q[1])),
-        ("qd1", Box::new(|r| r.state.qd[0])),
-        ("qd2", Box::new(|r| r.state.qd[1])),
-        ("tau1", Box::new(|r| r.torque.tau[0])),
-        ("tau2", Box::new(|r| r.torque.tau[1])),
-        ("kp1", Box::new(|r| r.gains.kp[0])),
-        ("comp1", Box::new(|r| r.gains.comp[0])),
-        ("alpha1_true", Box::new(|r| r.state.fault_alpha[0])),
-        (
-            "f_hat1",
-            Box::new(|r| r.fdi.map(|f| f.f_hat[0]).unwrap_or(0.0)),
-        ),
-        ("r_q1", Box::new(|r| r.fdi.map(|f| f.r_q[0]).unwrap_or(0.0))),
-        (
-            "alarm",
-            Box::new(|r| r.fdi.map(|f| f.alarm as f64).unwrap_or(0.0)),
-        ),
+    type Field = fn(&TickRecord) -> f64;
+    let checks: Vec<(&str, Field)> = vec![
+        ("q1", |r| r.state.q[0]),
+        ("q2", |r| r.state.q[1]),
+        ("qd1", |r| r.state.qd[0]),
+        ("qd2", |r| r.state.qd[1]),
+        ("tau1", |r| r.torque.tau[0]),
+        ("tau2", |r| r.torque.tau[1]),
+        ("kp1", |r| r.gains.kp[0]),
+        ("comp1", |r| r.gains.comp[0]),
+        ("alpha1_true", |r| r.state.fault_alpha[0]),
+        ("f_hat1", |r| r.fdi.map(|f| f.f_hat[0]).unwrap_or(0.0)),
+        ("r_q1", |r| r.fdi.map(|f| f.r_q[0]).unwrap_or(0.0)),
+        ("alarm", |r| r.fdi.map(|f| f.alarm as f64).unwrap_or(0.0)),
     ];
     for (name, f) in checks {
         let got = col(name);
