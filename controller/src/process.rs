@@ -34,7 +34,6 @@ pub fn run(cfg: &ControllerProcessConfig) -> anyhow::Result<ControllerStats> {
     let torque_pub = bus.publisher::<TorqueSample>(Topic::Torque)?;
     let inbox = bus.listener(Inbox::Controller)?;
     let wake_plant = bus.notifier(Inbox::Plant, event::TORQUE)?;
-    let wake_sup = bus.notifier(Inbox::Supervisor, event::TORQUE)?;
 
     let mut core = ControllerCore::new(ArmParams::default(), cfg.trajectory, cfg.gains);
     let mut order = validate::TickOrder::default();
@@ -73,8 +72,9 @@ pub fn run(cfg: &ControllerProcessConfig) -> anyhow::Result<ControllerStats> {
         let mut t = core.step(&s);
         t.compute_ns = monotonic_ns() - c0;
         bus::publish(&torque_pub, t).map_err(anyhow::Error::msg)?;
+        // The plant wakes the supervisor once it has this torque: a second notification here
+        // would sit inside the round trip (docs/PERFORMANCE.md, "What is slow").
         let _ = wake_plant.notify();
-        let _ = wake_sup.notify();
         stats.ticks += 1;
     }
     Ok(stats)

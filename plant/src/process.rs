@@ -94,9 +94,12 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
         s.compute_ns = compute_ns;
         s.rtt_prev_ns = rtt_prev;
         let stamp = bus::publish(&state_pub, s).map_err(anyhow::Error::msg)?;
+        // Only the controller is woken inside the round trip: plant and controller share a
+        // core at equal priority, so every other notification sent here (a datagram that wakes
+        // a task on the other vCPU) would be paid inside state→torque. The fdi and the
+        // supervisor are woken once torque k is here (or the budget ran out).
         let _ = wake_ctrl.notify();
-        let _ = wake_fdi.notify();
-        let _ = wake_sup.notify();
+        let mut announced = false;
 
         // Torque k: wait until it arrives or the budget runs out.
         // A plant that itself woke late (the host stalled it; tick_jitter shows it) still gives
@@ -135,6 +138,11 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
                     }
                 }
             }
+            if torque.is_some() && !announced {
+                let _ = wake_fdi.notify();
+                let _ = wake_sup.notify();
+                announced = true;
+            }
             if torque.is_some() && acked {
                 break;
             }
@@ -154,6 +162,10 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
                 use iceoryx2::port::update_connections::UpdateConnections;
                 let _ = state_pub.update_connections();
             }
+        }
+        if !announced {
+            let _ = wake_fdi.notify();
+            let _ = wake_sup.notify();
         }
         bus::drain(&inbox);
         rtt_prev = rtt;

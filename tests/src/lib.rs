@@ -67,3 +67,24 @@ pub fn config(dir: &Path, text: &str) -> PathBuf {
     std::fs::write(&p, text).expect("write config");
     p
 }
+
+/// Names of the iceoryx2 nodes of a namespace that still exist, alive or dead: after a clean
+/// shutdown there must be none.
+pub fn nodes_of(ns: &str) -> Vec<String> {
+    use iceoryx2::node::NodeView;
+    use iceoryx2::prelude::*;
+    let prefix = format!("{ns}.");
+    let mut names = vec![];
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        let name = match &state {
+            NodeState::Alive(v) => v.details().as_ref().map(|d| d.name().as_str().to_string()),
+            NodeState::Dead(v) => v.details().as_ref().map(|d| d.name().as_str().to_string()),
+            NodeState::Inaccessible(_) | NodeState::Undefined(_) => None,
+        };
+        if let Some(n) = name.filter(|n| n.starts_with(&prefix)) {
+            names.push(n);
+        }
+        CallbackProgression::Continue
+    });
+    names
+}

@@ -40,6 +40,8 @@ fn realtime_run_of_three_seconds_ends_by_itself_with_300_ticks_and_reaps_everyth
     assert!(p["count"].as_u64().unwrap() >= 290, "{p}");
     assert!(p["p50"].as_f64().unwrap() > 0.0);
     assert!(r["tick_jitter_us"]["count"].as_u64().unwrap() >= 290);
+    // Nothing of the run is left in shared memory.
+    assert_eq!(nodes_of(&ns), Vec::<String>::new(), "stale iceoryx2 nodes");
     // Every child was reaped: none of their pids exists any more.
     for name in ["plant", "controller"] {
         for pid in r["processes"][name]["pid"].as_array().unwrap() {
@@ -219,4 +221,54 @@ fn bad_input_gives_one_clear_error_line() {
     assert_one_clear_error(&o, "binary is missing");
     let o = supervisor(&["run", "--namespace", "a/b", "--out", out.to_str().unwrap()]);
     assert_one_clear_error(&o, "namespace");
+}
+
+#[test]
+fn sigterm_shuts_the_set_down_cleanly_and_keeps_the_report() {
+    let out = out_dir("term");
+    let ns = namespace("term");
+    let mut sup = std::process::Command::new(bin("supervisor"))
+        .args([
+            "run",
+            "--duration",
+            "60",
+            "--namespace",
+            &ns,
+            "--out",
+            out.to_str().unwrap(),
+            "--no-plots",
+            "--quiet",
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(sup.id() as i32, libc::SIGTERM) };
+    let t0 = std::time::Instant::now();
+    let status = sup.wait().unwrap();
+    assert!(
+        t0.elapsed() < std::time::Duration::from_secs(5),
+        "shutdown took {:?}",
+        t0.elapsed()
+    );
+    assert_eq!(status.code(), Some(130));
+    let r = report(&out);
+    assert_eq!(r["ended_by"], "signal 15");
+    let ticks = r["ticks"].as_u64().unwrap();
+    assert!((200..=400).contains(&ticks), "{ticks} ticks in ~3 s");
+    assert_eq!(
+        Recording::read(&out.join("recording.csv")).unwrap().len() as u64,
+        ticks
+    );
+    assert_eq!(nodes_of(&ns), Vec::<String>::new(), "stale iceoryx2 nodes");
+    for name in ["plant", "controller", "fdi"] {
+        for pid in r["processes"][name]["pid"].as_array().unwrap() {
+            assert!(
+                !pid_exists(pid.as_u64().unwrap() as u32),
+                "{name} still runs"
+            );
+        }
+    }
 }
