@@ -21,31 +21,14 @@ struct Args {
     #[arg(long, default_value = "damped")]
     gains: String,
     /// Override Kp per joint (1/s²), e.g. 100,100.
-    #[arg(long, value_parser = parse_pair)]
+    #[arg(long, value_parser = ipc_types::cli::parse_nonneg_pair)]
     kp: Option<[f64; 2]>,
     /// Override Ki per joint (1/s³).
-    #[arg(long, value_parser = parse_pair)]
+    #[arg(long, value_parser = ipc_types::cli::parse_nonneg_pair)]
     ki: Option<[f64; 2]>,
     /// Override Kv per joint (1/s).
-    #[arg(long, value_parser = parse_pair)]
+    #[arg(long, value_parser = ipc_types::cli::parse_nonneg_pair)]
     kv: Option<[f64; 2]>,
-}
-
-fn parse_pair(s: &str) -> Result<[f64; 2], String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| {
-            x.trim()
-                .parse::<f64>()
-                .map_err(|_| format!("'{x}' is not a number"))
-        })
-        .collect::<Result<_, _>>()?;
-    match v.as_slice() {
-        [a, b] if a.is_finite() && b.is_finite() && *a >= 0.0 && *b >= 0.0 => Ok([*a, *b]),
-        _ => Err(format!(
-            "'{s}' must be two non-negative numbers: joint1,joint2"
-        )),
-    }
 }
 
 fn main() -> anyhow::Result<()> {

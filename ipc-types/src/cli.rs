@@ -51,3 +51,30 @@ impl CommonArgs {
         Ok(out)
     }
 }
+
+/// Parses "a,b" into two finite numbers (joint 1, joint 2), for the processes' pair options.
+pub fn parse_pair(s: &str) -> Result<[f64; 2], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|x| {
+            x.trim()
+                .parse::<f64>()
+                .map_err(|_| format!("'{x}' is not a number"))
+        })
+        .collect::<Result<_, _>>()?;
+    match v.as_slice() {
+        [a, b] if a.is_finite() && b.is_finite() => Ok([*a, *b]),
+        _ => Err(format!("'{s}' must be two finite numbers: joint1,joint2")),
+    }
+}
+
+/// [`parse_pair`] for quantities that cannot be negative (gains).
+pub fn parse_nonneg_pair(s: &str) -> Result<[f64; 2], String> {
+    let v = parse_pair(s)?;
+    if v.iter().any(|x| *x < 0.0) {
+        return Err(format!(
+            "'{s}' must be two non-negative numbers: joint1,joint2"
+        ));
+    }
+    Ok(v)
+}

@@ -22,7 +22,7 @@ struct Args {
     #[arg(long, default_value_t = 0.05)]
     uncertainty: f64,
     /// Initial joint positions q1,q2 (rad).
-    #[arg(long, default_value = "0.1,0", value_parser = parse_pair)]
+    #[arg(long, default_value = "0.1,0", value_parser = ipc_types::cli::parse_pair)]
     q0: [f64; 2],
     /// RK4 sub-steps per tick (10 = 1 kHz).
     #[arg(long, default_value_t = 10)]
@@ -49,7 +49,7 @@ struct Args {
     #[arg(long)]
     start_tick: Option<u64>,
     /// Initial joint velocities (rad/s), with --start-tick.
-    #[arg(long, default_value = "0,0", value_parser = parse_pair)]
+    #[arg(long, default_value = "0,0", value_parser = ipc_types::cli::parse_pair)]
     qd0: [f64; 2],
     /// A fault in force from the start: joint:alpha:start_time (repeatable).
     #[arg(long = "fault", value_parser = parse_fault)]
@@ -71,21 +71,6 @@ fn parse_fault(s: &str) -> Result<(u32, f64, f64), String> {
         .parse()
         .map_err(|_| format!("start time '{}' is not a number", f[2]))?;
     Ok((joint, alpha, start))
-}
-
-fn parse_pair(s: &str) -> Result<[f64; 2], String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| {
-            x.trim()
-                .parse::<f64>()
-                .map_err(|_| format!("'{x}' is not a number"))
-        })
-        .collect::<Result<_, _>>()?;
-    match v.as_slice() {
-        [a, b] if a.is_finite() && b.is_finite() => Ok([*a, *b]),
-        _ => Err(format!("'{s}' must be two finite numbers: q1,q2")),
-    }
 }
 
 fn main() -> anyhow::Result<()> {
