@@ -450,6 +450,10 @@ enum Role {
     Fdi,
 }
 
+/// In realtime, a tick is finalized without its missing samples once the plant is this many
+/// ticks further (the samples are then counted lost).
+const MOVED_ON_TICKS: u64 = 5;
+
 /// Longest warm-up before a swap is abandoned.
 const WARMUP_TIMEOUT_TICKS: u64 = 1000;
 
@@ -494,6 +498,8 @@ struct Session<'o> {
     awaiting_recovery: Vec<(Role, Instant, usize)>,
     last_state: Option<StateSample>,
     last_seen: [Instant; 3],
+    /// (instance, tick) of the newest output of the selected fdi.
+    active_fdi_last: Option<(u32, u64)>,
 }
 
 impl<'o> Session<'o> {
@@ -571,6 +577,7 @@ impl<'o> Session<'o> {
             awaiting_recovery: vec![],
             last_state: None,
             last_seen: [Instant::now(); 3],
+            active_fdi_last: None,
         })
     }
 
@@ -684,6 +691,7 @@ impl<'o> Session<'o> {
             } else {
                 self.last_seen[2] = Instant::now();
                 self.recovered(Role::Fdi);
+                self.active_fdi_last = Some((f.header.instance, f.header.tick));
             }
             let slot = &mut self.ring[f.header.tick as usize % RING];
             if slot.tick == f.header.tick && slot.state.is_some() {
@@ -734,7 +742,8 @@ impl<'o> Session<'o> {
                 && (!need_active || slot.fdi[0].is_some())
                 && (!need_cand || slot.fdi[1].is_some());
             let moved_on = match self.clock {
-                Clock::Realtime => self.newest.is_some_and(|n| n >= next + 2),
+                // A late fdi on a loaded machine still counts up to MOVED_ON_TICKS ticks later.
+                Clock::Realtime => self.newest.is_some_and(|n| n >= next + MOVED_ON_TICKS),
                 Clock::Lockstep => self.newest.is_some_and(|n| n > next),
             };
             let stale = now.saturating_sub(state.wake_ns) > overdue_ns;
@@ -756,7 +765,14 @@ impl<'o> Session<'o> {
     ) -> anyhow::Result<()> {
         if self.fdi_enabled() && slot.fdi[0].is_none() {
             self.m.fdi_missing += 1;
-            if self.active_fdi_alive() {
+            // Lost only if the selected fdi published a later tick: it answers in order, so this
+            // one was sent and never arrived. A hung or dead fdi's silence is counted in
+            // fdi_missing_ticks, not here.
+            let active = self.children.fdi.as_ref().map(|f| f.instance);
+            if self
+                .active_fdi_last
+                .is_some_and(|(i, t)| Some(i) == active && t > next)
+            {
                 self.m.lost += 1;
             }
             if let Some(sw) = &mut self.swap {

@@ -208,7 +208,7 @@ fn ctl_swaps_a_running_supervisor_and_refuses_unknown_names() {
     let r = report(&out);
     assert_eq!(r["fdi_swaps"][0]["to"], "observer");
     assert_eq!(r["fdi_swap_refusals"][0]["to"], "nope");
-    assert_eq!(r["fdi_missing_ticks"], 0);
+    assert_eq!(r["fdi_swaps"][0]["gap_ticks"], 0);
     // Without a supervisor, ctl says so.
     let o = supervisor(&[
         "ctl",
