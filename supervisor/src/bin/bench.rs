@@ -994,6 +994,9 @@ struct Floor {
     #[serde(skip_serializing_if = "Option::is_none")]
     rt: Option<RtInfo>,
     env: Env,
+    /// Why cyclictest was not used although installed (it fails where SCHED_FIFO is refused).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    fallback_reason: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -1063,6 +1066,10 @@ struct Variant {
     stack: Option<Stack>,
     ratios: Ratios,
     bars: Bars,
+    /// Everything of this variant that did not get the asked pinning, SCHED_FIFO or mlockall
+    /// (empty: all granted). Where SCHED_FIFO was refused, the figures are default-scheduling
+    /// figures.
+    refused: Vec<String>,
 }
 
 /// Where the stack's extra round-trip time goes (`--investigate`).
@@ -1269,8 +1276,7 @@ fn rt_from_log(log: &Path, core: Option<usize>, rt: Option<i32>) -> RtInfo {
     let text = std::fs::read_to_string(log).unwrap_or_default();
     let warnings: Vec<String> = text
         .lines()
-        .filter(|l| l.contains("warning"))
-        .map(str::to_string)
+        .filter_map(|l| l.split_once("warning: ").map(|(_, w)| w.to_string()))
         .collect();
     RtInfo {
         pinned_core: core.filter(|_| !warnings.iter().any(|w| w.contains("pin"))),
@@ -1388,9 +1394,21 @@ fn find_cyclictest() -> Option<(PathBuf, String)> {
 }
 
 fn run_floor(ctx: &Ctx, rt: bool) -> Result<Floor> {
-    match &ctx.cyclictest {
-        Some((exe, version)) => run_cyclictest(ctx, rt, exe, version),
-        None => {
+    let mut fallback_reason = None;
+    if let Some((exe, version)) = &ctx.cyclictest {
+        match run_cyclictest(ctx, rt, exe, version) {
+            Ok(f) => return Ok(f),
+            Err(e) => {
+                // cyclictest exits where SCHED_FIFO or mlockall is refused; the stack's processes
+                // warn and run on, and so does the built-in floor.
+                let reason = format!("{e:#}").lines().collect::<Vec<_>>().join(" | ");
+                eprintln!("bench: cyclictest failed, using the built-in timer floor: {reason}");
+                fallback_reason = Some(reason);
+            }
+        }
+    }
+    {
+        {
             let res = ctx.raw.join(format!("floor-{}.json", tag(rt)));
             let _ = std::fs::remove_file(&res);
             let a0 = snapshot();
@@ -1420,6 +1438,7 @@ fn run_floor(ctx: &Ctx, rt: bool) -> Result<Floor> {
                 outliers_total: r.outliers_total,
                 rt: Some(r.rt),
                 env: env_between(&a0, &b),
+                fallback_reason,
             })
         }
     }
@@ -1480,6 +1499,7 @@ fn run_cyclictest(ctx: &Ctx, rt: bool, exe: &Path, version: &str) -> Result<Floo
             .collect(),
         rt: None,
         env: env_between(&a0, &b),
+        fallback_reason: None,
     })
 }
 
@@ -1816,6 +1836,22 @@ fn ratio(a: f64, b: f64) -> Option<f64> {
 const RSS_FLAT_KB: i64 = 256;
 
 fn judge(v: &mut Variant) {
+    let mut refused = vec![];
+    for (what, pp) in [("iceoryx2", &v.bare_iceoryx2), ("socket", &v.uds)] {
+        for (who, r) in &pp.rt {
+            refused.extend(r.warnings.iter().map(|w| format!("{what} {who}: {w}")));
+        }
+    }
+    if let Some(r) = &v.timer_floor.rt {
+        refused.extend(r.warnings.iter().map(|w| format!("timer floor: {w}")));
+    }
+    if let Some(r) = &v.timer_floor.fallback_reason {
+        refused.push(format!("cyclictest: {r}"));
+    }
+    if let Some(s) = &v.stack {
+        refused.extend(s.rt_refusals.iter().map(|w| format!("stack {w}")));
+    }
+    v.refused = refused;
     let bare = &v.bare_iceoryx2.round_trip_us;
     v.ratios.bare_vs_uds_p99 = ratio(bare.p99, v.uds.round_trip_us.p99);
     if let Some(s) = &v.stack {
@@ -1882,6 +1918,7 @@ fn measure_variant(
         stack,
         ratios: Ratios::default(),
         bars: Bars::default(),
+        refused: vec![],
     };
     judge(&mut v);
     Ok(v)
@@ -2020,6 +2057,12 @@ fn bench(o: &BenchOpts) -> Result<()> {
     }
     let ended = snapshot();
     for v in rt_v.iter().chain(default_sched.iter()) {
+        if let Some(r) = &v.timer_floor.fallback_reason {
+            ctx.notes.push(format!(
+                "{}: cyclictest failed, the timer floor is the built-in loop: {r}",
+                v.sched
+            ));
+        }
         if let Some(s) = &v.stack {
             if let Some(r) = &s.fdi_fallback_reason {
                 ctx.notes.push(format!(
@@ -2332,24 +2375,21 @@ fn render(j: &BenchJson, ctx: &Ctx) -> String {
             }
         }
     }
-    let _ = writeln!(s, "\nScheduling the bench's own children got:");
+    let _ = writeln!(s, "\nPinning, SCHED_FIFO and mlockall as asked:");
     for (tag, v) in &variants {
-        let mut refused: Vec<String> = vec![];
-        for (who, r) in v.bare_iceoryx2.rt.iter().chain(v.uds.rt.iter()) {
-            refused.extend(r.warnings.iter().map(|w| format!("{who}: {w}")));
-        }
-        if let Some(r) = &v.timer_floor.rt {
-            refused.extend(r.warnings.iter().map(|w| format!("floor: {w}")));
-        }
-        let _ = writeln!(
-            s,
-            "  {tag:<7} {}",
-            if refused.is_empty() {
-                "all granted".to_string()
-            } else {
-                refused.join("; ")
+        if v.refused.is_empty() {
+            let _ = writeln!(s, "  {tag:<7} all granted");
+        } else {
+            let _ = writeln!(
+                s,
+                "  {tag:<7} REFUSED ({} warnings): these figures are not {}",
+                v.refused.len(),
+                v.sched
+            );
+            for r in &v.refused {
+                let _ = writeln!(s, "            {r}");
             }
-        );
+        }
     }
     let _ = writeln!(s, "\nOutliers above 1 ms (with the host's steal time and the cores' busy % during each measurement):");
     for (tag, v) in &variants {
