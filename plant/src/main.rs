@@ -106,8 +106,9 @@ fn main() -> anyhow::Result<()> {
     };
     let stats = process::run(&cfg).context("plant failed")?;
     eprintln!(
-        "plant: {} ticks, {} deadline misses, {} late torques, {} rejected samples",
-        stats.ticks, stats.misses, stats.late_torques, stats.rejected
+        "plant: {} ticks, {} deadline misses, {} late torques, {} rejected samples, \
+         {} ticks with the plant off its core > 1 ms (host stalls)",
+        stats.ticks, stats.misses, stats.late_torques, stats.rejected, stats.stalls
     );
     Ok(())
 }

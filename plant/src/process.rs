@@ -36,10 +36,29 @@ pub struct PlantStats {
     pub misses: u64,
     pub late_torques: u64,
     pub rejected: u64,
+    /// Ticks in which the plant itself was off its core for over 1 ms (a late wake-up or a
+    /// stall inside the torque wait): the host's doing, reported apart from misses.
+    pub stalls: u64,
 }
 
 /// Torque budget of a tick the plant starts late (after a stall of its own).
 const CATCH_UP_BUDGET_NS: u64 = 1_000_000;
+
+/// A wake-up this much later than the plant asked for means the plant did not have its core.
+const STALL_NS: u64 = 1_000_000;
+
+/// The torque budget after the plant looked at the clock at `now`, having expected to be
+/// running again by `expected`: if it was off its core for longer than [`STALL_NS`] (the host
+/// preempted the vCPU, or the controller ran on the same core at equal priority), the
+/// controller had no CPU either, so it gets [`CATCH_UP_BUDGET_NS`] from now. This also makes
+/// the plant block once before it judges a miss instead of deciding with no wait at all.
+pub fn budget_after_stall(budget_end: u64, expected: u64, now: u64) -> (u64, bool) {
+    if now > expected.saturating_add(STALL_NS) {
+        (budget_end.max(now + CATCH_UP_BUDGET_NS), true)
+    } else {
+        (budget_end, false)
+    }
+}
 
 pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
     let bus = Bus::new(&cfg.namespace, "plant")?;
@@ -105,7 +124,7 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
         // A plant that itself woke late (the host stalled it; tick_jitter shows it) still gives
         // the controller a fair chance at each tick of the backlog: a miss is the controller's
         // lateness, not the plant's.
-        let budget_end = if lockstep {
+        let mut budget_end = if lockstep {
             wake + cfg.stall_timeout.as_nanos() as u64
         } else {
             (deadline + cfg.budget_ns).max(wake + cfg.budget_ns.min(CATCH_UP_BUDGET_NS))
@@ -113,6 +132,10 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
         let mut torque: Option<[f64; 2]> = None;
         let mut acked = !(lockstep && cfg.await_ack);
         let mut rtt = 0u64;
+        // When the plant expected to be running at the latest: right after its wake-up, then the
+        // end of each wait it asks for.
+        let mut expected = wake;
+        let mut stalled = false;
         loop {
             while let Ok(Some(t)) = torque_sub.receive() {
                 let t = *t;
@@ -147,6 +170,11 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
                 break;
             }
             let now = monotonic_ns();
+            if !lockstep {
+                let (end, s) = budget_after_stall(budget_end, expected, now);
+                budget_end = end;
+                stalled |= s;
+            }
             if now >= budget_end || signals::termination_requested() {
                 break;
             }
@@ -158,6 +186,7 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
             } else {
                 budget_end - now
             };
+            expected = now + wait;
             if bus::wait(&inbox, Duration::from_nanos(wait)).is_ok_and(|n| n == 0) && lockstep {
                 use iceoryx2::port::update_connections::UpdateConnections;
                 let _ = state_pub.update_connections();
@@ -168,6 +197,7 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
             let _ = wake_sup.notify();
         }
         bus::drain(&inbox);
+        stats.stalls += u64::from(stalled || wake > deadline + STALL_NS);
         rtt_prev = rtt;
         drain_faults(&fault_sub, &mut sim, &mut stats);
         let c0 = monotonic_ns();
@@ -210,5 +240,38 @@ fn wait_for_subscribers(bus: &Bus, n: usize) -> anyhow::Result<()> {
             anyhow::bail!("only {have} of {n} state subscribers appeared within 30 s");
         }
         std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const MS: u64 = 1_000_000;
+
+    #[test]
+    fn an_on_time_check_keeps_the_budget() {
+        // Timer wake-ups are tens of µs late on any box: no extension.
+        assert_eq!(
+            budget_after_stall(5 * MS, 2 * MS, 2 * MS + 80_000),
+            (5 * MS, false)
+        );
+        assert_eq!(budget_after_stall(5 * MS, 2 * MS, 3 * MS), (5 * MS, false));
+    }
+
+    #[test]
+    fn a_stall_before_the_wait_gives_the_controller_its_catch_up_budget() {
+        // The tick of t = 508.43 s in a 10-minute --rt run: the plant published at 2.4 ms and
+        // next ran at 13.4 ms, past its 7.4 ms budget, without ever having blocked.
+        let (end, stalled) = budget_after_stall(7_400_000, 2_400_000, 13_400_000);
+        assert!(stalled);
+        assert_eq!(end, 13_400_000 + CATCH_UP_BUDGET_NS);
+    }
+
+    #[test]
+    fn a_stall_never_shortens_a_budget() {
+        let (end, stalled) = budget_after_stall(10 * MS, 0, 3 * MS);
+        assert!(stalled);
+        assert_eq!(end, 10 * MS);
     }
 }

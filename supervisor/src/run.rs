@@ -219,7 +219,8 @@ struct Meters {
     state_to_torque: Hist,
     state_to_fdi: Hist,
     fdi_to_gains: Hist,
-    compute: [Hist; 3],
+    /// plant, controller, fdi (as reported in their samples), supervisor (its own per-tick work).
+    compute: [Hist; 4],
     lost: u64,
     rejected: u64,
     fdi_missing: u64,
@@ -750,7 +751,9 @@ impl<'o> Session<'o> {
             if !(complete || moved_on || stale) {
                 break;
             }
+            let c0 = monotonic_ns();
             self.finalize_tick(p, next, slot, state)?;
+            self.m.compute[3].record_ns(monotonic_ns() - c0);
             self.next += 1;
         }
         Ok(())
@@ -1308,7 +1311,7 @@ impl<'o> Session<'o> {
         if let Some(p) = self.procs.get("supervisor") {
             report
                 .processes
-                .insert("supervisor".into(), p.stats(&Hist::default()));
+                .insert("supervisor".into(), p.stats(&m.compute[3]));
         }
         report.wall_s = self.started.elapsed().as_secs_f64();
         report
