@@ -6,7 +6,10 @@
 //! 2. the same payloads over a Unix `SOCK_SEQPACKET` socket pair, for reference;
 //! 3. the timer floor at 10 ms: `cyclictest` (rt-tests) if installed, else a built-in
 //!    `clock_nanosleep(TIMER_ABSTIME)` loop;
-//! 4. the full stack (`supervisor run`), reading its `report.json` and `recording.csv`.
+//! 4. the full stack (`supervisor run`), reading its `report.json` and `recording.csv`, with a
+//!    host witness at the same time (`bench floor` at 1 ms on every core, FIFO rt_priority − 1
+//!    with --rt) whose late wake-ups tell the host's stalls from the stack's own outliers
+//!    (`--no-witness` turns it off).
 //!
 //! (1)–(3) run pinned like the stack's `[pinning]` (pinger = plant core, ponger = controller
 //! core, timer floor = plant core), once under the default scheduler and once with SCHED_FIFO +
@@ -44,6 +47,16 @@ const OUTLIER_CAP: usize = 512;
 const WARMUP_TICKS: u64 = 100;
 /// The answer must arrive this long after the deadline, as the plant's default `budget_us`.
 const BUDGET_NS: u64 = 5_000_000;
+/// The host witness: one `bench floor` per core, sleeping to absolute deadlines at this period…
+const WITNESS_PERIOD_US: u64 = 1000;
+/// …keeping every wake-up later than this (with its CLOCK_MONOTONIC deadline and wake time)…
+const WITNESS_THRESHOLD_US: u64 = 500;
+/// …in a buffer of this many, allocated before the first tick.
+const WITNESS_CAP: usize = 16_384;
+/// Stack outliers listed one by one in `host_witness.attribution.events`.
+const ATTRIBUTION_CAP: usize = 200;
+/// Witness wake-ups over 1 ms listed per core in bench.json.
+const WITNESS_LIST_CAP: usize = 100;
 
 #[derive(Debug, Parser)]
 #[command(
@@ -87,6 +100,10 @@ struct BenchOpts {
     /// cores, and the stack with the controller on another core than the plant.
     #[arg(long)]
     investigate: bool,
+    /// Do not run the host witness (a 1 ms sleeper per core, SCHED_FIFO rt_priority − 1 with
+    /// --rt) next to every full-stack run.
+    #[arg(long)]
+    no_witness: bool,
 }
 
 #[derive(Debug, Subcommand)]
@@ -141,6 +158,20 @@ struct ChildArgs {
     /// Inbox of a sink: fdi or supervisor.
     #[arg(long, default_value = "supervisor", value_parser = ["fdi", "supervisor"])]
     inbox: String,
+    /// Tick period of the timer floor (µs): 10 ms like the plant; the host witness uses 1 ms.
+    #[arg(long, default_value_t = TICK_NS / 1000)]
+    period_us: u64,
+    /// Wake-ups (and round trips) above this are kept as outliers (µs).
+    #[arg(long, default_value_t = OUTLIER_NS / 1000)]
+    outlier_us: u64,
+    /// Outliers kept (the buffer is allocated before the first tick; counted beyond).
+    #[arg(long, default_value_t = OUTLIER_CAP)]
+    outlier_cap: usize,
+    /// Timer floor: read the thread's run-queue wait (/proc/thread-self/schedstat) after every
+    /// wake-up, so that each outlier says whether the guest had the core busy (long wait) or the
+    /// vCPU itself was not running (no wait).
+    #[arg(long)]
+    runq: bool,
 }
 
 /// The socket of a Unix-socket child is always this descriptor.
@@ -208,6 +239,10 @@ struct RawOutlier {
     forward_ns: Option<u64>,
     /// CLOCK_MONOTONIC time of the event.
     at_ns: u64,
+    /// The absolute deadline of a late wake-up (tick jitter only; its wake is `at_ns`).
+    deadline_ns: Option<u64>,
+    /// Time the thread waited in the guest's run queue before this wake-up ran (`--runq`).
+    runq_ns: Option<u64>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -225,6 +260,15 @@ struct Outlier {
     /// cyclictest's histogram has no tick numbers: how many wake-ups took `us`.
     #[serde(skip_serializing_if = "Option::is_none")]
     count: Option<u64>,
+    /// A late wake-up's absolute CLOCK_MONOTONIC deadline and wake time (ns), to be matched
+    /// against other processes' stamps.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    deadline_ns: Option<u64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    wake_ns: Option<u64>,
+    /// Run-queue wait of that wake-up (µs; `--runq` only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    runq_us: Option<f64>,
 }
 
 /// Every histogram and buffer a measuring loop needs, allocated before the first tick.
@@ -235,49 +279,91 @@ struct Meter {
     jitter: Hist,
     outliers: Vec<RawOutlier>,
     outliers_total: u64,
+    /// Wake-ups later than 1 ms (whatever the outlier threshold).
+    over_1ms: u64,
     misses: u64,
     ticks: u64,
     start_ns: u64,
+    /// The last recorded wake-up.
+    end_ns: u64,
+    /// Outliers kept, and the threshold above which a value is one.
+    cap: usize,
+    threshold_ns: u64,
 }
 
 impl Meter {
     fn new() -> Self {
+        Self::with(OUTLIER_CAP, OUTLIER_NS)
+    }
+
+    fn with(cap: usize, threshold_ns: u64) -> Self {
+        let mut outliers = Vec::with_capacity(cap);
+        // Touch the buffer's pages now, not at the first outlier of the hot loop.
+        outliers.resize(
+            cap,
+            RawOutlier {
+                tick: 0,
+                kind: Kind::TickJitter,
+                ns: 0,
+                forward_ns: None,
+                at_ns: 0,
+                deadline_ns: None,
+                runq_ns: None,
+            },
+        );
+        outliers.clear();
         Self {
             rtt: Hist::default(),
             forward: Hist::default(),
             back: Hist::default(),
             jitter: Hist::default(),
-            outliers: Vec::with_capacity(OUTLIER_CAP),
+            outliers,
             outliers_total: 0,
+            over_1ms: 0,
             misses: 0,
             ticks: 0,
             start_ns: 0,
+            end_ns: 0,
+            cap,
+            threshold_ns,
         }
     }
 
     #[inline]
     fn outlier(&mut self, o: RawOutlier) {
         self.outliers_total += 1;
-        if self.outliers.len() < OUTLIER_CAP {
+        if self.outliers.len() < self.cap {
             self.outliers.push(o);
         }
     }
 
     #[inline]
     fn tick(&mut self, k: u64, deadline: u64, wake: u64) {
+        self.tick_runq(k, deadline, wake, None);
+    }
+
+    /// A wake-up, with the run-queue wait that preceded it where known.
+    #[inline]
+    fn tick_runq(&mut self, k: u64, deadline: u64, wake: u64, runq_ns: Option<u64>) {
         if self.ticks == 0 {
             self.start_ns = deadline;
         }
         self.ticks += 1;
+        self.end_ns = wake;
         let j = wake.saturating_sub(deadline);
         self.jitter.record_ns(j);
         if j > OUTLIER_NS {
+            self.over_1ms += 1;
+        }
+        if j > self.threshold_ns {
             self.outlier(RawOutlier {
                 tick: k,
                 kind: Kind::TickJitter,
                 ns: j,
                 forward_ns: None,
                 at_ns: wake,
+                deadline_ns: Some(deadline),
+                runq_ns,
             });
         }
     }
@@ -287,13 +373,15 @@ impl Meter {
         self.rtt.record_ns(rtt);
         self.forward.record_ns(forward);
         self.back.record_ns(rtt.saturating_sub(forward));
-        if rtt > OUTLIER_NS {
+        if rtt > self.threshold_ns {
             self.outlier(RawOutlier {
                 tick: k,
                 kind: Kind::RoundTrip,
                 ns: rtt,
                 forward_ns: Some(forward),
                 at_ns: at,
+                deadline_ns: None,
+                runq_ns: None,
             });
         }
     }
@@ -307,6 +395,8 @@ impl Meter {
             ns: BUDGET_NS,
             forward_ns: None,
             at_ns: at,
+            deadline_ns: None,
+            runq_ns: None,
         });
     }
 
@@ -330,11 +420,18 @@ impl Meter {
                     back_us: o.forward_ns.map(|f| us(o.ns.saturating_sub(f))),
                     at_s: Some(o.at_ns.saturating_sub(self.start_ns) as f64 / 1e9),
                     count: None,
+                    deadline_ns: o.deadline_ns,
+                    wake_ns: o.deadline_ns.map(|_| o.at_ns),
+                    runq_us: o.runq_ns.map(us),
                 })
                 .collect(),
             outliers_total: self.outliers_total,
             rt,
             modes: BTreeMap::new(),
+            over_1ms: self.over_1ms,
+            start_ns: self.start_ns,
+            end_ns: self.end_ns,
+            cpu_ns: None,
         }
     }
 }
@@ -354,6 +451,17 @@ struct ChildResult {
     /// With `--fanout interleaved`: the result of each fan-out mode.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     modes: BTreeMap<String, ChildResult>,
+    /// Wake-ups later than 1 ms, all counted (whatever the outlier threshold and buffer).
+    #[serde(default)]
+    over_1ms: u64,
+    /// CLOCK_MONOTONIC deadline of the first recorded tick and wake-up of the last (ns).
+    #[serde(default)]
+    start_ns: u64,
+    #[serde(default)]
+    end_ns: u64,
+    /// CPU time of the measuring loop (timer floor only, ns).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    cpu_ns: Option<u64>,
 }
 
 fn write_result(a: &ChildArgs, r: &ChildResult) -> Result<()> {
@@ -702,24 +810,74 @@ fn uds_pong(a: &ChildArgs) -> Result<()> {
     }
 }
 
-/// The built-in timer floor: absolute 10 ms deadlines, timer slack 1 ns, wake − deadline.
+/// The thread's run-queue wait so far: the 2nd field of /proc/thread-self/schedstat (ns the
+/// thread was runnable but another guest task had its core). Read with `pread` into a stack
+/// buffer: no allocation.
+struct RunQueue {
+    file: File,
+    last: Option<u64>,
+}
+
+impl RunQueue {
+    fn open() -> Option<Self> {
+        let mut r = Self {
+            file: File::open("/proc/thread-self/schedstat").ok()?,
+            last: None,
+        };
+        r.last = Some(r.read()?);
+        Some(r)
+    }
+
+    fn read(&self) -> Option<u64> {
+        use std::os::unix::fs::FileExt;
+        let mut buf = [0u8; 96];
+        let n = self.file.read_at(&mut buf, 0).ok()?;
+        let text = std::str::from_utf8(&buf[..n]).ok()?;
+        text.split_ascii_whitespace().nth(1)?.parse().ok()
+    }
+
+    /// The wait since the previous call (mostly: before the wake-up that just ran).
+    #[inline]
+    fn wait_since_last(&mut self) -> Option<u64> {
+        let now = self.read()?;
+        let d = self.last.map(|l| now.saturating_sub(l));
+        self.last = Some(now);
+        d
+    }
+}
+
+/// The built-in timer floor: absolute deadlines every `--period-us` (10 ms), timer slack 1 ns,
+/// wake − deadline. As the host witness it runs until SIGTERM and then writes its result.
 fn floor(a: &ChildArgs) -> Result<()> {
     let rt = child_setup(a);
-    let mut m = Meter::new();
+    let period = a.period_us.max(1) * 1000;
+    let mut m = Meter::with(a.outlier_cap, a.outlier_us * 1000);
+    let mut runq = if a.runq { RunQueue::open() } else { None };
+    if a.runq && runq.is_none() {
+        eprintln!("bench: warning: /proc/thread-self/schedstat is unreadable; no run-queue waits");
+    }
     let total = a.warmup + a.ticks;
+    let cpu0 = ipc_types::rt::process_cpu_ns();
     let t0 = monotonic_ns() + 2 * TICK_NS;
     for k in 0..total {
         if signals::termination_requested() {
             break;
         }
-        let deadline = t0 + k * TICK_NS;
+        let deadline = t0 + k * period;
         sleep_until_ns(deadline);
         let wake = monotonic_ns();
+        // SIGTERM interrupts the sleep: that wake-up is no measurement.
+        if signals::termination_requested() {
+            break;
+        }
+        let q = runq.as_mut().and_then(RunQueue::wait_since_last);
         if k >= a.warmup {
-            m.tick(k, deadline, wake);
+            m.tick_runq(k, deadline, wake, q);
         }
     }
-    write_result(a, &m.result(false, rt))
+    let mut r = m.result(false, rt);
+    r.cpu_ns = Some(ipc_types::rt::process_cpu_ns().saturating_sub(cpu0));
+    write_result(a, &r)
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -1033,6 +1191,9 @@ struct Stack {
     outliers_total: u64,
     report: PathBuf,
     env: Env,
+    /// A 1 ms sleeper per core during the run, and which stack outliers it saw too.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    host_witness: Option<HostWitness>,
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -1117,6 +1278,8 @@ struct Ctx {
     raw: PathBuf,
     ticks: u64,
     pinning: supervisor::config::Pinning,
+    /// The plant's torque budget (`[plant] budget_us`): a miss's interval.
+    budget_ns: u64,
     cyclictest: Option<(PathBuf, String)>,
     notes: Vec<String>,
 }
@@ -1495,6 +1658,9 @@ fn run_cyclictest(ctx: &Ctx, rt: bool, exe: &Path, version: &str) -> Result<Floo
                 back_us: None,
                 at_s: None,
                 count: Some(n),
+                deadline_ns: None,
+                wake_ns: None,
+                runq_us: None,
             })
             .collect(),
         rt: None,
@@ -1568,8 +1734,23 @@ fn pct_from(v: &Value) -> Option<Percentiles> {
     serde_json::from_value(v.clone()).ok()
 }
 
-/// Reads the legs and the outliers of a stack run from its recording.csv.
-fn stack_recording(path: &Path) -> Result<(Hist, Hist, Vec<Outlier>, u64)> {
+/// What the bench reads from a stack run's recording.csv.
+struct StackRec {
+    forward: Hist,
+    back: Hist,
+    /// Tick jitter and round trips above 1 ms (the first [`OUTLIER_CAP`]).
+    outliers: Vec<Outlier>,
+    outliers_total: u64,
+    /// Every such outlier and every deadline miss, with its CLOCK_MONOTONIC interval.
+    events: Vec<StackEvent>,
+    /// The recording's first deadline (ns): `at_s` counts from here.
+    start_ns: u64,
+}
+
+/// Reads the legs and the outliers of a stack run from its recording.csv. The `deadline_misses`
+/// column is the plant's count before the row's tick advanced, so a miss of tick k shows as the
+/// increment in the row after it.
+fn stack_recording(path: &Path, budget_ns: u64) -> Result<StackRec> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut lines = text.lines();
@@ -1593,16 +1774,19 @@ fn stack_recording(path: &Path) -> Result<(Hist, Hist, Vec<Outlier>, u64)> {
         col("rtt_prev_ns")?,
         col("torque_present")?,
     );
+    let c_miss = col("deadline_misses").ok();
     let (mut fwd, mut back) = (Hist::default(), Hist::default());
     let mut outliers = vec![];
+    let mut events = vec![];
     let mut total = 0u64;
     let mut prev: Option<(u64, u64, u64, bool)> = None; // tick, state stamp, torque stamp, present
+    let mut prev_misses: Option<u64> = None;
     let mut start = None;
     for l in lines {
         let f: Vec<&str> = l.split(',').collect();
         let g = |i: usize| f.get(i).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
         let tick = g(c_tick);
-        let (dl, wake, rtt) = (g(c_dl), g(c_wake), g(c_rtt));
+        let (dl, wake, rtt, ss) = (g(c_dl), g(c_wake), g(c_rtt), g(c_ss));
         let start_ns = *start.get_or_insert(dl);
         let at = |ns: u64| ns.saturating_sub(start_ns) as f64 / 1e9;
         let j = wake.saturating_sub(dl);
@@ -1616,6 +1800,17 @@ fn stack_recording(path: &Path) -> Result<(Hist, Hist, Vec<Outlier>, u64)> {
                 back_us: None,
                 at_s: Some(at(wake)),
                 count: None,
+                deadline_ns: Some(dl),
+                wake_ns: Some(wake),
+                runq_us: None,
+            });
+            events.push(StackEvent {
+                kind: Kind::TickJitter,
+                tick,
+                at_s: at(dl),
+                us: j as f64 / 1000.0,
+                span: Span { from: dl, to: wake },
+                count: 1,
             });
         }
         // rtt_prev of tick k is tick k−1's round trip.
@@ -1634,14 +1829,472 @@ fn stack_recording(path: &Path) -> Result<(Hist, Hist, Vec<Outlier>, u64)> {
                         back_us: Some(rtt.saturating_sub(fw) as f64 / 1000.0),
                         at_s: Some(at(pss)),
                         count: None,
+                        deadline_ns: None,
+                        wake_ns: None,
+                        runq_us: None,
+                    });
+                    events.push(StackEvent {
+                        kind: Kind::RoundTrip,
+                        tick: pt,
+                        at_s: at(pss),
+                        us: rtt as f64 / 1000.0,
+                        span: Span {
+                            from: pss,
+                            to: pss + rtt,
+                        },
+                        count: 1,
                     });
                 }
             }
         }
-        prev = Some((tick, g(c_ss), g(c_ts), g(c_tp) == 1));
+        if let Some(c) = c_miss {
+            let n = g(c);
+            // A smaller count is a restarted plant: a new baseline, no miss.
+            if let (Some(pn), Some((pt, pss, _, _))) = (prev_misses, prev) {
+                if n > pn {
+                    // Consecutive rows: tick pt missed; a gap: one of the ticks up to this one.
+                    let to = if pt + 1 == tick {
+                        pss + budget_ns
+                    } else {
+                        ss.max(pss + budget_ns)
+                    };
+                    events.push(StackEvent {
+                        kind: Kind::Miss,
+                        tick: pt,
+                        at_s: at(pss),
+                        us: to.saturating_sub(pss) as f64 / 1000.0,
+                        span: Span { from: pss, to },
+                        count: n - pn,
+                    });
+                }
+            }
+            prev_misses = Some(n);
+        }
+        prev = Some((tick, ss, g(c_ts), g(c_tp) == 1));
     }
     outliers.truncate(OUTLIER_CAP);
-    Ok((fwd, back, outliers, total))
+    Ok(StackRec {
+        forward: fwd,
+        back,
+        outliers,
+        outliers_total: total,
+        events,
+        start_ns: start.unwrap_or(0),
+    })
+}
+
+// ---------------------------------------------------------------------------------------------
+// The host witness
+// ---------------------------------------------------------------------------------------------
+
+/// A closed CLOCK_MONOTONIC interval (ns).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Span {
+    from: u64,
+    to: u64,
+}
+
+impl Span {
+    /// Whether the two closed intervals share at least one instant.
+    fn overlaps(&self, o: &Span) -> bool {
+        self.from <= o.to && o.from <= self.to
+    }
+
+    fn within(&self, o: &Span) -> bool {
+        o.from <= self.from && self.to <= o.to
+    }
+}
+
+/// A stack outlier (tick jitter or round trip above 1 ms) or deadline miss, from recording.csv.
+#[derive(Debug, Clone, Copy)]
+struct StackEvent {
+    kind: Kind,
+    tick: u64,
+    at_s: f64,
+    us: f64,
+    /// Tick jitter: [deadline, wake]; round trip: [state stamp, + rtt]; miss: [state stamp,
+    /// + budget].
+    span: Span,
+    /// Misses only: more than one where rows are missing.
+    count: u64,
+}
+
+/// A late wake-up of the witness on `core`: [deadline, wake].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Stall {
+    core: usize,
+    span: Span,
+    runq_ns: Option<u64>,
+}
+
+impl Stall {
+    fn late_ns(&self) -> u64 {
+        self.span.to.saturating_sub(self.span.from)
+    }
+
+    /// The witness was runnable but the guest ran something else for most of its lateness
+    /// (FIFO ≥ its priority, an interrupt storm): not a stall of the vCPU itself.
+    fn guest_busy(&self) -> bool {
+        self.runq_ns.is_some_and(|q| 2 * q >= self.late_ns())
+    }
+}
+
+/// The longest witness stall overlapping `span` on `core` (if given), and the longest on any core.
+fn overlapping(
+    stalls: &[Stall],
+    span: Span,
+    core: Option<usize>,
+) -> (Option<Stall>, Option<Stall>) {
+    let mut same: Option<Stall> = None;
+    let mut any: Option<Stall> = None;
+    for st in stalls.iter().filter(|st| st.span.overlaps(&span)) {
+        if any.is_none_or(|a| st.late_ns() > a.late_ns()) {
+            any = Some(*st);
+        }
+        if Some(st.core) == core && same.is_none_or(|a| st.late_ns() > a.late_ns()) {
+            same = Some(*st);
+        }
+    }
+    (same, any)
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+struct Attribution {
+    /// Stack tick jitter and round trips above 1 ms (deadline misses are counted apart).
+    stack_outliers: u64,
+    /// … whose interval overlaps a late wake-up of the witness on the plant's core: the host
+    /// (or something at or above the witness's priority), not the stack.
+    seen_by_witness_same_core: u64,
+    /// … of those, where the witness waited in the guest's run queue for at least half its
+    /// lateness: the guest ran something else on that core (with --rt: FIFO ≥ the witness's
+    /// priority, e.g. the stack's own processes), so the vCPU was not stalled.
+    same_core_guest_busy: u64,
+    /// … overlapping a late wake-up of the witness on any core.
+    seen_by_witness_any_core: u64,
+    /// … overlapping none, inside the time every witness covered: the stack's own.
+    unexplained: u64,
+    /// … outside the time every witness covered (neither seen nor unexplained).
+    not_covered: u64,
+    misses_total: u64,
+    /// Deadline misses whose [state stamp, + budget] overlaps a witness stall on any core …
+    misses_seen_by_witness: u64,
+    /// … on the plant's core.
+    misses_seen_by_witness_same_core: u64,
+    misses_unexplained: u64,
+    /// The first [`ATTRIBUTION_CAP`] outliers and misses, one by one.
+    events: Vec<AttributedEvent>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize)]
+struct AttributedEvent {
+    kind: Kind,
+    tick: u64,
+    at_s: f64,
+    us: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    count: Option<u64>,
+    /// The overlapping witness stall: the plant core's if any, else the longest on any core.
+    witness_core: Option<usize>,
+    witness_late_us: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    witness_runq_us: Option<f64>,
+    /// False when the event lies (partly) outside the time every witness covered.
+    covered: bool,
+}
+
+/// Matches each stack event with the witness stalls (late wake-ups) that overlap it in time.
+/// `covered` is the interval every witness was recording.
+fn attribute(
+    events: &[StackEvent],
+    stalls: &[Stall],
+    covered: Option<Span>,
+    plant_core: Option<usize>,
+) -> Attribution {
+    let mut a = Attribution::default();
+    let us = |ns: u64| round2(ns as f64 / 1000.0);
+    for e in events {
+        let (same, any) = overlapping(stalls, e.span, plant_core);
+        let is_covered = covered.is_some_and(|c| e.span.within(&c));
+        if e.kind == Kind::Miss {
+            a.misses_total += e.count;
+            if any.is_some() {
+                a.misses_seen_by_witness += e.count;
+            } else if is_covered {
+                a.misses_unexplained += e.count;
+            }
+            if same.is_some() {
+                a.misses_seen_by_witness_same_core += e.count;
+            }
+        } else {
+            a.stack_outliers += 1;
+            if let Some(s) = same {
+                a.seen_by_witness_same_core += 1;
+                if s.guest_busy() {
+                    a.same_core_guest_busy += 1;
+                }
+            }
+            if any.is_some() {
+                a.seen_by_witness_any_core += 1;
+            } else if is_covered {
+                a.unexplained += 1;
+            } else {
+                a.not_covered += 1;
+            }
+        }
+        if a.events.len() < ATTRIBUTION_CAP {
+            let w = same.or(any);
+            a.events.push(AttributedEvent {
+                kind: e.kind,
+                tick: e.tick,
+                at_s: (e.at_s * 1e4).round() / 1e4,
+                us: round2(e.us),
+                count: (e.kind == Kind::Miss).then_some(e.count),
+                witness_core: w.map(|w| w.core),
+                witness_late_us: w.map(|w| us(w.late_ns())),
+                witness_runq_us: w.and_then(|w| w.runq_ns).map(us),
+                covered: is_covered,
+            });
+        }
+    }
+    a
+}
+
+/// Late wake-ups of one witness that belong together: a stalled 1 ms sleeper catches up with
+/// several late ticks in a row, each overlapping the one before. The number of such stalls whose
+/// worst wake-up was later than `over_ns`.
+fn stall_count(stalls: &[Stall], over_ns: u64) -> u64 {
+    let mut v: Vec<&Stall> = stalls.iter().collect();
+    v.sort_by_key(|s| s.span.from);
+    let mut n = 0;
+    let mut cur: Option<(u64, u64)> = None; // end of the stall, its worst lateness
+    for s in v {
+        match cur {
+            Some((end, worst)) if s.span.from <= end => {
+                cur = Some((end.max(s.span.to), worst.max(s.late_ns())));
+            }
+            _ => {
+                if cur.is_some_and(|(_, w)| w > over_ns) {
+                    n += 1;
+                }
+                cur = Some((s.span.to, s.late_ns()));
+            }
+        }
+    }
+    n + u64::from(cur.is_some_and(|(_, w)| w > over_ns))
+}
+
+/// One witness's late wake-up over 1 ms, as listed in bench.json.
+#[derive(Debug, Clone, Serialize)]
+struct WitnessLate {
+    /// Seconds since the stack's first recorded deadline (negative: before it).
+    at_s: f64,
+    late_us: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    runq_us: Option<f64>,
+    deadline_ns: u64,
+    wake_ns: u64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct WitnessCore {
+    core: usize,
+    wakeups: u64,
+    /// Wake-ups later than `threshold_us`.
+    late: u64,
+    late_over_1ms: u64,
+    /// Runs of consecutive late wake-ups (one stall and its catch-up) whose worst was > 1 ms.
+    stalls_over_1ms: u64,
+    /// Wake − deadline of every wake-up.
+    wake_late_us: Percentiles,
+    /// CPU the witness used on this core, % of the core.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    cpu_pct: Option<f64>,
+    /// Late wake-ups kept (the buffer holds WITNESS_CAP; after it fills, coverage ends).
+    kept: usize,
+    /// The first WITNESS_LIST_CAP wake-ups later than 1 ms.
+    over_1ms: Vec<WitnessLate>,
+    rt: RtInfo,
+}
+
+#[derive(Debug, Clone, Serialize)]
+struct HostWitness {
+    period_us: u64,
+    threshold_us: u64,
+    /// "SCHED_FIFO 79 + mlockall" or "default scheduling".
+    scheduling: String,
+    fifo_priority: Option<i32>,
+    plant_core: Option<usize>,
+    /// Seconds (since the stack's first deadline) every witness was recording.
+    covered_s: Option<[f64; 2]>,
+    cores: Vec<WitnessCore>,
+    attribution: Attribution,
+    /// Witnesses that failed (no result); the attribution uses the others.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    errors: Vec<String>,
+}
+
+/// The witness processes of one stack run.
+struct WitnessRun {
+    kids: Vec<(usize, Kid, PathBuf)>,
+    prio: Option<i32>,
+}
+
+/// Starts one witness per online core: `bench floor` at 1 ms, pinned, with --rt at FIFO
+/// rt_priority − 1 (it can never preempt the stack) + mlockall. `secs` only bounds it: it is
+/// stopped with SIGTERM once the stack has exited.
+fn start_witness(ctx: &Ctx, rt: bool, name: &str, secs: f64) -> Result<WitnessRun> {
+    let prio = rt.then(|| (ctx.opts.rt_priority - 1).max(1));
+    let ticks = (secs * 1e6 / WITNESS_PERIOD_US as f64).ceil() as u64;
+    let mut kids = vec![];
+    for core in 0..ipc_types::rt::online_cores() {
+        let base = format!("witness-{name}-{}-core{core}", tag(rt));
+        let res = ctx.raw.join(format!("{base}.json"));
+        let _ = std::fs::remove_file(&res);
+        let mut args: Vec<String> = vec![
+            "floor".into(),
+            "--core".into(),
+            core.to_string(),
+            "--ticks".into(),
+            ticks.to_string(),
+            "--warmup".into(),
+            "10".into(),
+            "--period-us".into(),
+            WITNESS_PERIOD_US.to_string(),
+            "--outlier-us".into(),
+            WITNESS_THRESHOLD_US.to_string(),
+            "--outlier-cap".into(),
+            WITNESS_CAP.to_string(),
+            "--runq".into(),
+            "--result".into(),
+            res.display().to_string(),
+        ];
+        if let Some(p) = prio {
+            args.extend(["--rt".into(), "--rt-priority".into(), p.to_string()]);
+        }
+        let log = ctx.raw.join(format!("{base}.log"));
+        let kid = Kid::spawn(
+            &format!("host witness core {core}"),
+            &ctx.exe,
+            &args,
+            &log,
+            None,
+            false,
+        )?;
+        kids.push((core, kid, res));
+    }
+    Ok(WitnessRun { kids, prio })
+}
+
+impl WitnessRun {
+    /// SIGTERM to every witness at once (each then writes its result), then reap them.
+    fn stop(&mut self) {
+        for (_, k, _) in &self.kids {
+            if let Some(c) = &k.child {
+                // SAFETY: kill on our own unreaped child's pid.
+                unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+            }
+        }
+        for (_, k, _) in &mut self.kids {
+            k.stop(Duration::from_secs(5));
+        }
+    }
+
+    /// Stops the witnesses (if not yet), reads their results and matches them with the stack.
+    fn finish(mut self, ctx: &Ctx, rec: &StackRec) -> HostWitness {
+        self.stop();
+        let mut cores = vec![];
+        let mut stalls = vec![];
+        let mut errors = vec![];
+        let mut covered: Option<Span> = None;
+        let rel = |ns: u64| (ns as f64 - rec.start_ns as f64) / 1e9;
+        for (core, k, res) in &self.kids {
+            let r = match read_result(res) {
+                Ok(r) => r,
+                Err(e) => {
+                    errors.push(format!("core {core}: {e:#}; log: {}", k.log_tail(3)));
+                    continue;
+                }
+            };
+            let mine: Vec<Stall> = r
+                .outliers
+                .iter()
+                .filter_map(|o| {
+                    Some(Stall {
+                        core: *core,
+                        span: Span {
+                            from: o.deadline_ns?,
+                            to: o.wake_ns?,
+                        },
+                        runq_ns: o.runq_us.map(|u| (u * 1000.0).round() as u64),
+                    })
+                })
+                .collect();
+            // A full buffer: later stalls are unknown, so this witness covers up to its last.
+            let end = if r.outliers_total > r.outliers.len() as u64 {
+                mine.iter().map(|s| s.span.to).max().unwrap_or(r.start_ns)
+            } else {
+                r.end_ns
+            };
+            let span = Span {
+                from: r.start_ns,
+                to: end,
+            };
+            covered = Some(match covered {
+                None => span,
+                Some(c) => Span {
+                    from: c.from.max(span.from),
+                    to: c.to.min(span.to),
+                },
+            });
+            let wall = r.end_ns.saturating_sub(r.start_ns);
+            cores.push(WitnessCore {
+                core: *core,
+                wakeups: r.ticks,
+                late: r.outliers_total,
+                late_over_1ms: r.over_1ms,
+                stalls_over_1ms: stall_count(&mine, OUTLIER_NS),
+                wake_late_us: r.tick_jitter_us,
+                cpu_pct: r
+                    .cpu_ns
+                    .filter(|_| wall > 0)
+                    .map(|c| (c as f64 / wall as f64 * 1e4).round() / 100.0),
+                kept: r.outliers.len(),
+                over_1ms: mine
+                    .iter()
+                    .filter(|s| s.late_ns() > OUTLIER_NS)
+                    .take(WITNESS_LIST_CAP)
+                    .map(|s| WitnessLate {
+                        at_s: (rel(s.span.from) * 1e4).round() / 1e4,
+                        late_us: round2(s.late_ns() as f64 / 1000.0),
+                        runq_us: s.runq_ns.map(|q| round2(q as f64 / 1000.0)),
+                        deadline_ns: s.span.from,
+                        wake_ns: s.span.to,
+                    })
+                    .collect(),
+                rt: r.rt,
+            });
+            stalls.extend(mine);
+        }
+        // Without every core's witness, nothing is "unexplained".
+        if !errors.is_empty() {
+            covered = None;
+        }
+        let covered = covered.filter(|c| c.from <= c.to);
+        HostWitness {
+            period_us: WITNESS_PERIOD_US,
+            threshold_us: WITNESS_THRESHOLD_US,
+            scheduling: match self.prio {
+                Some(p) => format!("SCHED_FIFO {p} + mlockall"),
+                None => "default scheduling".into(),
+            },
+            fifo_priority: self.prio,
+            plant_core: ctx.pinning.plant,
+            covered_s: covered.map(|c| [round2(rel(c.from)), round2(rel(c.to))]),
+            cores,
+            attribution: attribute(&rec.events, &stalls, covered, ctx.pinning.plant),
+            errors,
+        }
+    }
 }
 
 /// The config for a stack without fdi: the user's config (or none) with `[fdi] active = "none"`.
@@ -1715,6 +2368,15 @@ fn run_stack(
         base.push("--rt".into());
     }
     let timeout = Duration::from_secs_f64(duration + 90.0);
+    // The witness spans both attempts (a retry without fdi) and is stopped once the stack exits.
+    let mut witness = if ctx.opts.no_witness {
+        None
+    } else {
+        let w = start_witness(ctx, rt, name, 2.0 * (duration + 90.0) + 10.0)?;
+        // Let every witness reach its first recorded tick before the stack starts.
+        std::thread::sleep(Duration::from_millis(300));
+        Some(w)
+    };
     let attempt = |config: Option<&Path>, log: &str| -> Result<(Env, Vec<String>)> {
         let mut args = base.clone();
         if let Some(c) = config {
@@ -1763,6 +2425,9 @@ fn run_stack(
                 (env, args, "none".to_string(), Some(reason))
             }
         };
+    if let Some(w) = witness.as_mut() {
+        w.stop();
+    }
     let report_path = dir.join("report.json");
     let text = std::fs::read_to_string(&report_path)
         .with_context(|| format!("cannot read {}", report_path.display()))?;
@@ -1805,7 +2470,8 @@ fn run_stack(
             }
         }
     }
-    let (fwd, back, outliers, outliers_total) = stack_recording(&dir.join("recording.csv"))?;
+    let rec = stack_recording(&dir.join("recording.csv"), ctx.budget_ns)?;
+    let host_witness = witness.map(|w| w.finish(ctx, &rec));
     let s2f = p(&r["latency_us"]["state_to_fdi"]);
     Ok(Stack {
         command: format!("{} {}", sup.display(), args.join(" ")),
@@ -1813,18 +2479,19 @@ fn run_stack(
         fdi_fallback_reason: fallback,
         state_to_torque_us: p(&r["latency_us"]["state_to_torque"]),
         tick_jitter_us: p(&r["tick_jitter_us"]),
-        forward_us: fwd.percentiles(),
-        back_us: back.percentiles(),
+        forward_us: rec.forward.percentiles(),
+        back_us: rec.back.percentiles(),
         state_to_fdi_us: (s2f.count > 0).then_some(s2f),
         ticks: r["ticks"].as_u64().unwrap_or(0),
         deadline_misses: r["deadline_misses"].as_u64().unwrap_or(0),
         lost_samples: r["lost_samples"].as_u64().unwrap_or(0),
         rt_refusals: refusals,
         processes,
-        outliers,
-        outliers_total,
+        outliers: rec.outliers,
+        outliers_total: rec.outliers_total,
         report: report_path,
         env,
+        host_witness,
     })
 }
 
@@ -1850,6 +2517,13 @@ fn judge(v: &mut Variant) {
     }
     if let Some(s) = &v.stack {
         refused.extend(s.rt_refusals.iter().map(|w| format!("stack {w}")));
+        for c in s.host_witness.iter().flat_map(|h| &h.cores) {
+            refused.extend(
+                c.rt.warnings
+                    .iter()
+                    .map(|w| format!("host witness core {}: {w}", c.core)),
+            );
+        }
     }
     v.refused = refused;
     let bare = &v.bare_iceoryx2.round_trip_us;
@@ -2008,6 +2682,7 @@ fn bench(o: &BenchOpts) -> Result<()> {
         raw,
         ticks: (o.duration * 100.0).round() as u64,
         pinning: cfg.pinning.clone(),
+        budget_ns: cfg.plant.budget_us * 1000,
         cyclictest,
         notes: vec![],
     };
@@ -2134,6 +2809,79 @@ fn fmt_ratio(r: Option<f64>, bar: f64) -> String {
         ),
         None => "-".into(),
     }
+}
+
+/// The host witness's lines under a stack's outliers.
+fn witness_block(w: &HostWitness) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "          host witness ({} ms sleeper at {} on each core, same time):",
+        w.period_us as f64 / 1000.0,
+        w.scheduling
+    );
+    let cores: Vec<String> = w
+        .cores
+        .iter()
+        .map(|c| {
+            format!(
+                "core {}: {} late > 1 ms ({} stall{}), max {:.1} ms, p99 {:.0} µs{}",
+                c.core,
+                c.late_over_1ms,
+                c.stalls_over_1ms,
+                if c.stalls_over_1ms == 1 { "" } else { "s" },
+                c.wake_late_us.max / 1000.0,
+                c.wake_late_us.p99,
+                c.cpu_pct
+                    .map(|p| format!(", CPU {p:.2} %"))
+                    .unwrap_or_default()
+            )
+        })
+        .collect();
+    let _ = writeln!(s, "            {}", cores.join("; "));
+    for e in &w.errors {
+        let _ = writeln!(s, "            witness FAILED: {e}");
+    }
+    let a = &w.attribution;
+    let same = match w.plant_core {
+        Some(c) => format!(
+            "{} coincide with a witness stall on the plant's core {c} (host{}), ",
+            a.seen_by_witness_same_core,
+            if a.same_core_guest_busy > 0 {
+                format!(
+                    "; in {} of them the witness waited in the guest's run queue: the guest was \
+                     busy, not the host",
+                    a.same_core_guest_busy
+                )
+            } else {
+                String::new()
+            }
+        ),
+        None => "(the plant is not pinned) ".into(),
+    };
+    let _ = writeln!(
+        s,
+        "            stack outliers > 1 ms: {}, of which {same}{} with one on any core, {} \
+         unexplained (the stack's own){}",
+        a.stack_outliers,
+        a.seen_by_witness_any_core,
+        a.unexplained,
+        if a.not_covered > 0 {
+            format!(", {} outside the witness's time", a.not_covered)
+        } else {
+            String::new()
+        }
+    );
+    let _ = writeln!(
+        s,
+        "            deadline misses: {}, {} seen by the witness ({} on the plant's core), {} \
+         unexplained",
+        a.misses_total,
+        a.misses_seen_by_witness,
+        a.misses_seen_by_witness_same_core,
+        a.misses_unexplained
+    );
+    s
 }
 
 fn render(j: &BenchJson, ctx: &Ctx) -> String {
@@ -2447,6 +3195,9 @@ fn render(j: &BenchJson, ctx: &Ctx) -> String {
         );
         if let Some(st) = &v.stack {
             list("stack", &st.outliers, st.outliers_total, &st.env);
+            if let Some(w) = &st.host_witness {
+                s.push_str(&witness_block(w));
+            }
         }
     }
     if !j.notes.is_empty() {
@@ -2520,6 +3271,172 @@ mod tests {
         let p = r.hist.percentiles();
         assert!((p.p50 - 40.0).abs() < 0.1, "{p:?}");
         assert!((p.max - 25000.0).abs() < 30.0, "{p:?}");
+    }
+
+    fn span(from: u64, to: u64) -> Span {
+        Span { from, to }
+    }
+
+    fn stall(core: usize, from: u64, to: u64, runq_ns: Option<u64>) -> Stall {
+        Stall {
+            core,
+            span: span(from, to),
+            runq_ns,
+        }
+    }
+
+    fn event(kind: Kind, from: u64, to: u64) -> StackEvent {
+        StackEvent {
+            kind,
+            tick: from / 10,
+            at_s: 0.0,
+            us: (to - from) as f64 / 1000.0,
+            span: span(from, to),
+            count: 1,
+        }
+    }
+
+    #[test]
+    fn spans_overlap_when_closed_intervals_share_an_instant() {
+        let a = span(100, 200);
+        assert!(a.overlaps(&span(150, 160)), "inside");
+        assert!(a.overlaps(&span(50, 250)), "around");
+        assert!(a.overlaps(&span(50, 100)), "touching at the start");
+        assert!(a.overlaps(&span(200, 300)), "touching at the end");
+        assert!(a.overlaps(&span(150, 150)), "an instant inside");
+        assert!(!a.overlaps(&span(50, 99)), "1 ns before");
+        assert!(!a.overlaps(&span(201, 300)), "1 ns after");
+        for (x, y) in [(span(0, 5), span(5, 9)), (span(0, 4), span(5, 9))] {
+            assert_eq!(x.overlaps(&y), y.overlaps(&x), "symmetric");
+        }
+        assert!(span(110, 190).within(&a) && a.within(&a) && !span(99, 150).within(&a));
+    }
+
+    #[test]
+    fn overlapping_picks_the_longest_stall_per_core() {
+        let stalls = [
+            stall(0, 1_000, 9_000, None),
+            stall(1, 2_000, 3_000, Some(0)),
+            stall(1, 2_500, 6_000, Some(0)),
+            stall(1, 20_000, 30_000, None),
+        ];
+        let (same, any) = overlapping(&stalls, span(2_900, 4_000), Some(1));
+        assert_eq!(same, Some(stalls[2]));
+        assert_eq!(any, Some(stalls[0]));
+        // Only another core saw it.
+        let (same, any) = overlapping(&stalls, span(8_000, 8_500), Some(1));
+        assert_eq!(same, None);
+        assert_eq!(any, Some(stalls[0]));
+        // Between stalls, and an unpinned plant.
+        assert_eq!(
+            overlapping(&stalls, span(9_001, 19_999), Some(1)),
+            (None, None)
+        );
+        assert_eq!(
+            overlapping(&stalls, span(25_000, 25_001), None),
+            (None, Some(stalls[3]))
+        );
+        assert_eq!(overlapping(&[], span(0, u64::MAX), Some(0)), (None, None));
+    }
+
+    #[test]
+    fn attribution_counts_seen_unexplained_and_uncovered() {
+        let stalls = [
+            stall(1, 10_000, 12_000, Some(100)), // host: the run queue was empty
+            stall(0, 20_000, 23_000, None),      // another core
+            stall(1, 40_000, 42_000, Some(1_500)), // the guest had the core busy
+        ];
+        let events = [
+            event(Kind::TickJitter, 11_000, 13_000), // plant's core
+            event(Kind::RoundTrip, 22_000, 24_000),  // any core only
+            event(Kind::RoundTrip, 30_000, 31_000),  // unexplained
+            event(Kind::TickJitter, 41_999, 45_000), // plant's core, guest busy
+            event(Kind::TickJitter, 90_000, 95_000), // after the witnesses stopped
+            StackEvent {
+                count: 2,
+                ..event(Kind::Miss, 9_000, 10_000) // touches the first stall
+            },
+            event(Kind::Miss, 50_000, 55_000), // unexplained miss
+        ];
+        let a = attribute(&events, &stalls, Some(span(0, 60_000)), Some(1));
+        assert_eq!(a.stack_outliers, 5);
+        assert_eq!(a.seen_by_witness_same_core, 2);
+        assert_eq!(a.same_core_guest_busy, 1);
+        assert_eq!(a.seen_by_witness_any_core, 3);
+        assert_eq!(a.unexplained, 1);
+        assert_eq!(a.not_covered, 1);
+        assert_eq!(a.misses_total, 3);
+        assert_eq!(a.misses_seen_by_witness, 2);
+        assert_eq!(a.misses_seen_by_witness_same_core, 2);
+        assert_eq!(a.misses_unexplained, 1);
+        assert_eq!(a.events.len(), events.len());
+        assert_eq!(a.events[0].witness_core, Some(1));
+        assert_eq!(a.events[0].witness_late_us, Some(2.0));
+        assert_eq!(a.events[1].witness_core, Some(0));
+        assert_eq!(a.events[2].witness_core, None);
+        assert!(!a.events[4].covered);
+        // No witness coverage at all: nothing is unexplained.
+        let none = attribute(&events, &[], None, Some(1));
+        assert_eq!((none.unexplained, none.not_covered), (0, 5));
+        assert_eq!(none.misses_unexplained, 0);
+    }
+
+    #[test]
+    fn a_stall_and_its_catch_up_count_once() {
+        // A 3 ms stall of a 1 ms sleeper: three late wake-ups at the same instant.
+        let stalls = [
+            stall(1, 0, 3_000_000, None),
+            stall(1, 1_000_000, 3_000_100, None),
+            stall(1, 2_000_000, 3_000_200, None),
+            stall(1, 10_000_000, 10_600_000, None), // 0.6 ms: late, not a stall > 1 ms
+            stall(1, 20_000_000, 21_500_000, None),
+        ];
+        assert_eq!(stall_count(&stalls, OUTLIER_NS), 2);
+        assert_eq!(stall_count(&stalls, 500_000), 3);
+        assert_eq!(stall_count(&[], OUTLIER_NS), 0);
+    }
+
+    #[test]
+    fn recording_gives_intervals_of_outliers_and_misses() {
+        let dir = std::env::temp_dir().join(format!("bench-rec-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join("recording.csv");
+        // tick, deadline, wake, state stamp, torque stamp, rtt_prev, misses, torque_present
+        let rows = [
+            (0, 1_000_000, 1_010_000, 1_020_000, 1_030_000, 0, 0, 1),
+            (
+                1, 11_000_000, 13_000_000, 13_010_000, 13_020_000, 10_000, 0, 1,
+            ), // late wake
+            (2, 21_000_000, 21_010_000, 21_020_000, 0, 2_000_000, 0, 0), // tick 1's rtt 2 ms
+            (3, 31_000_000, 31_010_000, 31_020_000, 31_030_000, 0, 1, 1), // tick 2 missed
+        ];
+        let mut text = "tick,deadline_ns,wake_ns,state_stamp_ns,torque_stamp_ns,rtt_prev_ns,\
+                        deadline_misses,torque_present\n"
+            .to_string();
+        for r in rows {
+            text += &format!(
+                "{},{},{},{},{},{},{},{}\n",
+                r.0, r.1, r.2, r.3, r.4, r.5, r.6, r.7
+            );
+        }
+        std::fs::write(&p, text).unwrap();
+        let rec = stack_recording(&p, BUDGET_NS).unwrap();
+        std::fs::remove_dir_all(&dir).unwrap();
+        assert_eq!(rec.start_ns, 1_000_000);
+        assert_eq!(rec.outliers_total, 2);
+        let got: Vec<(Kind, u64, Span)> = rec
+            .events
+            .iter()
+            .map(|e| (e.kind, e.tick, e.span))
+            .collect();
+        assert_eq!(
+            got,
+            vec![
+                (Kind::TickJitter, 1, span(11_000_000, 13_000_000)),
+                (Kind::RoundTrip, 1, span(13_010_000, 15_010_000)),
+                (Kind::Miss, 2, span(21_020_000, 26_020_000)),
+            ]
+        );
     }
 
     #[test]
