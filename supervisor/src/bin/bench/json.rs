@@ -82,6 +82,11 @@ pub(crate) struct Stack {
     /// A 1 ms sleeper per core during the run, and which stack outliers it saw too.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub(crate) host_witness: Option<HostWitness>,
+    /// The same stack run again with the host witness (the witness costs each core 2–3 % and
+    /// makes the host preempt the VM more, so the figures and bars above come from the run
+    /// without it; this one says what caused the outliers of a run like it).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) witnessed_run: Option<Box<Stack>>,
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -181,7 +186,15 @@ pub(crate) fn judge(v: &mut Variant) {
     }
     if let Some(s) = &v.stack {
         refused.extend(s.rt_refusals.iter().map(|w| format!("stack {w}")));
-        for c in s.host_witness.iter().flat_map(|h| &h.cores) {
+        let witnessed = s.witnessed_run.as_deref();
+        if let Some(w) = witnessed {
+            refused.extend(w.rt_refusals.iter().map(|x| format!("witnessed stack {x}")));
+        }
+        let witnesses = s
+            .host_witness
+            .iter()
+            .chain(witnessed.and_then(|w| w.host_witness.as_ref()));
+        for c in witnesses.flat_map(|h| &h.cores) {
             refused.extend(
                 c.rt.warnings
                     .iter()

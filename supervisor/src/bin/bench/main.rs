@@ -161,7 +161,19 @@ fn measure_variant(
         None
     } else {
         say("full stack (supervisor run)");
-        Some(run_stack(ctx, rt, fdi, "stack", None)?)
+        let mut s = run_stack(ctx, rt, fdi, "stack", None, false)?;
+        if !ctx.opts.no_witness {
+            say("full stack again, with the host witness");
+            s.witnessed_run = Some(Box::new(run_stack(
+                ctx,
+                rt,
+                fdi,
+                "stack-witnessed",
+                None,
+                true,
+            )?));
+        }
+        Some(s)
     };
     let mut v = Variant {
         sched: name,
@@ -211,7 +223,14 @@ fn investigate(
         None
     } else {
         say(&format!("stack with the controller on core {split_core}"));
-        Some(run_stack(ctx, rt, fdi, "stack-split", Some(split_core))?)
+        Some(run_stack(
+            ctx,
+            rt,
+            fdi,
+            "stack-split",
+            Some(split_core),
+            !ctx.opts.no_witness,
+        )?)
     };
     Ok(Investigation {
         sched: name,
@@ -271,7 +290,7 @@ fn bench(o: &BenchOpts) -> Result<()> {
                 .into(),
         );
     }
-    let per_variant = 3 + usize::from(!o.skip_stack);
+    let per_variant = 3 + usize::from(!o.skip_stack) * (1 + usize::from(!o.no_witness));
     let per_investigation = if o.investigate {
         3 + usize::from(!o.skip_stack)
     } else {

@@ -64,9 +64,11 @@ fn witness_block(w: &HostWitness) -> String {
             a.seen_by_witness_same_core,
             if a.same_core_guest_busy > 0 {
                 format!(
-                    "; in {} of them the witness waited in the guest's run queue: the guest was \
-                     busy, not the host",
-                    a.same_core_guest_busy
+                    "; in {} of them the witness had been woken and waited in the guest's run \
+                     queue: guest work at FIFO ≥ {} or a vCPU preempted after the wake-up, which \
+                     the guest cannot tell apart",
+                    a.same_core_guest_busy,
+                    w.fifo_priority.unwrap_or(0)
                 )
             } else {
                 String::new()
@@ -77,7 +79,7 @@ fn witness_block(w: &HostWitness) -> String {
     let _ = writeln!(
         s,
         "            stack outliers > 1 ms: {}, of which {same}{} with one on any core, {} \
-         unexplained (the stack's own){}",
+         not seen by the witness (the stack's own, or a stall under ~1.5 ms between its wake-ups){}",
         a.stack_outliers,
         a.seen_by_witness_any_core,
         a.unexplained,
@@ -356,7 +358,7 @@ pub(crate) fn render(j: &BenchJson, ctx: &Ctx) -> String {
     }
     let _ = writeln!(s, "\nOutliers above 1 ms (with the host's steal time and the cores' busy % during each measurement):");
     for (tag, v) in &variants {
-        let mut list = |what: &str, o: &[Outlier], total: u64, env: &Env| {
+        let list = |s: &mut String, what: &str, o: &[Outlier], total: u64, env: &Env| {
             let _ = write!(
                 s,
                 "  {tag:<7} {what:<14} {total:>4} | steal {:?} ms, busy {:?} %, load {:.2}→{:.2}",
@@ -391,27 +393,52 @@ pub(crate) fn render(j: &BenchJson, ctx: &Ctx) -> String {
             let _ = writeln!(s);
         };
         list(
+            &mut s,
             "timer floor",
             &v.timer_floor.outliers,
             v.timer_floor.outliers_total,
             &v.timer_floor.env,
         );
         list(
+            &mut s,
             "bare iceoryx2",
             &v.bare_iceoryx2.outliers,
             v.bare_iceoryx2.outliers_total,
             &v.bare_iceoryx2.env,
         );
         list(
+            &mut s,
             "Unix socket",
             &v.uds.outliers,
             v.uds.outliers_total,
             &v.uds.env,
         );
         if let Some(st) = &v.stack {
-            list("stack", &st.outliers, st.outliers_total, &st.env);
+            list(&mut s, "stack", &st.outliers, st.outliers_total, &st.env);
             if let Some(w) = &st.host_witness {
                 s.push_str(&witness_block(w));
+            }
+            if let Some(wr) = &st.witnessed_run {
+                list(
+                    &mut s,
+                    "stack+witness",
+                    &wr.outliers,
+                    wr.outliers_total,
+                    &wr.env,
+                );
+                let _ = writeln!(
+                    s,
+                    "          (the stack again, with the witness: tick jitter p99.9 {:.0} µs, max \
+                     {:.0} µs; state→torque p99 {:.1} µs, max {:.0} µs; {} deadline misses)",
+                    wr.tick_jitter_us.p999,
+                    wr.tick_jitter_us.max,
+                    wr.state_to_torque_us.p99,
+                    wr.state_to_torque_us.max,
+                    wr.deadline_misses
+                );
+                if let Some(w) = &wr.host_witness {
+                    s.push_str(&witness_block(w));
+                }
             }
         }
     }

@@ -208,6 +208,7 @@ pub(crate) fn run_stack(
     active_fdi: &str,
     name: &str,
     controller_core: Option<usize>,
+    witness: bool,
 ) -> Result<Stack> {
     let sup = ctx
         .exe
@@ -239,7 +240,7 @@ pub(crate) fn run_stack(
     }
     let timeout = Duration::from_secs_f64(duration + 90.0);
     // The witness spans both attempts (a retry without fdi) and is stopped once the stack exits.
-    let mut witness = if ctx.opts.no_witness {
+    let mut witness = if !witness {
         None
     } else {
         let w = start_witness(ctx, rt, name, 2.0 * (duration + 90.0) + 10.0)?;
@@ -362,6 +363,7 @@ pub(crate) fn run_stack(
         report: report_path,
         env,
         host_witness,
+        witnessed_run: None,
     })
 }
 
