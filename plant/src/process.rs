@@ -47,16 +47,37 @@ const CATCH_UP_BUDGET_NS: u64 = 1_000_000;
 /// A wake-up this much later than the plant asked for means the plant did not have its core.
 const STALL_NS: u64 = 1_000_000;
 
-/// The torque budget after the plant looked at the clock at `now`, having expected to be
-/// running again by `expected`: if it was off its core for longer than [`STALL_NS`] (the host
-/// preempted the vCPU, or the controller ran on the same core at equal priority), the
-/// controller had no CPU either, so it gets [`CATCH_UP_BUDGET_NS`] from now. This also makes
-/// the plant block once before it judges a miss instead of deciding with no wait at all.
-pub fn budget_after_stall(budget_end: u64, expected: u64, now: u64) -> (u64, bool) {
-    if now > expected.saturating_add(STALL_NS) {
-        (budget_end.max(now + CATCH_UP_BUDGET_NS), true)
-    } else {
-        (budget_end, false)
+/// The torque budget of one realtime tick.
+///
+/// If the plant was off its core for longer than [`STALL_NS`] (the host preempted the vCPU, or
+/// the controller ran on the same core at equal priority), the controller had no CPU either, so
+/// it gets [`CATCH_UP_BUDGET_NS`] from then; this also makes the plant block once before it
+/// judges a miss instead of deciding without having waited at all. Once per tick: a wake-up
+/// that is late again after that means the controller had its CPU while the plant waited (on a
+/// loaded machine under the default scheduler every wake-up can be over 1 ms late, and a hung
+/// controller must still cost a tick no more than the budget and one extension).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct TorqueBudget {
+    pub end: u64,
+    pub stalled: bool,
+}
+
+impl TorqueBudget {
+    pub fn new(end: u64) -> Self {
+        Self {
+            end,
+            stalled: false,
+        }
+    }
+
+    /// The plant looked at the clock at `now`, having expected to run again by `expected`.
+    /// Returns whether the budget has run out.
+    pub fn expired(&mut self, expected: u64, now: u64) -> bool {
+        if !self.stalled && now > expected.saturating_add(STALL_NS) {
+            self.stalled = true;
+            self.end = self.end.max(now + CATCH_UP_BUDGET_NS);
+        }
+        now >= self.end
     }
 }
 
@@ -124,18 +145,17 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
         // A plant that itself woke late (the host stalled it; tick_jitter shows it) still gives
         // the controller a fair chance at each tick of the backlog: a miss is the controller's
         // lateness, not the plant's.
-        let mut budget_end = if lockstep {
+        let mut budget = TorqueBudget::new(if lockstep {
             wake + cfg.stall_timeout.as_nanos() as u64
         } else {
             (deadline + cfg.budget_ns).max(wake + cfg.budget_ns.min(CATCH_UP_BUDGET_NS))
-        };
+        });
         let mut torque: Option<[f64; 2]> = None;
         let mut acked = !(lockstep && cfg.await_ack);
         let mut rtt = 0u64;
         // When the plant expected to be running at the latest: right after its wake-up, then the
         // end of each wait it asks for.
         let mut expected = wake;
-        let mut stalled = false;
         loop {
             while let Ok(Some(t)) = torque_sub.receive() {
                 let t = *t;
@@ -170,21 +190,22 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
                 break;
             }
             let now = monotonic_ns();
-            if !lockstep {
-                let (end, s) = budget_after_stall(budget_end, expected, now);
-                budget_end = end;
-                stalled |= s;
-            }
-            if now >= budget_end || signals::termination_requested() {
+            // Lockstep waits for a slow peer by design: no stall rule there.
+            let out = if lockstep {
+                now >= budget.end
+            } else {
+                budget.expired(expected, now)
+            };
+            if out || signals::termination_requested() {
                 break;
             }
             // Lockstep can wait long for a slow peer: wake every 20 ms to hand the newest state
             // to subscribers that joined meanwhile (a swap candidate), which iceoryx2 only
             // does on update_connections or the next send.
             let wait = if lockstep {
-                (budget_end - now).min(20_000_000)
+                (budget.end - now).min(20_000_000)
             } else {
-                budget_end - now
+                budget.end - now
             };
             expected = now + wait;
             if bus::wait(&inbox, Duration::from_nanos(wait)).is_ok_and(|n| n == 0) && lockstep {
@@ -197,7 +218,7 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
             let _ = wake_sup.notify();
         }
         bus::drain(&inbox);
-        stats.stalls += u64::from(stalled || wake > deadline + STALL_NS);
+        stats.stalls += u64::from(budget.stalled || wake > deadline + STALL_NS);
         rtt_prev = rtt;
         drain_faults(&fault_sub, &mut sim, &mut stats);
         let c0 = monotonic_ns();
@@ -252,26 +273,44 @@ mod tests {
     #[test]
     fn an_on_time_check_keeps_the_budget() {
         // Timer wake-ups are tens of µs late on any box: no extension.
+        let mut b = TorqueBudget::new(5 * MS);
+        assert!(!b.expired(2 * MS, 2 * MS + 80_000));
+        assert!(!b.expired(3 * MS, 3 * MS + MS));
+        assert!(b.expired(5 * MS, 5 * MS + 50_000));
         assert_eq!(
-            budget_after_stall(5 * MS, 2 * MS, 2 * MS + 80_000),
-            (5 * MS, false)
+            b,
+            TorqueBudget {
+                end: 5 * MS,
+                stalled: false
+            }
         );
-        assert_eq!(budget_after_stall(5 * MS, 2 * MS, 3 * MS), (5 * MS, false));
     }
 
     #[test]
     fn a_stall_before_the_wait_gives_the_controller_its_catch_up_budget() {
         // The tick of t = 508.43 s in a 10-minute --rt run: the plant published at 2.4 ms and
         // next ran at 13.4 ms, past its 7.4 ms budget, without ever having blocked.
-        let (end, stalled) = budget_after_stall(7_400_000, 2_400_000, 13_400_000);
-        assert!(stalled);
-        assert_eq!(end, 13_400_000 + CATCH_UP_BUDGET_NS);
+        let mut b = TorqueBudget::new(7_400_000);
+        assert!(!b.expired(2_400_000, 13_400_000));
+        assert_eq!(b.end, 13_400_000 + CATCH_UP_BUDGET_NS);
+        assert!(b.stalled);
     }
 
     #[test]
     fn a_stall_never_shortens_a_budget() {
-        let (end, stalled) = budget_after_stall(10 * MS, 0, 3 * MS);
-        assert!(stalled);
-        assert_eq!(end, 10 * MS);
+        let mut b = TorqueBudget::new(10 * MS);
+        assert!(!b.expired(0, 3 * MS));
+        assert_eq!(b.end, 10 * MS);
+    }
+
+    #[test]
+    fn late_wake_ups_extend_a_tick_once_so_a_hung_controller_still_misses() {
+        // A loaded machine under the default scheduler, every wake-up 1.5 ms late, and no
+        // torque coming: the tick must end after the budget and one extension.
+        let mut b = TorqueBudget::new(5 * MS);
+        assert!(!b.expired(4_500_000, 6 * MS)); // late: extended to 7 ms
+        assert_eq!(b.end, 7 * MS);
+        assert!(b.expired(7 * MS, 8_500_000)); // late again: no second extension
+        assert_eq!(b.end, 7 * MS);
     }
 }
