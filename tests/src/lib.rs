@@ -40,6 +40,20 @@ pub fn supervisor(args: &[&str]) -> Output {
         .expect("spawn supervisor")
 }
 
+/// Starts `supervisor run --namespace NS --out OUT --no-plots --quiet EXTRA…` in the
+/// background (stdout discarded, stderr piped for the test's failure message).
+pub fn spawn_run(ns: &str, out: &Path, extra: &[&str]) -> std::process::Child {
+    Command::new(bin("supervisor"))
+        .args(["run", "--namespace", ns, "--out"])
+        .arg(out)
+        .args(["--no-plots", "--quiet"])
+        .args(extra)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn supervisor run")
+}
+
 pub fn report(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("report.json")).expect("report.json written");
     serde_json::from_str(&text).expect("report.json parses")

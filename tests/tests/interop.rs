@@ -24,21 +24,11 @@ fn python_example_reads_live_state_samples() {
     let out = out_dir("py");
     let ns = namespace("py");
     let cfg = config(&out, "[fdi]\nactive = \"none\"\n");
-    let mut sup = Command::new(bin("supervisor"))
-        .args([
-            "run",
-            "--duration",
-            "5",
-            "--config",
-            cfg.to_str().unwrap(),
-            "--namespace",
-            &ns,
-        ])
-        .args(["--out", out.to_str().unwrap(), "--no-plots", "--quiet"])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut sup = spawn_run(
+        &ns,
+        &out,
+        &["--duration", "5", "--config", cfg.to_str().unwrap()],
+    );
     let script = bin_dir().join("../../scripts/state_listener.py");
     let py = Command::new("python3")
         .arg(&script)

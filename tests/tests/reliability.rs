@@ -1,7 +1,6 @@
 //! Process faults: kills, hangs, a killed supervisor, and the soak harness's invariants.
 
 use stack_tests::*;
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 use supervisor::record::Recording;
 
@@ -130,22 +129,7 @@ fn children_of(pid: u32) -> Vec<u32> {
 fn a_sigkilled_supervisor_leaves_nothing_running_and_a_fresh_run_starts() {
     let out = out_dir("supkill");
     let ns = namespace("supkill");
-    let mut sup = Command::new(bin("supervisor"))
-        .args([
-            "run",
-            "--duration",
-            "60",
-            "--namespace",
-            &ns,
-            "--out",
-            out.to_str().unwrap(),
-            "--no-plots",
-            "--quiet",
-        ])
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut sup = spawn_run(&ns, &out, &["--duration", "60"]);
     std::thread::sleep(Duration::from_secs(3));
     let kids = children_of(sup.id());
     assert!(kids.len() >= 3, "children {kids:?}");

@@ -153,22 +153,7 @@ fn two_namespaces_at_once_do_not_see_each_other() {
             let text =
                 format!("{NO_FDI}[run]\nclock = \"lockstep\"\nduration = 4.0\nseed = {seed}\n");
             let cfg_path = config(&out, &text);
-            let child = std::process::Command::new(bin("supervisor"))
-                .args([
-                    "run",
-                    "--config",
-                    cfg_path.to_str().unwrap(),
-                    "--namespace",
-                    &ns,
-                    "--out",
-                    out.to_str().unwrap(),
-                    "--no-plots",
-                    "--quiet",
-                ])
-                .stdout(std::process::Stdio::null())
-                .stderr(std::process::Stdio::piped())
-                .spawn()
-                .unwrap();
+            let child = spawn_run(&ns, &out, &["--config", cfg_path.to_str().unwrap()]);
             (out, text, child)
         })
         .collect();
@@ -227,22 +212,7 @@ fn bad_input_gives_one_clear_error_line() {
 fn sigterm_shuts_the_set_down_cleanly_and_keeps_the_report() {
     let out = out_dir("term");
     let ns = namespace("term");
-    let mut sup = std::process::Command::new(bin("supervisor"))
-        .args([
-            "run",
-            "--duration",
-            "60",
-            "--namespace",
-            &ns,
-            "--out",
-            out.to_str().unwrap(),
-            "--no-plots",
-            "--quiet",
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut sup = spawn_run(&ns, &out, &["--duration", "60"]);
     std::thread::sleep(std::time::Duration::from_secs(3));
     // SAFETY: signalling our own child.
     unsafe { libc::kill(sup.id() as i32, libc::SIGTERM) };

@@ -173,22 +173,7 @@ fn a_swap_asked_while_one_is_under_way_is_refused() {
 fn ctl_swaps_a_running_supervisor_and_refuses_unknown_names() {
     let out = out_dir("ctl");
     let ns = namespace("ctl");
-    let mut sup = std::process::Command::new(bin("supervisor"))
-        .args([
-            "run",
-            "--duration",
-            "8",
-            "--namespace",
-            &ns,
-            "--out",
-            out.to_str().unwrap(),
-            "--no-plots",
-            "--quiet",
-        ])
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::piped())
-        .spawn()
-        .unwrap();
+    let mut sup = spawn_run(&ns, &out, &["--duration", "8"]);
     std::thread::sleep(std::time::Duration::from_secs(2));
     let o = supervisor(&["ctl", "swap-fdi", "--to", "nope", "--namespace", &ns]);
     assert!(!o.status.success());

@@ -42,6 +42,17 @@ fn write_result(a: &ChildArgs, r: &ChildResult) -> Result<()> {
     }
 }
 
+/// Sleeps to tick k's absolute deadline `t0 + k · period` and returns (deadline, wake), or None
+/// once SIGTERM arrived (before the sleep, or during it: that wake-up is no measurement).
+fn sleep_to_tick(t0: u64, period: u64, k: u64) -> Option<(u64, u64)> {
+    if signals::termination_requested() {
+        return None;
+    }
+    let deadline = t0 + k * period;
+    sleep_until_ns(deadline);
+    let wake = monotonic_ns();
+    (!signals::termination_requested()).then_some((deadline, wake))
+}
 /// Start-up only: polls until the ponger has subscribed to state and published torque.
 fn wait_for_pong(bus: &Bus, state_subscribers: usize) -> Result<()> {
     let start = Instant::now();
@@ -93,12 +104,9 @@ pub(crate) fn ping(a: &ChildArgs) -> Result<()> {
     let total = a.warmup + a.ticks;
     let t0 = monotonic_ns() + 2 * TICK_NS;
     for k in 0..total {
-        if signals::termination_requested() {
+        let Some((deadline, wake)) = sleep_to_tick(t0, TICK_NS, k) else {
             break;
-        }
-        let deadline = t0 + k * TICK_NS;
-        sleep_until_ns(deadline);
-        let wake = monotonic_ns();
+        };
         let s = StateSample {
             header: Header::new(k, 0),
             deadline_ns: deadline,
@@ -300,12 +308,9 @@ pub(crate) fn uds_ping(a: &ChildArgs) -> Result<()> {
     let total = a.warmup + a.ticks;
     let t0 = monotonic_ns() + 2 * TICK_NS;
     for k in 0..total {
-        if signals::termination_requested() {
+        let Some((deadline, wake)) = sleep_to_tick(t0, TICK_NS, k) else {
             break;
-        }
-        let deadline = t0 + k * TICK_NS;
-        sleep_until_ns(deadline);
-        let wake = monotonic_ns();
+        };
         let mut s = StateSample {
             header: Header::new(k, 0),
             deadline_ns: deadline,
@@ -427,16 +432,9 @@ pub(crate) fn floor(a: &ChildArgs) -> Result<()> {
     let cpu0 = ipc_types::rt::process_cpu_ns();
     let t0 = monotonic_ns() + 2 * TICK_NS;
     for k in 0..total {
-        if signals::termination_requested() {
+        let Some((deadline, wake)) = sleep_to_tick(t0, period, k) else {
             break;
-        }
-        let deadline = t0 + k * period;
-        sleep_until_ns(deadline);
-        let wake = monotonic_ns();
-        // SIGTERM interrupts the sleep: that wake-up is no measurement.
-        if signals::termination_requested() {
-            break;
-        }
+        };
         let q = runq.as_mut().and_then(RunQueue::wait_since_last);
         if k >= a.warmup {
             m.tick_runq(k, deadline, wake, q);

@@ -34,16 +34,10 @@ impl Kid {
             .stdin(Stdio::null())
             .stdout(Stdio::from(out))
             .stderr(Stdio::from(err));
+        supervisor::spawn::tie_to_parent(&mut cmd);
         // SAFETY: only async-signal-safe calls (prctl, fcntl, dup2) run between fork and exec.
         unsafe {
             cmd.pre_exec(move || {
-                libc::prctl(
-                    libc::PR_SET_PDEATHSIG,
-                    libc::SIGTERM as libc::c_ulong,
-                    0,
-                    0,
-                    0,
-                );
                 if timer_slack {
                     libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
                 }

@@ -103,12 +103,7 @@ pub(crate) fn run_iceoryx2(
     }
     let b = snapshot();
     let r = read_result(&res)?;
-    let mut rts = BTreeMap::new();
-    rts.insert("ping".into(), r.rt.clone());
-    rts.insert(
-        "pong".into(),
-        rt_from_log(&pong.log, pong_core, rt.then_some(ctx.opts.rt_priority)),
-    );
+    let rts = pair_rt(ctx, rt, &r, &pong, pong_core);
     let env = env_between(&a0, &b);
     let modes = r
         .modes
@@ -117,6 +112,23 @@ pub(crate) fn run_iceoryx2(
         .map(|(k, m)| (k, pingpong_from(m, rts.clone(), env.clone())))
         .collect();
     Ok((pingpong_from(r, rts, env), modes))
+}
+
+/// What pinning and scheduling the pinger (its result) and the ponger (its log) got.
+fn pair_rt(
+    ctx: &Ctx,
+    rt: bool,
+    ping: &ChildResult,
+    pong: &Kid,
+    pong_core: Option<usize>,
+) -> BTreeMap<String, RtInfo> {
+    BTreeMap::from([
+        ("ping".to_string(), ping.rt.clone()),
+        (
+            "pong".to_string(),
+            rt_from_log(&pong.log, pong_core, rt.then_some(ctx.opts.rt_priority)),
+        ),
+    ])
 }
 
 /// The ponger does not write a result: what it managed is read from its warnings.
@@ -205,15 +217,6 @@ pub(crate) fn run_uds(ctx: &Ctx, rt: bool) -> Result<PingPong> {
     pong.stop(Duration::from_secs(3));
     let b = snapshot();
     let r = read_result(&res)?;
-    let mut rts = BTreeMap::new();
-    rts.insert("ping".into(), r.rt.clone());
-    rts.insert(
-        "pong".into(),
-        rt_from_log(
-            &pong.log,
-            ctx.pinning.controller,
-            rt.then_some(ctx.opts.rt_priority),
-        ),
-    );
+    let rts = pair_rt(ctx, rt, &r, &pong, ctx.pinning.controller);
     Ok(pingpong_from(r, rts, env_between(&a0, &b)))
 }
