@@ -230,6 +230,8 @@ fn in_loop(cfg: &LoopConfig, diag: &mut dyn Diagnoser, t0: f64) -> (Trace, f64) 
 #[derive(Debug, Clone)]
 pub struct EvalV2Config {
     pub seed: u64,
+    /// The split evaluated: test for the figures, validate while choosing a method's settings.
+    pub split: Split,
     pub profile: String,
     pub plan: SplitPlan,
     pub methods: Vec<Method>,
@@ -243,6 +245,7 @@ impl EvalV2Config {
     pub fn standard(seed: u64, profile: &str) -> Self {
         Self {
             seed,
+            split: Split::Test,
             profile: profile.to_string(),
             plan: Split::Test.plan(),
             methods: Method::ALL.to_vec(),
@@ -465,7 +468,7 @@ pub fn family_summary(family: Family, rs: &[(&CaseV2, &Outcome)]) -> FamilySumma
     }
 }
 
-/// Runs protocol v2's test split.
+/// Runs protocol v2's `cfg.split` (the test split for the figures).
 pub fn evaluate_v2(
     cfg: &EvalV2Config,
     model: &ModelFile,
@@ -476,8 +479,8 @@ pub fn evaluate_v2(
         return Err("no method to evaluate".into());
     }
     let protocol = ProtocolV2::new(cfg.seed, &cfg.profile).map_err(|e| e.to_string())?;
-    let mut cases = protocol.healthy(Split::Test, &cfg.plan);
-    cases.extend(protocol.faulty(Split::Test, &cfg.plan));
+    let mut cases = protocol.healthy(cfg.split, &cfg.plan);
+    cases.extend(protocol.faulty(cfg.split, &cfg.plan));
     let rules: Vec<FtcRule> = cfg
         .rules
         .iter()
@@ -589,7 +592,7 @@ pub fn evaluate_v2(
         protocol: "v2",
         profile: cfg.profile.clone(),
         seed: cfg.seed,
-        split: Split::Test.name(),
+        split: cfg.split.name(),
         model: model_name.to_string(),
         model_seed: model.meta.seed,
         healthy_runs: cfg.plan.healthy_runs,

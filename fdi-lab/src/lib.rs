@@ -7,6 +7,7 @@
 
 pub mod anfis_train;
 pub mod bench_v2;
+pub mod cusum_fit;
 pub mod dataset;
 pub mod eval;
 pub mod eval_plots;

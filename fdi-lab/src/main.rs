@@ -133,6 +133,10 @@ struct EvalArgs {
     /// v2 only: plant profile, ideal or realistic (docs/PLANT-PROFILES.md).
     #[arg(long)]
     profile: Option<String>,
+    /// v2 only: the split to run, test (default: the figures) or validate (for choosing a
+    /// method's settings without looking at the test split).
+    #[arg(long, value_parser = ["test", "validate"])]
+    split: Option<String>,
     /// v2 only: hours of healthy operation for the false-alarm rate (default 10).
     #[arg(long)]
     hours: Option<f64>,
@@ -348,6 +352,7 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
         ("--profile", a.profile.is_some()),
         ("--hours", a.hours.is_some()),
         ("--per-bin", a.per_bin.is_some()),
+        ("--split", a.split.is_some()),
     ] {
         if given {
             bail!("{name} belongs to --protocol v2 (the paper's protocol runs the ideal plant)");
@@ -422,6 +427,9 @@ fn cmd_eval_v2(a: EvalArgs) -> Result<()> {
         bail!("--per-bin must be at least 1");
     }
     cfg.plan = protocol_v2::SplitPlan::test(per_bin, hours);
+    if a.split.as_deref() == Some("validate") {
+        cfg.split = protocol_v2::Split::Validate;
+    }
     cfg.methods =
         parse_methods(a.method.as_deref().unwrap_or("all")).map_err(anyhow::Error::msg)?;
     cfg.rules = parse_rules(a.ftc.as_deref().unwrap_or("comp,gs"))?;

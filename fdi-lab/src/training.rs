@@ -619,6 +619,7 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
         meta,
         manfis: model,
         observer,
+        cusum: fdi::cusum::CusumModel::uncalibrated(20.0),
     };
     file.validate().map_err(TrainError::Invalid)?;
     Ok(Trained { file, timings })

@@ -10,11 +10,13 @@
 
 pub mod anfis;
 pub mod anfis_file;
+pub mod cusum;
 pub mod detect;
 pub mod diagnoser;
 pub mod manfis;
 pub mod methods;
 pub mod model_file;
+pub mod momentum;
 pub mod observer;
 pub mod process;
 

@@ -16,16 +16,25 @@ pub enum Method {
     ManfisPaper,
     /// Generalized-momentum observer on the nominal model.
     Observer,
+    /// Momentum residual corrected by an identified healthy-residual model, CUSUM tests of a
+    /// loss of effectiveness per joint.
+    Cusum,
 }
 
 impl Method {
-    pub const ALL: [Method; 3] = [Method::Manfis, Method::ManfisPaper, Method::Observer];
+    pub const ALL: [Method; 4] = [
+        Method::Manfis,
+        Method::ManfisPaper,
+        Method::Observer,
+        Method::Cusum,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             Method::Manfis => "manfis",
             Method::ManfisPaper => "manfis-paper",
             Method::Observer => "observer",
+            Method::Cusum => "cusum",
         }
     }
 
@@ -33,7 +42,7 @@ impl Method {
         Self::ALL
             .into_iter()
             .find(|m| m.name() == s)
-            .ok_or_else(|| format!("unknown fdi method '{s}' (manfis, manfis-paper, observer)"))
+            .ok_or_else(|| format!("unknown fdi method '{s}' (manfis, manfis-paper, observer, cusum)"))
     }
 }
 
@@ -54,6 +63,7 @@ pub fn diagnoser(method: Method, file: &ModelFile, instance: u32) -> Box<dyn Dia
     use crate::manfis::{ManfisDiagnoser, Variant};
     match method {
         Method::Observer => Box::new(Observer::new(file.observer, instance)),
+        Method::Cusum => Box::new(crate::cusum::CusumDiagnoser::new(file.cusum, instance)),
         Method::Manfis => Box::new(ManfisDiagnoser::new(&file.manfis, Variant::Best, instance)),
         Method::ManfisPaper => {
             Box::new(ManfisDiagnoser::new(&file.manfis, Variant::Paper, instance))

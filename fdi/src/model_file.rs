@@ -5,6 +5,7 @@
 //! Layout (little endian): `b"FTCFDIM\0"` · u32 format version · u64 payload length ·
 //! u32 CRC-32 (IEEE) of the payload · payload (bincode 2, standard config, of [`ModelFile`]).
 
+use crate::cusum::CusumModel;
 use crate::manfis::ManfisModel;
 use crate::observer::ObserverModel;
 use serde::{Deserialize, Serialize};
@@ -13,7 +14,7 @@ use std::path::Path;
 
 pub const MAGIC: &[u8; 8] = b"FTCFDIM\0";
 /// Bumped whenever [`ModelFile`] changes shape.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const HEADER_LEN: usize = 8 + 4 + 8 + 4;
 /// The most a payload's decoding may claim (bincode counts each value at its in-memory size, a
 /// container at its claimed length times its element size) before it is refused. A length
@@ -77,6 +78,8 @@ pub struct ModelFile {
     pub meta: TrainingMeta,
     pub manfis: ManfisModel,
     pub observer: ObserverModel,
+    /// Version 2 on: the `cusum` method's residual model and thresholds.
+    pub cusum: CusumModel,
 }
 
 impl ModelFile {
@@ -173,6 +176,7 @@ impl ModelFile {
                 return Err(format!("observer {name} = {v}"));
             }
         }
+        self.cusum.validate()?;
         self.manfis.validate()
     }
 }

@@ -10,10 +10,11 @@
 //!   after the alarm; α̂ = least-squares ratio of f̂ to the commanded torque, with forgetting.
 
 use crate::detect::{crosses, Calibrator, Detector, Residuals, Thresholds, ARM_AFTER_S};
+use crate::momentum::MomentumResidual;
 use crate::Diagnoser;
 use arm::ArmParams;
 use ipc_types::{FdiSample, Header, StateSample, TorqueSample, DT, NO_TICK};
-use nalgebra::{Matrix2, Vector2};
+use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 pub const METHOD_ID: u32 = 2;
@@ -112,11 +113,9 @@ impl ObserverCalibration {
 #[derive(Debug, Clone)]
 pub struct Observer {
     pub model: ObserverModel,
-    arm: ArmParams,
     instance: u32,
     prev: Option<StateSample>,
-    p0: Vector2<f64>,
-    integral: Vector2<f64>,
+    momentum: MomentumResidual,
     r: Vector2<f64>,
     detector: Detector,
     iso_score: [f64; 2],
@@ -131,11 +130,9 @@ impl Observer {
     pub fn new(model: ObserverModel, instance: u32) -> Self {
         Self {
             model,
-            arm: ArmParams::default(),
             instance,
             prev: None,
-            p0: Vector2::zeros(),
-            integral: Vector2::zeros(),
+            momentum: MomentumResidual::new(model.k_o, ArmParams::default()),
             r: Vector2::zeros(),
             detector: Detector::default(),
             iso_score: [0.0; 2],
@@ -147,16 +144,6 @@ impl Observer {
         }
     }
 
-    fn m_dot(&self, q: &Vector2<f64>, qd: &Vector2<f64>) -> Matrix2<f64> {
-        let h = -self.arm.m2 * self.arm.a1 * self.arm.a2 * q[1].sin() * qd[1];
-        Matrix2::new(2.0 * h, h, h, 0.0)
-    }
-
-    /// (τ-free part of ṗ): Ṁq̇ − V − G.
-    fn p_dot_free(&self, q: &Vector2<f64>, qd: &Vector2<f64>) -> Vector2<f64> {
-        self.m_dot(q, qd) * qd - self.arm.coriolis(q, qd) - self.arm.gravity(q)
-    }
-
     /// One tick of the nominal model from `s` under `tau` (RK4 at 1 kHz).
     fn predict(&self, s: &StateSample, tau: [f64; 2]) -> ([f64; 2], [f64; 2]) {
         let tau = Vector2::new(tau[0], tau[1]);
@@ -165,7 +152,7 @@ impl Observer {
         let n = 10;
         let h = DT / n as f64;
         let f =
-            |_: f64, q: &Vector2<f64>, qd: &Vector2<f64>| self.arm.forward(q, qd, &tau, &[1.0; 3]);
+            |_: f64, q: &Vector2<f64>, qd: &Vector2<f64>| self.momentum.arm().forward(q, qd, &tau, &[1.0; 3]);
         for _ in 0..n {
             (q, qd) = arm::rk4::step(0.0, h, q, qd, f);
         }
@@ -179,9 +166,6 @@ impl Diagnoser for Observer {
     // the order that the lockstep equivalence depends on would be spread over five functions.
     fn step(&mut self, s: &StateSample, prev_torque: &TorqueSample) -> FdiSample {
         let k = s.header.tick;
-        let q = Vector2::new(s.q[0], s.q[1]);
-        let qd = Vector2::new(s.qd[0], s.qd[1]);
-        let p = self.arm.mass(&q) * qd;
         let mut out = FdiSample {
             header: Header::new(k, self.instance),
             state_stamp_ns: s.header.stamp_ns,
@@ -193,18 +177,13 @@ impl Diagnoser for Observer {
             Some(prev) if prev.header.tick + 1 == k && prev_torque.header.tick + 1 == k => prev,
             _ => {
                 // First tick, or a gap: restart the observer from here.
-                self.p0 = p;
-                self.integral = Vector2::zeros();
+                self.momentum.restart(s);
                 self.r = Vector2::zeros();
                 return out;
             }
         };
-        let tau = Vector2::new(prev_torque.tau[0], prev_torque.tau[1]);
-        let pq = Vector2::new(prev.q[0], prev.q[1]);
-        let pqd = Vector2::new(prev.qd[0], prev.qd[1]);
-        let free = (self.p_dot_free(&pq, &pqd) + self.p_dot_free(&q, &qd)) * 0.5;
-        self.integral += (tau + free + self.r) * DT;
-        self.r = (p - self.p0 - self.integral) * self.model.k_o;
+        let tau = prev_torque.tau;
+        self.r = self.momentum.update(&prev, s, tau);
 
         let (q_hat, qd_hat) = self.predict(&prev, prev_torque.tau);
         let res = self.detector.residuals(s.q, s.qd, q_hat, qd_hat);
