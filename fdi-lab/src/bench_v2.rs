@@ -156,6 +156,8 @@ struct TrueRms {
     t0: f64,
     sum: f64,
     n: u64,
+    /// Largest |q_ref − q_true| of either joint from `t0` on.
+    peak: f64,
 }
 
 impl TrueRms {
@@ -166,6 +168,12 @@ impl TrueRms {
         for j in 0..2 {
             let e = r.torque.q_ref[j] - r.state.q_true[j];
             self.sum += e * e;
+            // NaN (a diverged arm) must win, as it does in the RMS.
+            self.peak = if e.is_nan() {
+                f64::NAN
+            } else {
+                self.peak.max(e.abs())
+            };
         }
         self.n += 2;
     }
@@ -175,6 +183,29 @@ impl TrueRms {
             f64::NAN
         } else {
             (self.sum / self.n as f64).sqrt()
+        }
+    }
+
+    fn both(&self) -> Tracked {
+        Tracked {
+            rms: self.rms(),
+            peak: if self.n == 0 { f64::NAN } else { self.peak },
+        }
+    }
+}
+
+/// True tracking error after the fault: RMS and peak over both joints (rad).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Tracked {
+    pub rms: f64,
+    pub peak: f64,
+}
+
+impl Default for Tracked {
+    fn default() -> Self {
+        Self {
+            rms: f64::NAN,
+            peak: f64::NAN,
         }
     }
 }
@@ -193,7 +224,7 @@ fn ride_along(
     cfg: &LoopConfig,
     diags: &mut [Box<dyn Diagnoser + Send>],
     t0: f64,
-) -> (Vec<Trace>, f64) {
+) -> (Vec<Trace>, Tracked) {
     debug_assert_eq!(cfg.ftc.rule, FtcRule::None);
     let mut traces = vec![Trace::default(); diags.len()];
     let mut rms = TrueRms {
@@ -208,11 +239,11 @@ fn ride_along(
         rms.add(r);
         prev = r.torque;
     });
-    (traces, rms.rms())
+    (traces, rms.both())
 }
 
 /// Runs `cfg` with `diag` in the loop (its output drives the FTC rule).
-fn in_loop(cfg: &LoopConfig, diag: &mut dyn Diagnoser, t0: f64) -> (Trace, f64) {
+fn in_loop(cfg: &LoopConfig, diag: &mut dyn Diagnoser, t0: f64) -> (Trace, Tracked) {
     let mut trace = Trace::default();
     let mut rms = TrueRms {
         t0,
@@ -224,7 +255,7 @@ fn in_loop(cfg: &LoopConfig, diag: &mut dyn Diagnoser, t0: f64) -> (Trace, f64) 
         }
         rms.add(r);
     });
-    (trace, rms.rms())
+    (trace, rms.both())
 }
 
 #[derive(Debug, Clone)]
@@ -239,6 +270,9 @@ pub struct EvalV2Config {
     pub rules: Vec<FtcRule>,
     pub threads: usize,
     pub progress: bool,
+    /// FTC ramp and period (None: FtcConfig's defaults).
+    pub ftc_ramp_s: Option<f64>,
+    pub ftc_period_s: Option<f64>,
 }
 
 impl EvalV2Config {
@@ -252,6 +286,8 @@ impl EvalV2Config {
             rules: vec![FtcRule::Comp, FtcRule::Gs],
             threads: 2,
             progress: false,
+            ftc_ramp_s: None,
+            ftc_period_s: None,
         }
     }
 }
@@ -345,6 +381,23 @@ pub struct FamilySummary {
     /// Two-joint family only: the first fault isolated (whatever became of the second).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub first_fault_isolation: Option<Rate>,
+    /// Incipient family only: cases detected while the ramping α was still below
+    /// [`EARLY_ALPHA`] (a case whose final α stays below it counts once detected at all).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub detected_before_alpha_0_2: Option<Rate>,
+}
+
+/// The α an incipient fault must not have reached when it is detected (issue goal: ≥ 90 %).
+pub const EARLY_ALPHA: f64 = 0.2;
+
+/// The fault's α at `delay_s` after its onset.
+pub fn alpha_at(f: &FaultSpec, delay_s: f64) -> f64 {
+    match f.family {
+        plant::fault::FaultFamily::Incipient if f.ramp_s > 0.0 => {
+            f.alpha * (delay_s / f.ramp_s).clamp(0.0, 1.0)
+        }
+        _ => f.alpha,
+    }
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -357,6 +410,16 @@ pub struct RuleV2 {
     pub lost_tracking: usize,
     /// Cases whose RMS under this rule is below that of the same case under none.
     pub beats_none: usize,
+    /// Mean over the cases of this rule's RMS / none's RMS, and of its peak error / none's
+    /// (1 for none itself): the goal's "≤ 0.5 × none on average" reads the first.
+    pub rms_ratio_mean: f64,
+    pub peak_mean: f64,
+    pub peak_ratio_mean: f64,
+    /// The same two ratios over the cases none did not lose (the arm held without FTC): on a
+    /// lost case a ratio says little, as any rule may lose it by more or less.
+    pub rms_ratio_mean_held: f64,
+    pub peak_ratio_mean_held: f64,
+    pub held_cases: usize,
 }
 
 /// Everything protocol v2 reports about one method.
@@ -393,6 +456,9 @@ pub struct CaseRecord {
     pub rms_none: f64,
     /// method → rule → RMS after the fault, for the cases run under FTC.
     pub rms_ftc: BTreeMap<&'static str, BTreeMap<&'static str, f64>>,
+    /// The peak true error after the fault, without FTC and per method and rule.
+    pub peak_none: f64,
+    pub peak_ftc: BTreeMap<&'static str, BTreeMap<&'static str, f64>>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -465,6 +531,15 @@ pub fn family_summary(family: Family, rs: &[(&CaseV2, &Outcome)]) -> FamilySumma
         ),
         first_fault_isolation: (family == Family::TwoJoint)
             .then(|| Rate::new(count(&|_, o| o.first_fault_isolated), n)),
+        detected_before_alpha_0_2: (family == Family::Incipient).then(|| {
+            Rate::new(
+                count(&|c, o| {
+                    o.detection_delay_s
+                        .is_some_and(|d| alpha_at(&c.faults[0], d) < EARLY_ALPHA)
+                }),
+                n,
+            )
+        }),
     }
 }
 
@@ -478,7 +553,11 @@ pub fn evaluate_v2(
     if cfg.methods.is_empty() {
         return Err("no method to evaluate".into());
     }
-    let protocol = ProtocolV2::new(cfg.seed, &cfg.profile).map_err(|e| e.to_string())?;
+    let mut protocol = ProtocolV2::new(cfg.seed, &cfg.profile).map_err(|e| e.to_string())?;
+    if let Some(r) = cfg.ftc_ramp_s {
+        protocol.ftc_ramp_s = r;
+    }
+    protocol.ftc_period_s = cfg.ftc_period_s.or(protocol.ftc_period_s);
     let mut cases = protocol.healthy(cfg.split, &cfg.plan);
     cases.extend(protocol.faulty(cfg.split, &cfg.plan));
     let rules: Vec<FtcRule> = cfg
@@ -504,8 +583,8 @@ pub fn evaluate_v2(
         }
     }
     enum Done {
-        Shared(Vec<Trace>, f64),
-        Ftc(f64),
+        Shared(Vec<Trace>, Tracked),
+        Ftc(Tracked),
     }
     let bars = crate::training::Bars::new(cfg.progress);
     let pb = bars.bar(jobs.len() as u64, "closed-loop runs");
@@ -544,13 +623,16 @@ pub fn evaluate_v2(
             traces: BTreeMap::new(),
             rms_none: f64::NAN,
             rms_ftc: BTreeMap::new(),
+            peak_none: f64::NAN,
+            peak_ftc: BTreeMap::new(),
         })
         .collect();
     for (job, d) in jobs.iter().zip(done) {
         match (*job, d) {
             (Job::Shared(i), Done::Shared(traces, rms)) => {
                 let rec = &mut records[i];
-                rec.rms_none = rms;
+                rec.rms_none = rms.rms;
+                rec.peak_none = rms.peak;
                 for (name, t) in names.iter().zip(traces) {
                     rec.outcomes.insert(*name, judge(&rec.case.faults, &t));
                     rec.traces.insert(*name, t);
@@ -561,7 +643,12 @@ pub fn evaluate_v2(
                     .rms_ftc
                     .entry(names[m])
                     .or_default()
-                    .insert(r.name(), rms);
+                    .insert(r.name(), rms.rms);
+                records[i]
+                    .peak_ftc
+                    .entry(names[m])
+                    .or_default()
+                    .insert(r.name(), rms.peak);
             }
             _ => unreachable!("each job returns its own kind"),
         }
@@ -651,6 +738,11 @@ fn summarize_method(
             .count()
     };
     let none: Vec<f64> = abrupt.iter().map(|r| r.rms_none).collect();
+    let none_peak: Vec<f64> = abrupt.iter().map(|r| r.peak_none).collect();
+    let held_none = abrupt
+        .iter()
+        .filter(|r| r.rms_none <= LOST_TRACKING_RAD)
+        .count();
     tracking.insert(
         FtcRule::None.name(),
         RuleV2 {
@@ -659,19 +751,34 @@ fn summarize_method(
             rms: Spread::of(&none),
             lost_tracking: lost(&none),
             beats_none: 0,
+            rms_ratio_mean: 1.0,
+            peak_mean: mean(&none_peak),
+            peak_ratio_mean: 1.0,
+            rms_ratio_mean_held: 1.0,
+            peak_ratio_mean_held: 1.0,
+            held_cases: held_none,
         },
     );
     for r in rules {
-        let v: Vec<(f64, f64)> = abrupt
+        // (rms, rms none, peak, peak none)
+        let v: Vec<[f64; 4]> = abrupt
             .iter()
             .filter_map(|c| {
-                c.rms_ftc
-                    .get(name)
-                    .and_then(|m| m.get(r.name()))
-                    .map(|x| (*x, c.rms_none))
+                let rms = c.rms_ftc.get(name).and_then(|m| m.get(r.name()))?;
+                let peak = c.peak_ftc.get(name).and_then(|m| m.get(r.name()))?;
+                Some([*rms, c.rms_none, *peak, c.peak_none])
             })
             .collect();
-        let rms: Vec<f64> = v.iter().map(|x| x.0).collect();
+        let rms: Vec<f64> = v.iter().map(|x| x[0]).collect();
+        let peaks: Vec<f64> = v.iter().map(|x| x[2]).collect();
+        let ratio = |a: usize, b: usize, held: bool| {
+            mean(
+                &v.iter()
+                    .filter(|x| !held || x[1] <= LOST_TRACKING_RAD)
+                    .map(|x| x[a] / x[b])
+                    .collect::<Vec<_>>(),
+            )
+        };
         tracking.insert(
             r.name(),
             RuleV2 {
@@ -679,7 +786,13 @@ fn summarize_method(
                 rms_mean: mean(&rms),
                 rms: Spread::of(&rms),
                 lost_tracking: lost(&rms),
-                beats_none: v.iter().filter(|(a, b)| a < b).count(),
+                beats_none: v.iter().filter(|x| x[0] < x[1]).count(),
+                rms_ratio_mean: ratio(0, 1, false),
+                peak_mean: mean(&peaks),
+                peak_ratio_mean: ratio(2, 3, false),
+                rms_ratio_mean_held: ratio(0, 1, true),
+                peak_ratio_mean_held: ratio(2, 3, true),
+                held_cases: v.iter().filter(|x| x[1] <= LOST_TRACKING_RAD).count(),
             },
         );
     }
@@ -831,6 +944,14 @@ pub fn render_v2(r: &EvalV2Report) -> String {
             if let Some(first) = &f.first_fault_isolation {
                 let _ = writeln!(s, "  {:<13} first fault alone isolated: {}", "", pct(first));
             }
+            if let Some(early) = &f.detected_before_alpha_0_2 {
+                let _ = writeln!(
+                    s,
+                    "  {:<13} detected before alpha reached {EARLY_ALPHA}: {}",
+                    "",
+                    pct(early)
+                );
+            }
         }
         let _ = writeln!(s, "  per alpha bin: detection / isolation");
         for p in &m.detection_curve {
@@ -853,8 +974,9 @@ pub fn render_v2(r: &EvalV2Report) -> String {
         for (rule, t) in &m.tracking_rms_after_fault_rad {
             let _ = writeln!(
                 s,
-                "    {:<6} {:>4} cases: mean {:.3e}, p50 {:.3e}, p95 {:.3e}, max {:.3e}, lost (> {} rad) {}, beats none {}",
-                rule, t.cases, t.rms_mean, t.rms.p50, t.rms.p95, t.rms.max, LOST_TRACKING_RAD, t.lost_tracking, t.beats_none
+                "    {:<6} {:>4} cases: mean {:.3e}, p50 {:.3e}, p95 {:.3e}, max {:.3e}, lost (> {} rad) {}, beats none {}; vs none: RMS x{:.2}, peak x{:.2} (held by none, {} cases: RMS x{:.2}, peak x{:.2})",
+                rule, t.cases, t.rms_mean, t.rms.p50, t.rms.p95, t.rms.max, LOST_TRACKING_RAD, t.lost_tracking, t.beats_none,
+                t.rms_ratio_mean, t.peak_ratio_mean, t.held_cases, t.rms_ratio_mean_held, t.peak_ratio_mean_held
             );
         }
     }

@@ -12,21 +12,28 @@
 //!    maxima above u and mean excess s, P(max > h) = (k/n)·e^(−(h − u)/s), and the rate per hour
 //!    over H hours is (k/H)·e^(−(h − u)/s). `h` solves that for the target. An extrapolation, so
 //!    the validate split checks it.
+//!    Where the tail is heavier than exponential the fit is too low: on the ideal plant the
+//!    residual is almost all the slowly varying eq. (8) uncertainty, and the largest healthy
+//!    maximum lay above the fitted threshold for two of the four tests. So the threshold is at
+//!    least [`HEADROOM`] × the largest healthy maximum of the calibrate split.
 //! 4. **Clearing threshold**: the same h (a cleared fault is a decision as strong as an alarm).
 //!
 //! The test split is never touched.
 
 use crate::dataset::par_map;
 use crate::protocol_v2::{CaseV2, ProtocolV2, Split, SplitPlan};
-use fdi::cusum::{CusumDiagnoser, CusumModel, BANK, FEATURES};
+use fdi::cusum::{CusumDiagnoser, CusumModel, JointBank, BANK, FEATURES};
 use ftc::FtcRule;
 use nalgebra::{SMatrix, SVector};
 use serde::Serialize;
 
+/// Floor of a threshold over the largest healthy calibrate maximum.
+pub const HEADROOM: f64 = 1.5;
+
 type Gram = SMatrix<f64, FEATURES, FEATURES>;
 type Vecf = SVector<f64, FEATURES>;
 
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct CusumFitConfig {
     pub seed: u64,
     pub profile: String,
@@ -105,12 +112,13 @@ impl Default for Sums {
     }
 }
 
-/// Runs `case` without FTC and calls `f(t, r, x_f, τ_f)` on every armed tick.
+/// Runs `case` without FTC and calls `f(r, x_f, τ_f, τ)` on every armed tick (τ: the torque
+/// commanded at the tick before).
 fn signals(
     proto: &ProtocolV2,
     case: &CaseV2,
     model: CusumModel,
-    mut f: impl FnMut(f64, [f64; 2], &[f64; FEATURES], [f64; 2]),
+    mut f: impl FnMut([f64; 2], &[f64; FEATURES], [f64; 2], [f64; 2]),
 ) {
     let cfg = proto.loop_config(case, FtcRule::None);
     let mut d = CusumDiagnoser::new(model, 0);
@@ -118,7 +126,7 @@ fn signals(
     sim::run(&cfg, None, |rec| {
         if let Some((r, x, tf)) = d.step_signals(&rec.state, &prev) {
             if rec.state.t + 1e-9 >= model.arm_after_s {
-                f(rec.state.t, r, &x, tf);
+                f(r, &x, tf, prev.tau);
             }
         }
         prev = rec.torque;
@@ -127,7 +135,7 @@ fn signals(
 
 fn run_sums(proto: &ProtocolV2, case: &CaseV2, model: CusumModel) -> Sums {
     let mut s = Sums::default();
-    signals(proto, case, model, |_, r, x, _| {
+    signals(proto, case, model, |r, x, _, _| {
         let x = Vecf::from_column_slice(x);
         s.gram += x * x.transpose();
         for j in 0..2 {
@@ -154,12 +162,13 @@ fn solve(total: &Sums) -> Result<[[f64; FEATURES]; 2], CusumFitError> {
 
 /// Per test of the bank, the largest statistic of a healthy run (alarms off), over both joints.
 fn run_max(proto: &ProtocolV2, case: &CaseV2, model: CusumModel) -> [f64; BANK] {
-    let mut g = [[0.0f64; BANK]; 2];
+    let mut banks = [JointBank::default(); 2];
     let mut max = [0.0f64; BANK];
-    signals(proto, case, model, |_, r, x, tf| {
-        for (j, gj) in g.iter_mut().enumerate() {
-            model.advance(j, gj, corrected(&model, j, r, x), tf[j]);
-            for (m, v) in max.iter_mut().zip(gj.iter()) {
+    signals(proto, case, model, |r, x, tf, tau| {
+        for (j, b) in banks.iter_mut().enumerate() {
+            // The diagnoser's own bank, with h = ∞: it never alarms, so it runs the whole run.
+            b.step(&model, j, corrected(&model, j, r, x), tau[j], tf[j]);
+            for (m, v) in max.iter_mut().zip(b.g.iter()) {
                 *m = m.max(*v);
             }
         }
@@ -168,13 +177,13 @@ fn run_max(proto: &ProtocolV2, case: &CaseV2, model: CusumModel) -> [f64; BANK] 
 }
 
 fn corrected(model: &CusumModel, j: usize, r: [f64; 2], x: &[f64; FEATURES]) -> f64 {
-    r[j] - x.iter().zip(&model.beta[j]).map(|(a, b)| a * b).sum::<f64>()
+    CusumDiagnoser::corrected(model, j, r, x)
 }
 
 /// Per joint: the sums of the variance model's least squares, e² ≈ σ₀² + σ₁²·τ_f², over a run.
 fn run_variance_sums(proto: &ProtocolV2, case: &CaseV2, model: CusumModel) -> [[f64; 5]; 2] {
     let mut s = [[0.0; 5]; 2];
-    signals(proto, case, model, |_, r, x, tf| {
+    signals(proto, case, model, |r, x, tf, _| {
         for (j, sj) in s.iter_mut().enumerate() {
             let e2 = corrected(&model, j, r, x).powi(2);
             let t2 = tf[j] * tf[j];
@@ -235,7 +244,12 @@ pub fn fit(cfg: &CusumFitConfig) -> Result<(CusumModel, CusumFitReport), CusumFi
     let cal = proto.healthy(Split::Calibrate, &plan(cfg.calibrate_runs));
     let mut model = CusumModel::uncalibrated(cfg.k_o);
 
-    let sums = par_map(&train, cfg.threads, |_, c| run_sums(&proto, c, model), || {});
+    let sums = par_map(
+        &train,
+        cfg.threads,
+        |_, c| run_sums(&proto, c, model),
+        || {},
+    );
     let mut total = Sums::default();
     for s in &sums {
         total.gram += s.gram;
@@ -248,7 +262,12 @@ pub fn fit(cfg: &CusumFitConfig) -> Result<(CusumModel, CusumFitReport), CusumFi
     model.beta = solve(&total)?;
     let n = total.n.max(1) as f64;
     let raw_rms = std::array::from_fn(|j| (total.yy[j] / n).sqrt());
-    let vs = par_map(&train, cfg.threads, |_, c| run_variance_sums(&proto, c, model), || {});
+    let vs = par_map(
+        &train,
+        cfg.threads,
+        |_, c| run_variance_sums(&proto, c, model),
+        || {},
+    );
     let mut vsum = [[0.0; 5]; 2];
     for v in &vs {
         for j in 0..2 {
@@ -285,7 +304,7 @@ pub fn fit(cfg: &CusumFitConfig) -> Result<(CusumModel, CusumFitReport), CusumFi
         report.tail_scale[b] = s;
         report.tail_k = k;
         report.max_healthy[b] = m.iter().cloned().fold(0.0, f64::max);
-        report.h[b] = h;
+        report.h[b] = h.max(HEADROOM * report.max_healthy[b]);
     }
     model.h = report.h;
     model.h_clear = report.h[BANK - 1];

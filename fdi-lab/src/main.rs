@@ -137,6 +137,13 @@ struct EvalArgs {
     /// method's settings without looking at the test split).
     #[arg(long, value_parser = ["test", "validate"])]
     split: Option<String>,
+    /// v2 only: time constant of the FTC compensation ramp (s; default 1, made for the paper's
+    /// 4 s isolation).
+    #[arg(long)]
+    ftc_ramp: Option<f64>,
+    /// v2 only: re-apply the FTC rule with the newest α̂ every this many seconds (default: once).
+    #[arg(long)]
+    ftc_period: Option<f64>,
     /// v2 only: hours of healthy operation for the false-alarm rate (default 10).
     #[arg(long)]
     hours: Option<f64>,
@@ -306,6 +313,27 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
             );
         }
     }
+    let c = &trained.file.cusum;
+    println!("\ncusum: momentum residual (N·m RMS) before and after its healthy-residual model");
+    for j in 1..=2 {
+        let m = |k: &str| meta.metrics[&format!("cusum.j{j}.{k}")];
+        println!(
+            "  joint {j}: {:.3} -> {:.3}; sigma0 {:.3} N·m, sigma1 {:.4} of the torque",
+            m("raw_rms"),
+            m("corrected_rms"),
+            c.sigma[j - 1][0],
+            c.sigma[j - 1][1]
+        );
+    }
+    println!("  {:<10} {:>12} {:>12}", "alpha1", "h", "max healthy");
+    for (b, a1) in c.bank.iter().enumerate() {
+        println!(
+            "  {:<10} {:>12.2} {:>12.2}",
+            a1,
+            c.h[b],
+            meta.metrics[&format!("cusum.h{b}.max_healthy")]
+        );
+    }
     println!("\nwall time");
     for (k, v) in &trained.timings {
         println!("  {k:<28} {v:>7.1} s");
@@ -353,6 +381,8 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
         ("--hours", a.hours.is_some()),
         ("--per-bin", a.per_bin.is_some()),
         ("--split", a.split.is_some()),
+        ("--ftc-ramp", a.ftc_ramp.is_some()),
+        ("--ftc-period", a.ftc_period.is_some()),
     ] {
         if given {
             bail!("{name} belongs to --protocol v2 (the paper's protocol runs the ideal plant)");
@@ -427,6 +457,15 @@ fn cmd_eval_v2(a: EvalArgs) -> Result<()> {
         bail!("--per-bin must be at least 1");
     }
     cfg.plan = protocol_v2::SplitPlan::test(per_bin, hours);
+    for (name, v) in [("--ftc-ramp", a.ftc_ramp), ("--ftc-period", a.ftc_period)] {
+        if let Some(v) = v {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("{name} must be a positive number of seconds, got {v}");
+            }
+        }
+    }
+    cfg.ftc_ramp_s = a.ftc_ramp;
+    cfg.ftc_period_s = a.ftc_period;
     if a.split.as_deref() == Some("validate") {
         cfg.split = protocol_v2::Split::Validate;
     }

@@ -222,6 +222,9 @@ pub struct ProtocolV2 {
     /// The profile every run uses; its seed is replaced per run by the case's `profile_seed`.
     pub profile: PlantProfile,
     pub gains: Gains,
+    /// The FTC rule's compensation ramp and update period (FtcConfig's `ramp_s`, `period_s`).
+    pub ftc_ramp_s: f64,
+    pub ftc_period_s: Option<f64>,
 }
 
 impl ProtocolV2 {
@@ -231,6 +234,8 @@ impl ProtocolV2 {
             profile_name: profile_name.to_string(),
             profile: PlantProfile::named(profile_name)?,
             gains: Gains::damped(),
+            ftc_ramp_s: FtcConfig::new(FtcRule::None, Gains::damped()).ramp_s,
+            ftc_period_s: None,
         })
     }
 
@@ -342,7 +347,11 @@ impl ProtocolV2 {
                 ..Default::default()
             },
             gains: self.gains,
-            ftc: FtcConfig::new(rule, self.gains),
+            ftc: FtcConfig {
+                ramp_s: self.ftc_ramp_s,
+                period_s: self.ftc_period_s,
+                ..FtcConfig::new(rule, self.gains)
+            },
             scenario: Scenario {
                 trajectory: case.trajectory,
                 faults: case.faults.clone(),

@@ -7,6 +7,7 @@
 //! bytes on any machine with IEEE doubles and the same libm.
 
 use crate::anfis_train::{self as anfis, Dataset, TrainOptions};
+use crate::cusum_fit::{CusumFitConfig, CusumFitError};
 use crate::dataset::{healthy_rows, par_map, simulate, Row};
 use crate::protocol::{Case, Protocol, CALIBRATE, FAULT_TIME, TRAIN};
 use controller::Gains;
@@ -59,6 +60,9 @@ pub struct TrainConfig {
     pub gains: Gains,
     /// Name of `gains` for the model's metadata (a preset of [`Gains::preset`]).
     pub gains_name: &'static str,
+    /// The `cusum` method's fit: protocol v2's train and calibrate splits of a plant profile
+    /// (its seed is this config's `seed`, its threads this config's).
+    pub cusum: CusumFitConfig,
     pub threads: usize,
     pub progress: bool,
 }
@@ -93,6 +97,7 @@ impl TrainConfig {
             domain_guard: 0.25,
             gains: Gains::damped(),
             gains_name: "damped",
+            cusum: CusumFitConfig::standard(seed, "ideal"),
             threads: 2,
             progress: false,
         }
@@ -111,7 +116,11 @@ impl TrainConfig {
             crate::protocol::TEST.start,
             crate::protocol::TEST.end - 1
         );
-        // The damped gains say nothing, so that the committed model stays byte for byte.
+        let text = format!(
+            "{text}; cusum on protocol v2 {} (seed {}): {} train + {} calibrate healthy runs",
+            self.cusum.profile, self.seed, self.cusum.train_runs, self.cusum.calibrate_runs
+        );
+        // The damped gains say nothing.
         if self.gains == Gains::damped() {
             text
         } else {
@@ -128,6 +137,8 @@ pub enum TrainError {
     Config(String),
     #[error("the trained model is invalid: {0}")]
     Invalid(String),
+    #[error("fitting the cusum method: {0}")]
+    Cusum(#[from] CusumFitError),
 }
 
 /// The model file plus what is not part of it (wall times vary from run to run, and the file
@@ -615,11 +626,34 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
     }
     lap("calibrate on-thresholds", &mut timings);
 
+    // 6. The cusum method, on protocol v2's splits (docs/FDI.md, "The cusum method").
+    let mut ccfg = cfg.cusum.clone();
+    ccfg.seed = cfg.seed;
+    ccfg.threads = threads;
+    let (cusum, fit) = crate::cusum_fit::fit(&ccfg)?;
+    meta.data_rows
+        .insert("cusum.train_runs".into(), ccfg.train_runs as u64);
+    meta.data_rows
+        .insert("cusum.calibrate_runs".into(), ccfg.calibrate_runs as u64);
+    for j in 0..2 {
+        let n = j + 1;
+        meta.metrics
+            .insert(format!("cusum.j{n}.raw_rms"), fit.raw_rms[j]);
+        meta.metrics
+            .insert(format!("cusum.j{n}.corrected_rms"), fit.corrected_rms[j]);
+    }
+    for (b, h) in fit.h.iter().enumerate() {
+        meta.metrics.insert(format!("cusum.h{b}"), *h);
+        meta.metrics
+            .insert(format!("cusum.h{b}.max_healthy"), fit.max_healthy[b]);
+    }
+    lap("fit cusum", &mut timings);
+
     let file = ModelFile {
         meta,
         manfis: model,
         observer,
-        cusum: fdi::cusum::CusumModel::uncalibrated(20.0),
+        cusum,
     };
     file.validate().map_err(TrainError::Invalid)?;
     Ok(Trained { file, timings })
@@ -666,6 +700,11 @@ mod tests {
             approximator_epochs: 3,
             estimator_stride: 10,
             approximator_stride: 40,
+            cusum: CusumFitConfig {
+                train_runs: 3,
+                calibrate_runs: 12,
+                ..CusumFitConfig::standard(0, "ideal")
+            },
             threads,
             ..TrainConfig::standard(crate::protocol::DEFAULT_SEED, &[0.5])
         }
@@ -673,7 +712,6 @@ mod tests {
 
     #[test]
     fn only_other_gains_enter_the_protocol_text() {
-        // The committed model's metadata (and so its bytes) predates the gains option.
         let d = TrainConfig::standard(crate::protocol::DEFAULT_SEED, &[0.5]);
         assert!(!d.protocol_text().contains("gains"));
         let p = TrainConfig {

@@ -113,12 +113,13 @@ impl CusumModel {
     }
 
     /// One tick of joint `j`'s bank: each statistic advanced by its log-likelihood ratio of
-    /// "α = α₁" against "α = 0" for the corrected residual `e` at lagged torque `tf`.
+    /// "α = α₁" against "α = 0" for the corrected residual `e`, the fault's signature being
+    /// −α·`y` and the residual's variance that at lagged torque `tf`.
     #[inline]
-    pub fn advance(&self, j: usize, g: &mut [f64; BANK], e: f64, tf: f64) {
+    pub fn advance(&self, j: usize, g: &mut [f64; BANK], e: f64, y: f64, tf: f64) {
         let var = self.variance(j, tf);
         for (g, a) in g.iter_mut().zip(self.bank) {
-            let llr = (-e * a * tf - 0.5 * a * a * tf * tf) / var;
+            let llr = (-e * a * y - 0.5 * a * a * y * y) / var;
             *g = (*g + llr).max(0.0);
         }
     }
@@ -148,7 +149,11 @@ impl CusumModel {
         if !self.beta.iter().flatten().all(|b| b.is_finite()) {
             return Err("cusum residual model has a non-finite coefficient".into());
         }
-        if !self.sigma.iter().all(|s| pos(s[0]) && s[1].is_finite() && s[1] >= 0.0) {
+        if !self
+            .sigma
+            .iter()
+            .all(|s| pos(s[0]) && s[1].is_finite() && s[1] >= 0.0)
+        {
             return Err(format!("cusum σ {:?} is not positive", self.sigma));
         }
         if !self.bank.iter().all(|&a| a > 0.0 && a < 1.0) {
@@ -169,36 +174,41 @@ impl CusumModel {
     }
 }
 
-/// One joint's tests.
+/// One joint's bank of CUSUM tests, with the change point they imply.
+///
+/// The signature of a loss α that began at tick T is not −α·τ_f but −α·y, y being the torque
+/// since T through the observer's lag (zero before T): right after an abrupt fault the residual
+/// has only begun to move. Each statistic's last zero is its change-point estimate, so y is
+/// restarted whenever every statistic is back at zero. That keeps the first ticks after a fault
+/// from being judged against a residual they cannot show yet, and makes α̂ (the least-squares
+/// α of the residual on y since then) unbiased from the first tick.
 #[derive(Debug, Clone, Copy, Default)]
-struct JointTests {
-    /// The bank's CUSUM statistics.
-    g: [f64; BANK],
-    /// Σ(−e·τ_f) and Σ τ_f² since the change point (the last tick every g was zero).
+pub struct JointBank {
+    pub g: [f64; BANK],
+    y: f64,
     num: f64,
     den: f64,
-    /// Isolated: the α̂ acted on and the clearing statistic.
-    isolated: Option<(f64, f64)>,
 }
 
-impl JointTests {
-    /// One tick of the bank on the corrected residual `e` and the lagged torque `tf`; returns
-    /// whether a test crossed `h`.
-    fn detect(&mut self, j: usize, e: f64, tf: f64, m: &CusumModel) -> bool {
-        m.advance(j, &mut self.g, e, tf);
-        let all_zero = self.g.iter().all(|&g| g == 0.0);
-        let crossed = self.g.iter().zip(m.h).any(|(g, h)| *g > h);
-        if all_zero {
+impl JointBank {
+    /// One tick on joint `j`'s corrected residual `e`, `tau` being the torque commanded at the
+    /// tick before and `tf` the lagged torque; returns whether a test crossed its threshold.
+    pub fn step(&mut self, m: &CusumModel, j: usize, e: f64, tau: f64, tf: f64) -> bool {
+        let a = m.k_o * DT;
+        self.y += a * (tau - self.y);
+        m.advance(j, &mut self.g, e, self.y, tf);
+        if self.g.iter().all(|&g| g == 0.0) {
+            self.y = 0.0;
             self.num = 0.0;
             self.den = 0.0;
-        } else {
-            self.num += -e * tf;
-            self.den += tf * tf;
+            return false;
         }
-        crossed
+        self.num += -e * self.y;
+        self.den += self.y * self.y;
+        self.g.iter().zip(m.h).any(|(g, h)| *g > h)
     }
 
-    fn alpha_mle(&self) -> f64 {
+    pub fn alpha_mle(&self) -> f64 {
         if self.den > 1e-9 {
             (self.num / self.den).clamp(0.0, 0.95)
         } else {
@@ -206,6 +216,40 @@ impl JointTests {
         }
     }
 }
+
+/// Time constant of α̂'s forgetting once a joint is isolated (s): an incipient fault keeps
+/// growing after its detection, and the FTC rule may read α̂ again.
+pub const ALPHA_TAU_S: f64 = 1.0;
+
+/// One joint's state: its bank, or (isolated) the α̂ estimate and the clearing statistic.
+#[derive(Debug, Clone, Copy, Default)]
+struct JointTests {
+    bank: JointBank,
+    /// Isolated: α̂'s forgetting sums Σ(−e·τ_f), Σ τ_f² and the clearing statistic.
+    isolated: Option<Isolated>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Isolated {
+    /// The bank's lagged torque since the change point, carried on.
+    y: f64,
+    num: f64,
+    den: f64,
+    g_clear: f64,
+}
+
+impl Isolated {
+    fn alpha(&self) -> f64 {
+        if self.den > 1e-9 {
+            (self.num / self.den).clamp(0.0, 0.95)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Raw momentum residual, lagged regressors, lagged torque.
+pub type Signals = ([f64; 2], [f64; FEATURES], [f64; 2]);
 
 #[derive(Debug, Clone)]
 pub struct CusumDiagnoser {
@@ -244,11 +288,7 @@ impl CusumDiagnoser {
 
     /// The momentum residual, the lagged features and the lagged torque of the last tick: what
     /// the fit regresses (None before the second tick).
-    pub fn step_signals(
-        &mut self,
-        s: &StateSample,
-        prev_torque: &TorqueSample,
-    ) -> Option<([f64; 2], [f64; FEATURES], [f64; 2])> {
+    pub fn step_signals(&mut self, s: &StateSample, prev_torque: &TorqueSample) -> Option<Signals> {
         let k = s.header.tick;
         let qd_ref_before = self.prev_qd_ref.replace(prev_torque.qd_ref);
         let prev = match self.prev.replace(*s) {
@@ -281,6 +321,11 @@ impl CusumDiagnoser {
         }
         Some(([r[0], r[1]], self.x_f, self.tau_f))
     }
+
+    /// The corrected residual of joint `j` from its raw residual and the lagged regressors.
+    pub fn corrected(m: &CusumModel, j: usize, r: [f64; 2], x_f: &[f64; FEATURES]) -> f64 {
+        r[j] - dot(&m.beta[j], x_f)
+    }
 }
 
 fn dot(a: &[f64; FEATURES], b: &[f64; FEATURES]) -> f64 {
@@ -304,31 +349,43 @@ impl Diagnoser for CusumDiagnoser {
         let armed = self
             .t_start
             .is_some_and(|t0| s.t + 1e-9 >= t0 + m.arm_after_s);
+        let forget = (-DT / ALPHA_TAU_S).exp();
         for j in 0..2 {
-            let e = r[j] - dot(&m.beta[j], &x_f);
+            let e = Self::corrected(&m, j, r, &x_f);
             out.f_hat[j] = -e;
             if !armed {
                 continue;
             }
             let jt = &mut self.joints[j];
-            match jt.isolated {
+            match jt.isolated.as_mut() {
                 None => {
-                    if jt.detect(j, e, tau_f[j], &m) {
-                        let alpha = jt.alpha_mle();
-                        jt.isolated = Some((alpha, 0.0));
+                    if jt.bank.step(&m, j, e, prev_torque.tau[j], tau_f[j]) {
+                        // α̂ starts from the change-point estimate, weighted as one time
+                        // constant of data so that it neither ignores nor freezes it.
+                        let alpha = jt.bank.alpha_mle();
+                        let w = 1.0 / (1.0 - forget);
+                        let y = jt.bank.y;
+                        jt.isolated = Some(Isolated {
+                            y,
+                            num: alpha * y * y * w,
+                            den: y * y * w,
+                            g_clear: 0.0,
+                        });
                         self.isolated = j as u32 + 1;
                         self.alarm_tick.get_or_insert(k);
                     }
                 }
-                Some((alpha, g_clear)) => {
+                Some(iso) => {
+                    iso.y += m.k_o * DT * (prev_torque.tau[j] - iso.y);
+                    let (alpha, y) = (iso.alpha(), iso.y);
                     // log p(α = 0) / p(α = α̂): positive while the residual sits nearer zero.
                     let var = m.variance(j, tau_f[j]);
-                    let llr = ((e + alpha * tau_f[j]).powi(2) - e * e) / (2.0 * var);
-                    let g_clear = (g_clear + llr).max(0.0);
-                    if g_clear > m.h_clear {
+                    let llr = ((e + alpha * y).powi(2) - e * e) / (2.0 * var);
+                    iso.g_clear = (iso.g_clear + llr).max(0.0);
+                    iso.num = forget * iso.num - e * y;
+                    iso.den = forget * iso.den + y * y;
+                    if iso.g_clear > m.h_clear {
                         *jt = JointTests::default();
-                    } else {
-                        jt.isolated = Some((alpha, g_clear));
                     }
                 }
             }
@@ -343,8 +400,8 @@ impl Diagnoser for CusumDiagnoser {
             self.alarm_tick = None;
         }
         for j in 0..2 {
-            if let Some((alpha, _)) = self.joints[j].isolated {
-                out.alpha_hat[j] = alpha;
+            if let Some(iso) = &self.joints[j].isolated {
+                out.alpha_hat[j] = iso.alpha();
             }
         }
         out.isolated_joint = self.isolated;
@@ -354,5 +411,193 @@ impl Diagnoser for CusumDiagnoser {
         }
         out.valid = 1;
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+
+    const Q: [f64; 2] = [0.4, -0.7];
+
+    fn model() -> CusumModel {
+        CusumModel {
+            sigma: [[0.1, 0.0]; 2],
+            h: [10.0; BANK],
+            h_clear: 10.0,
+            ..CusumModel::uncalibrated(20.0)
+        }
+    }
+
+    fn state(k: u64) -> StateSample {
+        StateSample {
+            header: Header::new(k, 0),
+            t: k as f64 * DT,
+            q: Q,
+            ..Default::default()
+        }
+    }
+
+    /// The arm held at rest at `Q`: the applied torque is the gravity torque, and a joint that
+    /// lost α of its torque is commanded G/(1 − α) to apply it: the signature the residual sees
+    /// on a real arm, with no dynamics to simulate.
+    fn holding(k: u64, alpha: [f64; 2]) -> TorqueSample {
+        let g = ArmParams::default().gravity(&Vector2::new(Q[0], Q[1]));
+        TorqueSample {
+            header: Header::new(k, 0),
+            tau: [g[0] / (1.0 - alpha[0]), g[1] / (1.0 - alpha[1])],
+            ..Default::default()
+        }
+    }
+
+    /// Runs ticks `from..to` with the losses `alpha`; returns the last output.
+    fn run(d: &mut CusumDiagnoser, from: u64, to: u64, alpha: [f64; 2]) -> FdiSample {
+        let mut out = FdiSample::default();
+        for k in from..to {
+            // The torque of tick k − 1 (the first tick has none: a gap, as in the process).
+            let prev = holding(k.wrapping_sub(1), alpha);
+            out = d.step(&state(k), &prev);
+            assert_eq!(out.valid, u32::from(k > from || from > 0), "tick {k}");
+        }
+        out
+    }
+
+    #[test]
+    fn features_are_the_documented_regressors() {
+        let mut a = state(0);
+        a.qd = [0.2, -0.1];
+        let mut b = state(1);
+        b.qd = [0.4, -0.3];
+        let x = features(&a, &b, [1.5, -2.0]);
+        assert_eq!(x[0], 1.0);
+        assert!((x[1] - 0.3).abs() < 1e-15 && (x[2] + 0.2).abs() < 1e-15);
+        let th = |v: f64, s: f64| 0.5 * ((v / s).tanh() + ((v + 0.2) / s).tanh());
+        assert!((x[3] - th(0.2, 0.1)).abs() < 1e-15);
+        assert!((x[6] - 0.5 * ((-0.1f64 / 0.4).tanh() + (-0.3f64 / 0.4).tanh())).abs() < 1e-15);
+        assert!((x[7] - Q[0].cos()).abs() < 1e-15);
+        assert!((x[8] - (Q[0] + Q[1]).cos()).abs() < 1e-15);
+        let s2 = Q[1].sin();
+        assert!((x[9] - s2 * 0.5 * (0.01 + 0.09)).abs() < 1e-15);
+        assert_eq!([x[12], x[13]], [1.5, -2.0]);
+        assert!((x[14] - Q[1].cos() * 1.5).abs() < 1e-15);
+        assert!((x[15] + Q[1].cos() * 2.0).abs() < 1e-15);
+    }
+
+    #[test]
+    fn the_llr_rises_only_for_a_loss_in_the_faults_direction() {
+        let m = model();
+        let mut g = [0.0; BANK];
+        // No residual: every test's LLR is −α₁²τ²/2σ² < 0, so the statistics stay at zero.
+        m.advance(0, &mut g, 0.0, 10.0, 10.0);
+        assert_eq!(g, [0.0; BANK]);
+        // The residual a loss of 0.2 leaves: e = −0.2·τ. The α₁ = 0.2 test gains
+        // α₁²τ²/(2σ²) = 0.04·100/0.02 = 200 per tick.
+        m.advance(0, &mut g, -2.0, 10.0, 10.0);
+        assert!((g[2] - 200.0).abs() < 1e-9, "{g:?}");
+        // The α₁ = 0.4 test breaks even on a loss of half its design value, the smaller ones
+        // gain.
+        assert!(g[..3].iter().all(|&v| v > 0.0) && g[3] == 0.0, "{g:?}");
+        // The opposite sign (more torque than commanded) is no loss of effectiveness.
+        let mut g = [0.0; BANK];
+        m.advance(0, &mut g, 2.0, 10.0, 10.0);
+        assert_eq!(g, [0.0; BANK]);
+        // σ grows with the torque: σ₁ = 0.1 of τ = 10 gives σ² = 0.01 + 1.
+        let m2 = CusumModel {
+            sigma: [[0.1, 0.1]; 2],
+            ..m
+        };
+        assert!((m2.variance(1, 10.0) - 1.01).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_loss_is_detected_isolated_estimated_cleared_and_the_other_joint_then_isolated() {
+        let mut d = CusumDiagnoser::new(model(), 7);
+        // Healthy for 3 s: no alarm (the observer settles from zero in the first second).
+        let out = run(&mut d, 0, 300, [0.0; 2]);
+        assert_eq!((out.alarm, out.isolated_joint), (0, 0));
+        assert_eq!(out.header.instance, 7);
+        assert_eq!(out.method, METHOD_ID);
+        // Joint 1 loses 30 % at tick 300: alarm and isolation within 0.1 s.
+        let mut d2 = d.clone();
+        let out = run(&mut d2, 300, 310, [0.3, 0.0]);
+        assert_eq!((out.alarm, out.isolated_joint), (1, 1), "{out:?}");
+        assert!(out.detection_tick >= 300 && out.detection_tick < 310);
+        let out = run(&mut d, 300, 400, [0.3, 0.0]);
+        assert_eq!(out.isolated_joint, 1);
+        assert!(
+            (out.alpha_hat[0] - 0.3).abs() < 0.1,
+            "α̂ {:?}",
+            out.alpha_hat
+        );
+        assert_eq!(out.alpha_hat[1], 0.0);
+        // The fault clears: the clearing test names no joint within a second, and re-arms.
+        let out = run(&mut d, 400, 500, [0.0; 2]);
+        assert_eq!((out.alarm, out.isolated_joint), (0, 0), "{out:?}");
+        assert_eq!(out.detection_tick, NO_TICK);
+        // A fault on joint 2 now is isolated to joint 2.
+        let out = run(&mut d, 500, 520, [0.0, 0.4]);
+        assert_eq!((out.alarm, out.isolated_joint), (1, 2), "{out:?}");
+        // And a second fault on joint 1 while joint 2 is isolated names joint 1, both α̂ kept.
+        let out = run(&mut d, 520, 560, [0.3, 0.4]);
+        assert_eq!(out.isolated_joint, 1, "{out:?}");
+        assert!(out.alpha_hat[0] > 0.1 && out.alpha_hat[1] > 0.1, "{out:?}");
+    }
+
+    #[test]
+    fn nothing_alarms_before_arming_or_on_an_uncalibrated_model() {
+        let mut d = CusumDiagnoser::new(model(), 0);
+        let out = run(&mut d, 0, 99, [0.5, 0.0]);
+        assert_eq!(out.alarm, 0, "armed before arm_after_s");
+        let mut d = CusumDiagnoser::new(CusumModel::uncalibrated(20.0), 0);
+        let out = run(&mut d, 0, 400, [0.5, 0.5]);
+        assert_eq!(out.alarm, 0);
+        assert!(
+            out.f_hat[0] > 0.0,
+            "the residual still shows the lost torque"
+        );
+    }
+
+    #[test]
+    fn validation_names_the_bad_value() {
+        let ok = model();
+        ok.validate().unwrap();
+        CusumModel::uncalibrated(20.0).validate().unwrap();
+        let cases: [(CusumModel, &str); 6] = [
+            (CusumModel { k_o: 0.0, ..ok }, "gain"),
+            (CusumModel { k_o: 150.0, ..ok }, "gain"),
+            (
+                CusumModel {
+                    sigma: [[0.0, 0.0], [0.1, 0.0]],
+                    ..ok
+                },
+                "σ",
+            ),
+            (
+                CusumModel {
+                    h: [1.0, f64::NAN, 1.0, 1.0],
+                    ..ok
+                },
+                "thresholds",
+            ),
+            (
+                CusumModel {
+                    bank: [0.05, 0.1, 1.0, 0.4],
+                    ..ok
+                },
+                "bank",
+            ),
+            (
+                CusumModel {
+                    beta: [[f64::INFINITY; FEATURES], [0.0; FEATURES]],
+                    ..ok
+                },
+                "coefficient",
+            ),
+        ];
+        for (m, word) in cases {
+            let e = m.validate().unwrap_err();
+            assert!(e.contains(word), "{e}");
+        }
     }
 }

@@ -42,7 +42,9 @@ impl Method {
         Self::ALL
             .into_iter()
             .find(|m| m.name() == s)
-            .ok_or_else(|| format!("unknown fdi method '{s}' (manfis, manfis-paper, observer, cusum)"))
+            .ok_or_else(|| {
+                format!("unknown fdi method '{s}' (manfis, manfis-paper, observer, cusum)")
+            })
     }
 }
 

@@ -151,8 +151,9 @@ impl Observer {
         let mut qd = Vector2::new(s.qd[0], s.qd[1]);
         let n = 10;
         let h = DT / n as f64;
-        let f =
-            |_: f64, q: &Vector2<f64>, qd: &Vector2<f64>| self.momentum.arm().forward(q, qd, &tau, &[1.0; 3]);
+        let f = |_: f64, q: &Vector2<f64>, qd: &Vector2<f64>| {
+            self.momentum.arm().forward(q, qd, &tau, &[1.0; 3])
+        };
         for _ in 0..n {
             (q, qd) = arm::rk4::step(0.0, h, q, qd, f);
         }
