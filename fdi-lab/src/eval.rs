@@ -1060,7 +1060,8 @@ mod tests {
 
     #[test]
     fn method_lists_parse() {
-        assert_eq!(parse_methods("all").unwrap().len(), 3);
+        assert_eq!(parse_methods("all").unwrap().len(), Method::ALL.len());
+        assert_eq!(parse_methods("cusum").unwrap(), vec![Method::Cusum]);
         assert_eq!(
             parse_methods("observer,manfis,observer").unwrap(),
             vec![Method::Observer, Method::Manfis]

@@ -227,6 +227,10 @@ struct JointTests {
     bank: JointBank,
     /// Isolated: α̂'s forgetting sums Σ(−e·τ_f), Σ τ_f² and the clearing statistic.
     isolated: Option<Isolated>,
+    /// After a clear: what is left of the cleared fault's residual, decaying through the
+    /// observer's lag. A fresh bank judges the residual without it: otherwise the tail of the
+    /// fault that just ended reads as a new, smaller one.
+    remnant: f64,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -359,6 +363,8 @@ impl Diagnoser for CusumDiagnoser {
             let jt = &mut self.joints[j];
             match jt.isolated.as_mut() {
                 None => {
+                    jt.remnant *= 1.0 - m.k_o * DT;
+                    let e = e - jt.remnant;
                     if jt.bank.step(&m, j, e, prev_torque.tau[j], tau_f[j]) {
                         // α̂ starts from the change-point estimate, weighted as one time
                         // constant of data so that it neither ignores nor freezes it.
@@ -385,7 +391,10 @@ impl Diagnoser for CusumDiagnoser {
                     iso.num = forget * iso.num - e * y;
                     iso.den = forget * iso.den + y * y;
                     if iso.g_clear > m.h_clear {
-                        *jt = JointTests::default();
+                        *jt = JointTests {
+                            remnant: e,
+                            ..Default::default()
+                        };
                     }
                 }
             }
