@@ -39,6 +39,9 @@ pub struct TrainOptions {
     pub ridge: f64,
     /// Stop as soon as the training RMSE is ≤ this.
     pub error_goal: f64,
+    /// Placement of the initial MFs; ignored by `train_from`.
+    #[serde(default)]
+    pub init: Init,
 }
 
 impl Default for TrainOptions {
@@ -51,6 +54,7 @@ impl Default for TrainOptions {
             step_increase: 1.1,
             ridge: 1e-6,
             error_goal: 0.0,
+            init: Init::Grid,
         }
     }
 }
@@ -83,6 +87,19 @@ pub struct TrainReport {
     /// Step size in force at each epoch.
     pub step_sizes: Vec<f64>,
     pub stop: StopReason,
+}
+
+impl TrainReport {
+    /// The epoch of the model to use: the lowest checking error's with check data (MATLAB
+    /// `anfis`'s choice), else the lowest training error's.
+    pub fn chosen_epoch(&self) -> usize {
+        self.best_check_epoch.unwrap_or(self.best_epoch)
+    }
+
+    /// That epoch's model, given the model `train` returned (the lowest training error's).
+    pub fn chosen_model<'a>(&'a self, trained: &'a Anfis) -> &'a Anfis {
+        self.best_check_model.as_ref().unwrap_or(trained)
+    }
 }
 
 /// Validated training data: row-major inputs, one target per row, all finite.
@@ -235,7 +252,193 @@ pub fn initial_model(data: &Dataset, mfs: usize) -> Result<Anfis, AnfisError> {
     Anfis::new(normalizer, all, vec![0.0; rules * (n + 1)])
 }
 
-/// `initial_model(data, opts.mfs)` followed by `train_from`.
+/// Where the initial membership functions of each input sit.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum Init {
+    /// MATLAB `genfis1`: centres evenly spaced from the input's minimum to its maximum
+    /// ([`initial_model`]).
+    #[default]
+    Grid,
+    /// Centres at the input's quantiles (k + ½)/m, so that each MF covers about the same number
+    /// of rows: a skewed input (most rows near 0, a few far out) gets its MFs where the data is.
+    Quantile,
+    /// Centres by one-dimensional k-means (Lloyd's iterations from the quantile centres) on each
+    /// input: the MFs sit at the clusters of the data.
+    Kmeans,
+}
+
+impl Init {
+    pub const ALL: [Init; 3] = [Init::Grid, Init::Quantile, Init::Kmeans];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Init::Grid => "grid",
+            Init::Quantile => "quantile",
+            Init::Kmeans => "kmeans",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|i| i.name() == s)
+            .ok_or_else(|| format!("unknown MF initialisation '{s}' (grid, quantile, kmeans)"))
+    }
+}
+
+/// Lloyd's iterations stop after this many rounds at the latest (1-D k-means on sorted data
+/// converges in a few dozen).
+const KMEANS_MAX_ITER: usize = 200;
+
+/// The untrained model with the MF centres placed by `init` on the normalized inputs (same
+/// normalizer and b = 2 as [`initial_model`]; `Init::Grid` is [`initial_model`] exactly). For
+/// quantile and k-means centres c_0 < … < c_{m−1}, the width of MF k is half the mean gap to
+/// its neighbours, so that adjacent MFs cross near membership ½ as on the grid.
+pub fn initial_model_with(data: &Dataset, mfs: usize, init: Init) -> Result<Anfis, AnfisError> {
+    let mut model = initial_model(data, mfs)?;
+    if init == Init::Grid {
+        return Ok(model);
+    }
+    let n = data.n_inputs();
+    for j in 0..n {
+        let mut z: Vec<f64> = data
+            .rows()
+            .map(|(x, _)| model.normalizer.apply_one(j, x[j]))
+            .collect();
+        z.sort_by(f64::total_cmp);
+        // An input with fewer distinct values than MFs (a switch, a constant) has no m
+        // quantiles or clusters worth the name: it keeps the grid.
+        let distinct = 1 + z.windows(2).filter(|w| w[1] - w[0] > 1e-9).count();
+        if distinct < mfs {
+            continue;
+        }
+        let mut c: Vec<f64> = (0..mfs)
+            .map(|k| quantile_sorted(&z, (k as f64 + 0.5) / mfs as f64))
+            .collect();
+        if init == Init::Kmeans {
+            kmeans_1d(&z, &mut c);
+        }
+        // Coinciding centres would give a zero width.
+        if c.windows(2).any(|w| w[1] - w[0] <= 1e-9) {
+            continue;
+        }
+        for (k, mf) in model.mfs[j].iter_mut().enumerate() {
+            let left = (k > 0).then(|| c[k] - c[k - 1]);
+            let right = (k + 1 < mfs).then(|| c[k + 1] - c[k]);
+            let gap = match (left, right) {
+                (Some(l), Some(r)) => (l + r) / 2.0,
+                (Some(g), None) | (None, Some(g)) => g,
+                (None, None) => 1.0,
+            };
+            *mf = Bell::new(gap / 2.0, 2.0, c[k]);
+        }
+    }
+    model.validate()?;
+    Ok(model)
+}
+
+/// Linear interpolation between order statistics of sorted, non-empty `z` (p in [0, 1]).
+fn quantile_sorted(z: &[f64], p: f64) -> f64 {
+    let pos = p * (z.len() - 1) as f64;
+    let i = pos.floor() as usize;
+    let frac = pos - i as f64;
+    match z.get(i + 1) {
+        Some(&next) => z[i] + frac * (next - z[i]),
+        None => z[i],
+    }
+}
+
+/// Lloyd's k-means on sorted 1-D data from the sorted centres `c`: each point goes to the
+/// nearest centre, which for sorted centres means between the midpoints; an emptied cluster
+/// keeps its centre. Deterministic: no random restart.
+fn kmeans_1d(z: &[f64], c: &mut [f64]) {
+    for _ in 0..KMEANS_MAX_ITER {
+        let mut sum = vec![0.0; c.len()];
+        let mut count = vec![0usize; c.len()];
+        let mut k = 0;
+        for &v in z {
+            while k + 1 < c.len() && v > (c[k] + c[k + 1]) / 2.0 {
+                k += 1;
+            }
+            sum[k] += v;
+            count[k] += 1;
+        }
+        let mut moved = false;
+        for ((ck, s), n) in c.iter_mut().zip(&sum).zip(&count) {
+            if *n > 0 {
+                let next = s / *n as f64;
+                moved |= next != *ck;
+                *ck = next;
+            }
+        }
+        if !moved {
+            break;
+        }
+    }
+}
+
+/// The affine least-squares fit y ≈ w·x + b of the same inputs: the baseline an ANFIS has to
+/// beat (it has the affine fit among its solutions: every rule's consequent equal).
+#[derive(Serialize, Deserialize, Clone, Debug, PartialEq)]
+pub struct LinearFit {
+    pub weights: Vec<f64>,
+    pub bias: f64,
+}
+
+impl LinearFit {
+    /// Minimum-norm least squares by SVD of [x 1] with the inputs z-scored first (columns of
+    /// very different scale, as τ in N·m and q̇ differences, would otherwise lose digits); a
+    /// constant input gets weight 0.
+    pub fn fit(data: &Dataset) -> Result<Self, AnfisError> {
+        let n = data.n_inputs();
+        let norm = Normalizer::fit(data.inputs(), n);
+        let a = DMatrix::from_fn(data.len(), n + 1, |i, j| {
+            let x = &data.inputs()[i * n..(i + 1) * n];
+            if j < n {
+                norm.apply_one(j, x[j])
+            } else {
+                1.0
+            }
+        });
+        let y = DVector::from_column_slice(data.targets());
+        let theta = a
+            .svd(true, true)
+            .solve(&y, 1e-12)
+            .map_err(|_| AnfisError::Singular)?;
+        let weights: Vec<f64> = (0..n).map(|j| theta[j] / norm.std[j]).collect();
+        let bias = theta[n]
+            - weights
+                .iter()
+                .zip(&norm.mean)
+                .map(|(w, m)| w * m)
+                .sum::<f64>();
+        if !(bias.is_finite() && weights.iter().all(|w| w.is_finite())) {
+            return Err(AnfisError::NonFiniteOutput);
+        }
+        Ok(Self { weights, bias })
+    }
+
+    pub fn predict(&self, x: &[f64]) -> f64 {
+        self.bias + self.weights.iter().zip(x).map(|(w, v)| w * v).sum::<f64>()
+    }
+
+    pub fn rmse(&self, data: &Dataset) -> Result<f64, AnfisError> {
+        if data.n_inputs() != self.weights.len() {
+            return Err(AnfisError::InputCount {
+                expected: self.weights.len(),
+                found: data.n_inputs(),
+            });
+        }
+        let sse: f64 = data
+            .rows()
+            .map(|(x, y)| (y - self.predict(x)).powi(2))
+            .sum();
+        Ok((sse / data.len() as f64).sqrt())
+    }
+}
+
+/// `initial_model_with(data, opts.mfs, opts.init)` followed by `train_from`.
 ///
 /// `progress(epoch, rmse)` is called after each epoch's LSE.
 pub fn train(
@@ -245,7 +448,7 @@ pub fn train(
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<(Anfis, TrainReport), AnfisError> {
     check_options(opts)?;
-    let model = initial_model(data, opts.mfs)?;
+    let model = initial_model_with(data, opts.mfs, opts.init)?;
     train_from(model, data, check, opts, progress)
 }
 
@@ -1191,5 +1394,134 @@ mod tests {
             train_from(bad, &data, None, &d(), &mut |_, _| {}),
             Err(InvalidModel(_))
         ));
+    }
+
+    /// 40 noisy rows of sin(x1) + x2/2 for 4 MFs per input (48 consequents): the premise steps
+    /// keep lowering the training error while the model drifts away from the function between
+    /// the rows.
+    fn overfitting_case() -> (Dataset, Dataset) {
+        let mut rng = Rng(0x1234);
+        let f = |a: f64, b: f64| a.sin() + 0.5 * b;
+        let mut draw = |n: usize, noise: f64| {
+            let mut xs = Vec::new();
+            let mut ys = Vec::new();
+            for _ in 0..n {
+                let a = rng.range(-2.0, 2.0);
+                let b = rng.range(-2.0, 2.0);
+                xs.push([a, b]);
+                ys.push(f(a, b) + noise * rng.range(-1.73, 1.73));
+            }
+            Dataset::from_rows(&xs, &ys).unwrap()
+        };
+        let train = draw(40, 0.3);
+        let check = draw(400, 0.0);
+        (train, check)
+    }
+
+    #[test]
+    fn checking_data_picks_the_epoch_of_lowest_checking_error() {
+        let (data, check) = overfitting_case();
+        let opts = TrainOptions {
+            mfs: 4,
+            epochs: 40,
+            ..TrainOptions::default()
+        };
+        let (model, rep) = train(&data, Some(&check), &opts, &mut |_, _| {}).unwrap();
+        let tr = &rep.epoch_rmse;
+        let ck = &rep.check_rmse;
+        // Training error falls at every epoch, so training-error selection takes the last one.
+        assert!(tr.windows(2).all(|w| w[1] < w[0]), "{tr:?}");
+        assert_eq!(rep.best_epoch, 39);
+        // The checking error falls, then rises: its minimum is well inside the run.
+        let e = rep.best_check_epoch.unwrap();
+        let cmin = ck.iter().copied().fold(f64::INFINITY, f64::min);
+        assert_eq!(ck[e], cmin);
+        assert!((10..35).contains(&e), "chosen epoch {e}: {ck:?}");
+        assert!(ck[39] > 1.3 * cmin, "{ck:?}");
+        assert!(ck[0] > 1.3 * cmin, "{ck:?}");
+        // The chosen model is that epoch's: its checking error is the minimum, and it is not
+        // the training-error choice.
+        let chosen = rep.chosen_model(&model);
+        assert!((rmse(chosen, &check).unwrap() - cmin).abs() < 1e-12);
+        assert!((rmse(chosen, &data).unwrap() - tr[e]).abs() < 1e-12);
+        assert!(rmse(&model, &check).unwrap() > 1.3 * cmin);
+        assert_eq!(rep.chosen_epoch(), e);
+        // Without checking data the choice is the training error's.
+        let (m2, r2) = train(&data, None, &opts, &mut |_, _| {}).unwrap();
+        assert_eq!(r2.chosen_epoch(), 39);
+        assert_eq!(r2.chosen_model(&m2), &m2);
+    }
+
+    #[test]
+    fn linear_fit_equals_the_hand_computed_least_squares_line() {
+        // (0, 1), (1, 3), (2, 4): x̄ = 1, ȳ = 8/3, Sxy = 3, Sxx = 2, so w = 3/2, b = 7/6; the
+        // residuals are −1/6, 1/3, −1/6 and the RMSE √(1/18).
+        let d = Dataset::from_rows(&[[0.0], [1.0], [2.0]], &[1.0, 3.0, 4.0]).unwrap();
+        let l = LinearFit::fit(&d).unwrap();
+        assert!((l.weights[0] - 1.5).abs() < 1e-12, "{l:?}");
+        assert!((l.bias - 7.0 / 6.0).abs() < 1e-12, "{l:?}");
+        assert!((l.rmse(&d).unwrap() - (1.0f64 / 18.0).sqrt()).abs() < 1e-12);
+        // An exact plane over inputs of very different scale, with a constant third input: the
+        // plane comes back and the constant input gets no weight.
+        let rows: Vec<[f64; 3]> = (0..7)
+            .map(|i| [i as f64 * 1e3, ((i * 3) % 5) as f64 * 1e-3, 2.0])
+            .collect();
+        let y: Vec<f64> = rows
+            .iter()
+            .map(|r| 2e-3 * r[0] - 500.0 * r[1] + 4.0)
+            .collect();
+        let d = Dataset::from_rows(&rows, &y).unwrap();
+        let l = LinearFit::fit(&d).unwrap();
+        assert!((l.weights[0] - 2e-3).abs() < 1e-12, "{l:?}");
+        assert!((l.weights[1] + 500.0).abs() < 1e-8, "{l:?}");
+        assert!(l.weights[2].abs() < 1e-12, "{l:?}");
+        assert!((l.bias - 4.0).abs() < 1e-9, "{l:?}");
+        assert!(l.rmse(&d).unwrap() < 1e-9);
+        // On data of another width it is an error.
+        let other = dataset(5, 2, 1, |x| x[0]);
+        assert!(matches!(l.rmse(&other), Err(AnfisError::InputCount { .. })));
+    }
+
+    #[test]
+    fn mf_initialisations_place_the_centres_as_documented() {
+        // Skewed input: 90 rows in [0, 1), 10 rows at 10 — two clusters.
+        let rows: Vec<[f64; 1]> = (0..100)
+            .map(|i| [if i < 90 { i as f64 / 90.0 } else { 10.0 }])
+            .collect();
+        let y = vec![0.0; 100];
+        let d = Dataset::from_rows(&rows, &y).unwrap();
+        let grid = initial_model_with(&d, 2, Init::Grid).unwrap();
+        assert_eq!(grid, initial_model(&d, 2).unwrap());
+        let norm = &grid.normalizer;
+        let raw = |m: &Anfis, k: usize| m.mfs[0][k].c * norm.std[0] + norm.mean[0];
+        // Grid: the range's ends.
+        assert!((raw(&grid, 0) - 0.0).abs() < 1e-9 && (raw(&grid, 1) - 10.0).abs() < 1e-9);
+        // Quantile: the 25 % and 75 % points of the rows, both in the dense part.
+        let q = initial_model_with(&d, 2, Init::Quantile).unwrap();
+        assert!((raw(&q, 0) - 24.75 / 90.0).abs() < 1e-9, "{}", raw(&q, 0));
+        assert!((raw(&q, 1) - 74.25 / 90.0).abs() < 1e-9, "{}", raw(&q, 1));
+        // k-means: the two clusters' means.
+        let k = initial_model_with(&d, 2, Init::Kmeans).unwrap();
+        assert!(
+            (raw(&k, 0) - 0.5 - (-0.5 / 90.0)).abs() < 1e-9,
+            "{}",
+            raw(&k, 0)
+        );
+        assert!((raw(&k, 1) - 10.0).abs() < 1e-9, "{}", raw(&k, 1));
+        // Widths: half the gap, so that the two MFs cross at membership ½.
+        let gap = k.mfs[0][1].c - k.mfs[0][0].c;
+        assert!((k.mfs[0][0].a - gap / 2.0).abs() < 1e-12);
+        let mid = (k.mfs[0][0].c + k.mfs[0][1].c) / 2.0;
+        assert!((k.mfs[0][0].eval(mid) - 0.5).abs() < 1e-12);
+        // An input with fewer distinct values than MFs keeps the grid.
+        let two = Dataset::from_rows(&[[0.0], [0.0], [1.0], [1.0]], &[0.0; 4]).unwrap();
+        assert_eq!(
+            initial_model_with(&two, 4, Init::Quantile).unwrap(),
+            initial_model(&two, 4).unwrap()
+        );
+        assert_eq!(Init::parse("kmeans"), Ok(Init::Kmeans));
+        assert!(Init::parse("fcm")
+            .unwrap_err()
+            .contains("grid, quantile, kmeans"));
     }
 }

@@ -174,25 +174,37 @@ struct DatasetArgs {
     quiet: bool,
 }
 
+#[derive(Args)]
+struct FitArgs {
+    #[arg(long)]
+    data: PathBuf,
+    /// Comma-separated input columns.
+    #[arg(long)]
+    inputs: String,
+    #[arg(long)]
+    target: String,
+    /// Membership functions per input.
+    #[arg(long, default_value_t = 2)]
+    mfs: usize,
+    #[arg(long, default_value_t = 10)]
+    epochs: usize,
+    /// Checking data (MATLAB anfis's chkData): a CSV with the same input and target columns. Its
+    /// RMSE is evaluated after every epoch and the model of the epoch with the lowest checking
+    /// error is written (without it: the lowest training error's).
+    #[arg(long)]
+    check: Option<PathBuf>,
+    /// Initial MF centres per input: grid (evenly over the input's range, MATLAB genfis1),
+    /// quantile (at the input's quantiles) or kmeans (1-D k-means clusters).
+    #[arg(long, default_value = "grid")]
+    init: String,
+    #[arg(long)]
+    out: PathBuf,
+}
+
 #[derive(Subcommand)]
 enum AnfisCmd {
     /// Train an ANFIS (grid partition, gbell MFs, hybrid learning) on CSV columns.
-    Fit {
-        #[arg(long)]
-        data: PathBuf,
-        /// Comma-separated input columns.
-        #[arg(long)]
-        inputs: String,
-        #[arg(long)]
-        target: String,
-        /// Membership functions per input.
-        #[arg(long, default_value_t = 2)]
-        mfs: usize,
-        #[arg(long, default_value_t = 10)]
-        epochs: usize,
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Fit(FitArgs),
     /// Apply an ANFIS model to CSV data: RMSE if the target column is present, else predictions.
     Predict {
         #[arg(long)]
@@ -217,14 +229,7 @@ fn dispatch(cmd: Cmd) -> Result<()> {
         Cmd::Eval(a) => cmd_eval(a),
         Cmd::Dataset(a) => cmd_dataset(a),
         Cmd::Anfis { cmd } => match cmd {
-            AnfisCmd::Fit {
-                data,
-                inputs,
-                target,
-                mfs,
-                epochs,
-                out,
-            } => cmd_fit(data, inputs, target, mfs, epochs, out),
+            AnfisCmd::Fit(a) => cmd_fit(a),
             AnfisCmd::Predict { model, data } => cmd_predict(model, data),
         },
     }
@@ -499,49 +504,123 @@ fn split_cols(s: &str) -> Vec<String> {
         .collect()
 }
 
-fn cmd_fit(
-    data: PathBuf,
-    inputs: String,
-    target: String,
-    mfs: usize,
-    epochs: usize,
-    out: PathBuf,
-) -> Result<()> {
-    let name = data.display().to_string();
-    let table = Table::read(&data)?;
-    let cols = split_cols(&inputs);
+/// The named columns of a CSV file as a data set; `what` names the option in errors.
+fn read_dataset(
+    path: &std::path::Path,
+    cols: &[String],
+    target: &str,
+    what: &str,
+) -> Result<Dataset> {
+    let name = path.display().to_string();
+    let load = || -> Result<Dataset> {
+        let table = Table::read(path)?;
+        let x = table.select(cols, &name)?;
+        let y = table.select(&[target.to_string()], &name)?;
+        Ok(Dataset::new(x, cols.len(), y)?)
+    };
+    load().with_context(|| format!("{what} {name}"))
+}
+
+fn cmd_fit(a: FitArgs) -> Result<()> {
+    let cols = split_cols(&a.inputs);
     if cols.is_empty() {
         bail!("--inputs names no column");
     }
-    let x = table.select(&cols, &name)?;
-    let y = table.select(std::slice::from_ref(&target), &name)?;
-    let d = Dataset::new(x, cols.len(), y)?;
+    let init = anfis_train::Init::parse(&a.init).map_err(anyhow::Error::msg)?;
+    let d = read_dataset(&a.data, &cols, &a.target, "--data")?;
+    let check = a
+        .check
+        .as_deref()
+        .map(|p| read_dataset(p, &cols, &a.target, "--check"))
+        .transpose()?;
     let opts = TrainOptions {
-        mfs,
-        epochs,
+        mfs: a.mfs,
+        epochs: a.epochs,
+        init,
         ..TrainOptions::default()
     };
     let start = Instant::now();
-    let (model, report) = anfis_train::train(&d, None, &opts, &mut |e, r| {
+    let (trained, report) = anfis_train::train(&d, check.as_ref(), &opts, &mut |e, r| {
         eprintln!("epoch {:>3}: rmse {r:.6e}", e + 1);
     })?;
-    let rmse = report.epoch_rmse[report.best_epoch];
+    let secs = start.elapsed().as_secs_f64();
+    let epoch = report.chosen_epoch();
+    let model = report.chosen_model(&trained).clone();
+    let train_rmse = report.epoch_rmse[epoch];
+
+    println!("epoch  training RMSE  checking RMSE");
+    for (e, tr) in report.epoch_rmse.iter().enumerate() {
+        let ck = report
+            .check_rmse
+            .get(e)
+            .map_or_else(|| "-".to_string(), |c| format!("{c:.6e}"));
+        let mark = if e == epoch { "  <- chosen" } else { "" };
+        println!("{:>5}  {tr:>13.6e}  {ck:>13}{mark}", e + 1);
+    }
+    let curve = |v: &[f64]| {
+        let (imin, min) = v
+            .iter()
+            .copied()
+            .enumerate()
+            .fold(
+                (0, f64::INFINITY),
+                |b, (i, x)| if x < b.1 { (i, x) } else { b },
+            );
+        format!(
+            "first {:.6e}, lowest {min:.6e} (epoch {}), last {:.6e}",
+            v[0],
+            imin + 1,
+            v[v.len() - 1]
+        )
+    };
+    println!("training RMSE: {}", curve(&report.epoch_rmse));
+    if check.is_some() {
+        println!("checking RMSE: {}", curve(&report.check_rmse));
+    }
+    let rule = if check.is_some() {
+        "lowest checking error"
+    } else {
+        "lowest training error"
+    };
+    println!("chosen epoch {} ({rule})", epoch + 1);
+
+    // The affine baseline on the same data the choice was made on.
+    let linear = anfis_train::LinearFit::fit(&d)?;
+    let (on, eval) = match &check {
+        Some(c) => ("checking", c),
+        None => ("training", &d),
+    };
+    let anfis_rmse = anfis_train::rmse(&model, eval)?;
+    let linear_rmse = linear.rmse(eval)?;
+    println!(
+        "{on} data, {} rows: ANFIS RMSE {anfis_rmse:.6e}, linear least squares (y = w·x + b) RMSE \
+         {linear_rmse:.6e}{}",
+        eval.len(),
+        if anfis_rmse > linear_rmse {
+            " — the ANFIS is worse than the linear fit"
+        } else {
+            ""
+        }
+    );
+
     let file = AnfisFile {
         inputs: cols,
-        target,
+        target: a.target,
         model,
-        epochs,
-        train_rmse: rmse,
+        epochs: a.epochs,
+        train_rmse,
         rows: d.len() as u64,
     };
-    file.save(&out)?;
+    file.save(&a.out)?;
     println!(
-        "fitted {} rules on {} rows in {:.2} s: training RMSE {rmse:.6e} (best epoch {}); wrote {}",
+        "fitted {} rules on {} rows in {secs:.2} s ({} MFs per input, init {}): training RMSE \
+         {train_rmse:.6e} at epoch {}; wrote {}",
         file.model.n_rules(),
         d.len(),
-        start.elapsed().as_secs_f64(),
-        report.best_epoch + 1,
-        out.display()
+        a.mfs,
+        init.name(),
+        epoch + 1,
+        a.out.display()
     );
     Ok(())
 }

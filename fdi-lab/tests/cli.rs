@@ -157,6 +157,177 @@ fn anfis_fit_then_predict_reports_a_small_rmse_and_prints_predictions_without_a_
     std::fs::remove_dir_all(&d).ok();
 }
 
+/// Rows of sin(x1) + x2/2 (+ noise), deterministic.
+fn write_noisy_csv(path: &Path, rows: usize, noise: f64, seed: u64) {
+    let mut state = seed;
+    let mut next = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut s = String::from("x1,x2,y\n");
+    for _ in 0..rows {
+        let (a, b) = (4.0 * next() - 2.0, 4.0 * next() - 2.0);
+        let y = a.sin() + 0.5 * b + noise * (3.46 * next() - 1.73);
+        s += &format!("{a},{b},{y}\n");
+    }
+    std::fs::write(path, s).unwrap();
+}
+
+/// The number after `key` in `text` (e.g. "chosen epoch 12" → 12).
+fn number_after(text: &str, key: &str) -> f64 {
+    let rest = &text[text
+        .find(key)
+        .unwrap_or_else(|| panic!("no '{key}' in {text}"))
+        + key.len()..];
+    rest.split(|c: char| !(c.is_ascii_digit() || c == '.' || c == 'e' || c == '-'))
+        .find(|t| !t.is_empty())
+        .and_then(|t| t.parse().ok())
+        .unwrap_or_else(|| panic!("no number after '{key}' in {text}"))
+}
+
+#[test]
+fn anfis_fit_with_checking_data_keeps_the_lowest_checking_error_and_prints_the_linear_baseline() {
+    let d = tmp("check");
+    let (train, check, model) = (d.join("tr.csv"), d.join("ck.csv"), d.join("m.anfis"));
+    // 60 noisy rows for 16 rules: the training error falls every epoch, the checking error
+    // turns up (an overfit the linear fit does not suffer).
+    write_noisy_csv(&train, 60, 0.3, 7);
+    write_noisy_csv(&check, 300, 0.0, 8);
+    let fit = |extra: &[&str]| {
+        let mut a = vec![
+            "anfis",
+            "fit",
+            "--data",
+            train.to_str().unwrap(),
+            "--inputs",
+            "x1,x2",
+            "--target",
+            "y",
+            "--out",
+            model.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        let out = fdi(&a);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        String::from_utf8_lossy(&out.stdout).into_owned()
+    };
+    let text = fit(&[
+        "--check",
+        check.to_str().unwrap(),
+        "--mfs",
+        "4",
+        "--epochs",
+        "30",
+    ]);
+    let chosen = number_after(&text, "chosen epoch ") as usize;
+    // The chosen epoch is the one the checking curve's lowest value names, and it is not the
+    // last epoch although the training error's lowest is.
+    let ck_line = text
+        .lines()
+        .find(|l| l.starts_with("checking RMSE"))
+        .unwrap();
+    assert_eq!(number_after(ck_line, "(epoch ") as usize, chosen, "{text}");
+    let tr_line = text
+        .lines()
+        .find(|l| l.starts_with("training RMSE"))
+        .unwrap();
+    assert_eq!(number_after(tr_line, "(epoch ") as usize, 30, "{text}");
+    assert!(chosen < 30, "{text}");
+    assert!(text.contains("(lowest checking error)"), "{text}");
+    // The written model is that epoch's: its RMSE on the checking data is the curve's lowest.
+    let lowest = number_after(ck_line, "lowest ");
+    let out = fdi(&[
+        "anfis",
+        "predict",
+        "--model",
+        model.to_str().unwrap(),
+        "--data",
+        check.to_str().unwrap(),
+    ]);
+    let pred = String::from_utf8_lossy(&out.stdout);
+    let rmse = number_after(&pred, "rmse ");
+    assert!((rmse - lowest).abs() <= 1e-6 * lowest, "{rmse} vs {lowest}");
+    // The baseline is printed on the checking data; here the overfit ANFIS loses to it.
+    let base = text
+        .lines()
+        .find(|l| l.starts_with("checking data, 300 rows"))
+        .unwrap_or_else(|| panic!("{text}"));
+    let lin = number_after(base, "linear least squares (y = w·x + b) RMSE ");
+    assert!(lin < lowest, "{base}");
+    assert!(base.contains("worse than the linear fit"), "{base}");
+    // Without checking data the baseline is on the training data; every --init works.
+    for init in ["grid", "quantile", "kmeans"] {
+        let text = fit(&["--init", init]);
+        assert!(text.contains("(lowest training error)"), "{text}");
+        assert!(text.contains("training data, 60 rows"), "{text}");
+        assert!(text.contains(&format!("init {init}")), "{text}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn bad_checking_data_is_one_clear_line() {
+    let d = tmp("badcheck");
+    let train = d.join("tr.csv");
+    write_noisy_csv(&train, 40, 0.1, 3);
+    let m = d.join("m.anfis");
+    let fit = |check: &Path| {
+        fdi(&[
+            "anfis",
+            "fit",
+            "--data",
+            train.to_str().unwrap(),
+            "--check",
+            check.to_str().unwrap(),
+            "--inputs",
+            "x1,x2",
+            "--target",
+            "y",
+            "--out",
+            m.to_str().unwrap(),
+        ])
+    };
+    let file = |name: &str, body: &str| {
+        let p = d.join(name);
+        std::fs::write(&p, body).unwrap();
+        p
+    };
+    let out = fit(&file("cols.csv", "x1,y\n0.1,0.2\n"));
+    assert_one_line_error(&out, "column 'x2' is not in the header");
+    assert_one_line_error(&out, "--check");
+    let out = fit(&file("nan.csv", "x1,x2,y\n0.1,0.2,0.3\n0.1,NaN,0.3\n"));
+    assert_one_line_error(&out, "line 3, column 'x2': 'NaN' is not a finite number");
+    let out = fit(&file("rows.csv", "x1,x2,y\n"));
+    assert_one_line_error(&out, "has a header but no data rows");
+    let out = fit(&file("empty.csv", ""));
+    assert_one_line_error(&out, "is empty (no header line)");
+    let out = fit(&d.join("missing.csv"));
+    assert_one_line_error(&out, "cannot read");
+    assert!(!m.exists(), "a model was written despite the errors");
+    let out = fdi(&[
+        "anfis",
+        "fit",
+        "--data",
+        train.to_str().unwrap(),
+        "--inputs",
+        "x1,x2",
+        "--target",
+        "y",
+        "--init",
+        "fcm",
+        "--out",
+        m.to_str().unwrap(),
+    ]);
+    assert_one_line_error(&out, "unknown MF initialisation 'fcm'");
+    std::fs::remove_dir_all(&d).ok();
+}
+
 #[test]
 fn bad_input_is_one_clear_line() {
     let d = tmp("bad");
