@@ -76,8 +76,18 @@ impl Row {
 
     /// The row of tick k from the records of ticks k − 1 and k.
     pub fn from_records(traj: usize, case: &Case, prev: &TickRecord, cur: &TickRecord) -> Self {
-        let s = &cur.state;
         let (fault_joint, _) = case.fault.unwrap_or((0, 0.0));
+        Self::from_records_of(traj, fault_joint, prev, cur)
+    }
+
+    /// The same for a run whose (first) faulty joint is `fault_joint` (0: healthy).
+    pub fn from_records_of(
+        traj: usize,
+        fault_joint: u32,
+        prev: &TickRecord,
+        cur: &TickRecord,
+    ) -> Self {
+        let s = &cur.state;
         Self {
             traj,
             tick: s.header.tick,
@@ -107,14 +117,27 @@ pub fn simulate<R>(
     protocol: &Protocol,
     case: &Case,
     fdi: Option<&mut dyn Diagnoser>,
-    mut keep: impl FnMut(&Row, &TickRecord) -> Option<R>,
+    keep: impl FnMut(&Row, &TickRecord) -> Option<R>,
 ) -> Vec<R> {
     let cfg = protocol.loop_config(case, FtcRule::None);
+    let fault_joint = case.fault.map_or(0, |(j, _)| j);
+    simulate_loop(&cfg, case.trajectory, fault_joint, fdi, keep)
+}
+
+/// [`simulate`] for any loop configuration (a protocol v2 case, another plant profile); `traj`
+/// and `fault_joint` only label the rows.
+pub fn simulate_loop<R>(
+    cfg: &sim::LoopConfig,
+    traj: usize,
+    fault_joint: u32,
+    fdi: Option<&mut dyn Diagnoser>,
+    mut keep: impl FnMut(&Row, &TickRecord) -> Option<R>,
+) -> Vec<R> {
     let mut out = Vec::new();
     let mut prev: Option<TickRecord> = None;
-    run(&cfg, fdi, |r| {
+    run(cfg, fdi, |r| {
         if let Some(p) = &prev {
-            let row = Row::from_records(case.trajectory, case, p, r);
+            let row = Row::from_records_of(traj, fault_joint, p, r);
             if let Some(x) = keep(&row, r) {
                 out.push(x);
             }

@@ -47,17 +47,23 @@ enum Cmd {
 
 #[derive(Args)]
 struct ProtocolArgs {
-    /// Seed of the 146-trajectory draw.
-    #[arg(long, default_value_t = DEFAULT_SEED)]
-    seed: u64,
-    /// Torque-loss levels of the fault set (joint 1 then joint 2, each level in order).
-    #[arg(long, default_value = "0.7,0.5,0.3")]
-    alphas: String,
+    /// Seed of the 146-trajectory draw (default 2024; with train --profile, of protocol v2's
+    /// splits, default 271828).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Torque-loss levels of the fault set (joint 1 then joint 2, each level in order; default
+    /// 0.7,0.5,0.3).
+    #[arg(long)]
+    alphas: Option<String>,
 }
 
 impl ProtocolArgs {
     fn alphas(&self) -> Result<Vec<f64>> {
-        parse_alphas(&self.alphas)
+        parse_alphas(self.alphas.as_deref().unwrap_or("0.7,0.5,0.3"))
+    }
+
+    fn seed(&self) -> u64 {
+        self.seed.unwrap_or(DEFAULT_SEED)
     }
 }
 
@@ -99,6 +105,12 @@ struct TrainArgs {
     /// printed Kp 20, Kv 100, Ki 500, for a like-for-like reproduction).
     #[arg(long, default_value = "damped")]
     gains: String,
+    /// Train on protocol v2's splits on this plant profile (ideal or realistic) instead of the
+    /// paper's protocol: train split for the ANFIS, validate split for their epochs (checking
+    /// data), the band margin and the on-thresholds, calibrate split for the bands (docs/FDI.md,
+    /// "Retrained on the realistic plant").
+    #[arg(long)]
+    profile: Option<String>,
     /// Worker threads (the result does not depend on it).
     #[arg(long, default_value_t = 2)]
     threads: usize,
@@ -237,7 +249,21 @@ fn dispatch(cmd: Cmd) -> Result<()> {
 
 fn cmd_train(a: TrainArgs) -> Result<()> {
     let alphas = a.protocol.alphas()?;
-    let mut cfg = TrainConfig::standard(a.protocol.seed, &alphas);
+    let mut cfg = match &a.profile {
+        None => TrainConfig::standard(a.protocol.seed(), &alphas),
+        Some(p) => {
+            plant::PlantProfile::named(p).map_err(anyhow::Error::msg)?;
+            if a.protocol.alphas.is_some() {
+                bail!("--alphas belongs to the paper's protocol (protocol v2 draws α in bins)");
+            }
+            if a.gains != "damped" {
+                bail!(
+                    "--gains belongs to the paper's protocol (protocol v2 runs the damped gains)"
+                );
+            }
+            TrainConfig::v2(a.protocol.seed.unwrap_or(protocol_v2::DEFAULT_SEED), p)
+        }
+    };
     if let Some(e) = a.epochs {
         if e == 0 {
             bail!("--epochs must be at least 1");
@@ -306,6 +332,44 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
                 m("on_threshold")
             );
         }
+    }
+    if meta.metrics.contains_key("estimator.q1.epoch") {
+        // Protocol v2: the epochs the checking data chose, and the linear baseline there.
+        println!("\nchecking data (validate split): ANFIS beside the affine least-squares fit");
+        println!(
+            "  {:<16} {:>6} {:>13} {:>13}",
+            "", "epoch", "ANFIS RMSE", "linear RMSE"
+        );
+        for n in ["q1", "q2", "qd1", "qd2"] {
+            let m = |k: &str| meta.metrics[&format!("estimator.{n}.{k}")];
+            println!(
+                "  {:<16} {:>6} {:>13.3e} {:>13.3e}",
+                format!("estimator {n}"),
+                m("epoch"),
+                m("heldout_rmse"),
+                m("heldout_linear_rmse")
+            );
+        }
+        for v in ["manfis", "manfis-paper"] {
+            for j in 1..=2 {
+                let m = |k: &str| meta.metrics[&format!("approximator.{v}.f{j}.{k}")];
+                println!(
+                    "  {:<16} {:>6} {:>13.3} {:>13.3}",
+                    format!("{v} f{j}"),
+                    m("epoch"),
+                    m("check_rmse"),
+                    m("check_linear_rmse")
+                );
+            }
+        }
+        let m = |k: &str| meta.metrics[k];
+        println!(
+            "\nband margins: M-ANFIS {:.3} (validate runs need {:.3}), observer {:.3} (need {:.3})",
+            m("detect_margin"),
+            m("validate.detect_margin_needed"),
+            m("observer_margin"),
+            m("validate.observer_margin_needed")
+        );
     }
     println!("\nwall time");
     for (k, v) in &trained.timings {
@@ -457,7 +521,7 @@ fn cmd_dataset(a: DatasetArgs) -> Result<()> {
     if a.stride == 0 {
         bail!("--stride must be at least 1");
     }
-    let protocol = Protocol::new(a.protocol.seed, &alphas);
+    let protocol = Protocol::new(a.protocol.seed(), &alphas);
     let bars = Bars::new(!a.quiet);
     let faulty = if a.faulty {
         protocol.faulty_cases(TRAIN)

@@ -7,7 +7,7 @@
 //! bytes on any machine with IEEE doubles and the same libm.
 
 use crate::anfis_train::{self as anfis, Dataset, TrainOptions};
-use crate::dataset::{healthy_rows, par_map, simulate, Row};
+use crate::dataset::{par_map, simulate_loop, Row};
 use crate::protocol::{Case, Protocol, CALIBRATE, FAULT_TIME, TRAIN};
 use controller::Gains;
 use fdi::anfis::{Anfis, AnfisError};
@@ -23,7 +23,7 @@ use ftc::FtcRule;
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use ipc_types::FdiSample;
 use ipc_types::DT;
-use sim::run;
+use sim::{run, LoopConfig};
 use std::ops::Range;
 use std::time::Instant;
 
@@ -59,6 +59,10 @@ pub struct TrainConfig {
     pub gains: Gains,
     /// Name of `gains` for the model's metadata (a preset of [`Gains::preset`]).
     pub gains_name: &'static str,
+    /// None: the paper's protocol (on its ideal plant); Some(profile): protocol v2's splits on
+    /// that plant profile ([`RunPlan::v2`]; `seed` is then the v2 seed, `alphas`, `train` and
+    /// `calibrate` unused).
+    pub profile: Option<String>,
     pub threads: usize,
     pub progress: bool,
 }
@@ -93,8 +97,22 @@ impl TrainConfig {
             domain_guard: 0.25,
             gains: Gains::damped(),
             gains_name: "damped",
+            profile: None,
             threads: 2,
             progress: false,
+        }
+    }
+
+    /// What `fdi train --profile PROFILE` uses: [`TrainConfig::standard`]'s options on
+    /// protocol v2's splits (`seed` the v2 seed; what built `models/realistic.fdim` with the
+    /// default v2 seed and "realistic").
+    pub fn v2(seed: u64, profile: &str) -> Self {
+        Self {
+            seed,
+            profile: Some(profile.to_string()),
+            // The v2 runs start on their reference, so there is no start transient to wait
+            // out; the paper's 3 s are kept so that both protocols arm alike.
+            ..Self::standard(seed, &crate::protocol::DEFAULT_ALPHAS)
         }
     }
 
@@ -256,56 +274,395 @@ fn rmse_of(errors: impl Iterator<Item = f64>) -> f64 {
     }
 }
 
+/// Trains one ANFIS; with checking data and `check_epochs`, the epoch of the lowest checking
+/// RMSE is kept (MATLAB `anfis` with chkData), else the lowest training RMSE's. Returns the
+/// model, its training RMSE and its checking RMSE (NaN without checking data).
 fn train_one(
     name: &str,
     x: Vec<f64>,
     y: Vec<f64>,
+    check: Option<(Vec<f64>, Vec<f64>)>,
     epochs: usize,
     bar: &ProgressBar,
-) -> Result<(Anfis, f64), TrainError> {
+) -> Result<Fitted, TrainError> {
     let wrap = |source| TrainError::Anfis {
         name: name.to_string(),
         source,
     };
     let data = Dataset::new(x, N_INPUTS, y).map_err(wrap)?;
+    let check = check
+        .map(|(x, y)| Dataset::new(x, N_INPUTS, y))
+        .transpose()
+        .map_err(wrap)?;
     let opts = TrainOptions {
         epochs,
         ..TrainOptions::default()
     };
-    let (model, report) = anfis::train(&data, None, &opts, &mut |_, e| {
+    let (model, report) = anfis::train(&data, check.as_ref(), &opts, &mut |_, e| {
         bar.set_message(format!("rmse {e:.3e}"));
         bar.inc(1);
     })
     .map_err(wrap)?;
     bar.finish();
-    Ok((model, report.epoch_rmse[report.best_epoch]))
+    let epoch = report.chosen_epoch();
+    let linear_check = match &check {
+        Some(c) => anfis::LinearFit::fit(&data)
+            .and_then(|l| l.rmse(c))
+            .map_err(wrap)?,
+        None => f64::NAN,
+    };
+    Ok(Fitted {
+        model: report.chosen_model(&model).clone(),
+        epoch,
+        train_rmse: report.epoch_rmse[epoch],
+        check_rmse: report.check_rmse.get(epoch).copied().unwrap_or(f64::NAN),
+        linear_check_rmse: linear_check,
+    })
 }
 
-/// Trains everything; see the module docs.
-pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
-    if cfg.train.is_empty() || cfg.calibrate.is_empty() || cfg.alphas.is_empty() {
-        return Err(TrainError::Config(
-            "empty training or calibration range, or no alphas".into(),
-        ));
+/// One trained ANFIS and its scores.
+struct Fitted {
+    model: Anfis,
+    /// The epoch kept (0-based).
+    epoch: usize,
+    train_rmse: f64,
+    check_rmse: f64,
+    /// The affine least-squares fit of the same inputs on the checking data (NaN without).
+    linear_check_rmse: f64,
+}
+
+/// A closed-loop run of the training (no FTC): its configuration, an id for its rows (the
+/// trajectory index in the paper's protocol, the case index in protocol v2) and its faults as
+/// (joint, onset time) in time order, none when healthy.
+#[derive(Debug, Clone)]
+pub struct TrainRun {
+    pub id: usize,
+    pub cfg: LoopConfig,
+    pub faults: Vec<(u32, f64)>,
+}
+
+/// The runs of each phase of the training, and how the phases use them.
+#[derive(Debug, Clone)]
+pub struct RunPlan {
+    /// Healthy: the estimators' training rows.
+    pub estimator: Vec<TrainRun>,
+    /// Healthy, never trained on: the estimators' held-out scores (and their checking data with
+    /// `check_epochs`).
+    pub estimator_check: Vec<TrainRun>,
+    /// Healthy: the residual bands (M-ANFIS and observer).
+    pub calibrate: Vec<TrainRun>,
+    /// Faulty: the approximators' training rows.
+    pub approximator: Vec<TrainRun>,
+    /// Faulty: the approximators' checking data (empty: none).
+    pub approximator_check: Vec<TrainRun>,
+    /// Faulty on one joint: the approximators' on-thresholds.
+    pub on_threshold: Vec<TrainRun>,
+    /// Healthy: the band margin is chosen on these (empty: the configured margin as it is).
+    pub validate: Vec<TrainRun>,
+    /// Keep each ANFIS's epoch of the lowest checking RMSE (else the lowest training RMSE's).
+    pub check_epochs: bool,
+    /// A faulty run's approximator rows end where the measured tracking error |q_ref − q| of a
+    /// joint first exceeds this (rad): past it the arm is lost and the states run far outside
+    /// anything an approximator should be fitted to.
+    pub lost_rad: Option<f64>,
+    /// The model's `meta.protocol`.
+    pub protocol_text: String,
+}
+
+/// Protocol v2's runs used for the estimators' checking data: the first 40 healthy runs of the
+/// validate split (32 min, as many rows as the paper protocol's 30 held-out runs).
+pub const V2_ESTIMATOR_CHECK_RUNS: usize = 40;
+/// The smallest α of protocol v2's validate cases that calibrate the on-thresholds: the
+/// isolation goal of issue 13 is for α ≥ 0.2, and the on-threshold is the geometric mean of the
+/// healthy joint's level and the weakest faulty one, so the 0.05 bin would put it at the
+/// noise level.
+pub const V2_ON_THRESHOLD_MIN_ALPHA: f64 = 0.2;
+/// The band margin under protocol v2 is the larger of the configured one and this times the
+/// smallest margin that keeps every validate healthy run (5 h) inside the bands: the test split
+/// runs twice as long, and the extremes of a light-tailed residual grow slowly with the length.
+pub const V2_MARGIN_HEADROOM: f64 = 1.5;
+/// Tracking lost (rad), as the v2 benchmark counts it (`lost_tracking`).
+pub const V2_LOST_RAD: f64 = 0.1;
+
+impl RunPlan {
+    /// The paper's protocol (what built `models/default.fdim`).
+    pub fn paper(cfg: &TrainConfig) -> Self {
+        let mut protocol = Protocol::new(cfg.seed, &cfg.alphas);
+        protocol.gains = cfg.gains;
+        let runs = |cases: Vec<Case>| -> Vec<TrainRun> {
+            cases
+                .iter()
+                .map(|c| TrainRun {
+                    id: c.trajectory,
+                    cfg: protocol.loop_config(c, FtcRule::None),
+                    faults: c.fault.map(|(j, _)| (j, FAULT_TIME)).into_iter().collect(),
+                })
+                .collect()
+        };
+        // The calibration trajectories past the training range are never trained on: held out.
+        let held_out = cfg.train.end.max(cfg.calibrate.start)..cfg.calibrate.end;
+        Self {
+            estimator: runs(protocol.healthy_cases(cfg.train.clone())),
+            estimator_check: runs(protocol.healthy_cases(held_out)),
+            calibrate: runs(protocol.healthy_cases(cfg.calibrate.clone())),
+            approximator: runs(protocol.faulty_cases(cfg.train.clone())),
+            approximator_check: vec![],
+            on_threshold: runs(protocol.faulty_cases(cfg.calibrate.clone())),
+            validate: vec![],
+            check_epochs: false,
+            lost_rad: None,
+            protocol_text: cfg.protocol_text(),
+        }
     }
+
+    /// Protocol v2 on plant profile `profile` (docs/FDI.md, "Retrained on the realistic
+    /// plant"): train split → estimators and approximators; validate split → their checking
+    /// data, the on-thresholds and the band margin; calibrate split → the bands. The test
+    /// split is never drawn.
+    pub fn v2(cfg: &TrainConfig, profile: &str) -> Result<Self, TrainError> {
+        use crate::protocol_v2::{Family, ProtocolV2, Split};
+        if cfg.gains != Gains::damped() {
+            return Err(TrainError::Config(
+                "protocol v2 runs the damped gains only".into(),
+            ));
+        }
+        let p =
+            ProtocolV2::new(cfg.seed, profile).map_err(|e| TrainError::Config(e.to_string()))?;
+        let runs = |cases: &[crate::protocol_v2::CaseV2]| -> Vec<TrainRun> {
+            cases
+                .iter()
+                .map(|c| TrainRun {
+                    id: c.index,
+                    cfg: p.loop_config(c, FtcRule::None),
+                    faults: c.faults.iter().map(|f| (f.joint, f.time)).collect(),
+                })
+                .collect()
+        };
+        // Abrupt steps, as the paper's approximators were trained on; the two-joint family adds
+        // the second joint's step with the first still on.
+        let steps = |split: Split| {
+            let all = p.faulty(split, &split.plan());
+            all.into_iter()
+                .filter(|c| matches!(c.family, Some(Family::Abrupt | Family::TwoJoint)))
+                .collect::<Vec<_>>()
+        };
+        let validate = p.healthy(Split::Validate, &Split::Validate.plan());
+        let on: Vec<_> = p
+            .faulty(Split::Validate, &Split::Validate.plan())
+            .into_iter()
+            .filter(|c| c.family == Some(Family::Abrupt) && c.alpha() >= V2_ON_THRESHOLD_MIN_ALPHA)
+            .collect();
+        let train_plan = Split::Train.plan();
+        let text = format!(
+            "protocol v2, profile {profile}, seed {}: estimators on the train split's {} healthy \
+             runs (epoch by checking RMSE on {} validate healthy runs); bands on the calibrate \
+             split's {} healthy runs, margin from the validate split's {} healthy runs; \
+             approximators on the train split's abrupt and two-joint runs (epoch by checking \
+             RMSE on the validate split's); on-thresholds on the validate split's abrupt runs \
+             with alpha >= {}; test split unused",
+            cfg.seed,
+            train_plan.healthy_runs,
+            V2_ESTIMATOR_CHECK_RUNS,
+            Split::Calibrate.plan().healthy_runs,
+            validate.len(),
+            V2_ON_THRESHOLD_MIN_ALPHA
+        );
+        Ok(Self {
+            estimator: runs(&p.healthy(Split::Train, &train_plan)),
+            estimator_check: runs(&validate[..V2_ESTIMATOR_CHECK_RUNS.min(validate.len())]),
+            calibrate: runs(&p.healthy(Split::Calibrate, &Split::Calibrate.plan())),
+            approximator: runs(&steps(Split::Train)),
+            approximator_check: runs(&steps(Split::Validate)),
+            on_threshold: runs(&on),
+            validate: runs(&validate),
+            check_epochs: true,
+            lost_rad: Some(V2_LOST_RAD),
+            protocol_text: text,
+        })
+    }
+}
+
+/// The estimators' rows of healthy runs: from `skip_s` on, every `stride`-th tick.
+fn run_rows(
+    runs: &[TrainRun],
+    skip_s: f64,
+    stride: u64,
+    threads: usize,
+    pb: &ProgressBar,
+) -> Vec<Row> {
+    par_map(
+        runs,
+        threads,
+        |_, r| {
+            simulate_loop(&r.cfg, r.id, 0, None, |row, _| {
+                (row.t + 1e-9 >= skip_s && row.tick % stride.max(1) == 0).then_some(*row)
+            })
+        },
+        || pb.inc(1),
+    )
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
+/// The approximators' rows of faulty runs: after the first fault plus `post_fault_skip_s`
+/// (target f_j: α·τ on the faulty joint, 0 on the other), except within `post_fault_skip_s` of
+/// a later fault's onset, and before it (target 0) four times sparser; up to where the arm is
+/// lost (`plan.lost_rad`).
+fn approximator_rows(
+    runs: &[TrainRun],
+    cfg: &TrainConfig,
+    lost_rad: Option<f64>,
+    threads: usize,
+    pb: &ProgressBar,
+) -> Vec<Row> {
+    let stride = cfg.approximator_stride.max(1);
+    par_map(
+        runs,
+        threads,
+        |_, run| {
+            let first = run.faults.first().map_or(f64::INFINITY, |f| f.1);
+            let post_from = first + cfg.post_fault_skip_s;
+            let later = run.faults.get(1..).unwrap_or_default();
+            let fault_joint = run.faults.first().map_or(0, |f| f.0);
+            let mut lost = false;
+            simulate_loop(&run.cfg, run.id, fault_joint, None, |r, rec| {
+                if let Some(lim) = lost_rad {
+                    let e = (0..2).map(|j| (rec.torque.q_ref[j] - rec.state.q[j]).abs());
+                    lost |= e.fold(0.0, f64::max) > lim;
+                }
+                let keep = if lost {
+                    false
+                } else if r.t + 1e-9 >= post_from {
+                    let settling = later
+                        .iter()
+                        .any(|&(_, t)| r.t + 1e-9 >= t && r.t + 1e-9 < t + cfg.post_fault_skip_s);
+                    !settling && r.tick % stride == 0
+                } else {
+                    r.t + 1e-9 >= cfg.arm_after_s && r.t < first && r.tick % (4 * stride) == 0
+                };
+                keep.then_some(*r)
+            })
+        },
+        || pb.inc(1),
+    )
+    .into_iter()
+    .flatten()
+    .collect()
+}
+
+/// The M-ANFIS and observer residual extremes of each healthy run (residuals from the arming
+/// times on), with `model`'s estimators and open bands.
+fn residual_extremes(
+    runs: &[TrainRun],
+    model: &ManfisModel,
+    arm_after_s: f64,
+    threads: usize,
+    pb: &ProgressBar,
+) -> Vec<(Extremes, Extremes)> {
+    par_map(
+        runs,
+        threads,
+        |_, r| {
+            let mut manfis = ManfisDiagnoser::new(model, Variant::Best, 0);
+            let mut obs = Observer::new(ObserverModel::uncalibrated(), 0);
+            let mut cal = Extremes::default();
+            let mut ocal = Extremes::default();
+            let mut prev = no_torque();
+            run(&r.cfg, None, |r| {
+                let m = manfis.step(&r.state, &prev);
+                let o = obs.step(&r.state, &prev);
+                prev = r.torque;
+                if m.valid == 1 && r.state.t + 1e-9 >= arm_after_s {
+                    cal.add(&m);
+                }
+                if o.valid == 1 && r.state.t + 1e-9 >= fdi::detect::ARM_AFTER_S {
+                    ocal.add(&o);
+                }
+            });
+            (cal, ocal)
+        },
+        || pb.inc(1),
+    )
+}
+
+/// The margin (as in [`Calibrator::thresholds`]) that bands of the extremes `base` would need
+/// to contain the extremes `seen`, per residual field of [`Extremes`]; 0 where they already do.
+fn needed_margin(base: &Extremes, seen: &Extremes) -> [f64; 8] {
+    std::array::from_fn(|i| {
+        let (lo, hi) = (base.lo[i], base.hi[i]);
+        let half = (hi - lo).max(1e-12) / 2.0;
+        ((seen.hi[i] - hi) / half)
+            .max((lo - seen.lo[i]) / half)
+            .max(0.0)
+    })
+}
+
+impl Extremes {
+    fn merge(&mut self, o: &Extremes) {
+        for i in 0..8 {
+            self.lo[i] = self.lo[i].min(o.lo[i]);
+            self.hi[i] = self.hi[i].max(o.hi[i]);
+        }
+    }
+}
+
+/// Trains everything on the paper's protocol, or on protocol v2 with `cfg.profile`; see the
+/// module docs.
+pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
     if cfg.estimator_epochs == 0 || cfg.approximator_epochs == 0 {
         return Err(TrainError::Config("epochs must be at least 1".into()));
     }
-    let mut protocol = Protocol::new(cfg.seed, &cfg.alphas);
-    protocol.gains = cfg.gains;
+    let plan = match &cfg.profile {
+        None => {
+            if cfg.train.is_empty() || cfg.calibrate.is_empty() || cfg.alphas.is_empty() {
+                return Err(TrainError::Config(
+                    "empty training or calibration range, or no alphas".into(),
+                ));
+            }
+            RunPlan::paper(cfg)
+        }
+        Some(p) => RunPlan::v2(cfg, p)?,
+    };
+    train_plan(cfg, &plan)
+}
+
+/// Trains everything from the runs of `plan`.
+pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainError> {
+    if plan.estimator.is_empty() || plan.calibrate.is_empty() || plan.approximator.is_empty() {
+        return Err(TrainError::Config(
+            "a plan needs estimator, calibration and approximator runs".into(),
+        ));
+    }
+    if plan.on_threshold.iter().any(|r| r.faults.is_empty())
+        || plan.approximator.iter().any(|r| r.faults.is_empty())
+    {
+        return Err(TrainError::Config(
+            "approximator and on-threshold runs must be faulty".into(),
+        ));
+    }
     let bars = Bars::new(cfg.progress);
     let threads = cfg.threads.max(1);
     let mut timings = Vec::new();
     let mut meta = TrainingMeta {
         seed: cfg.seed,
-        protocol: cfg.protocol_text(),
-        created_by: format!(
-            "fdi {} train --seed {} (estimator epochs {}, approximator epochs {})",
-            env!("CARGO_PKG_VERSION"),
-            cfg.seed,
-            cfg.estimator_epochs,
-            cfg.approximator_epochs
-        ),
+        protocol: plan.protocol_text.clone(),
+        created_by: match &cfg.profile {
+            None => format!(
+                "fdi {} train --seed {} (estimator epochs {}, approximator epochs {})",
+                env!("CARGO_PKG_VERSION"),
+                cfg.seed,
+                cfg.estimator_epochs,
+                cfg.approximator_epochs
+            ),
+            Some(p) => format!(
+                "fdi {} train --profile {p} --seed {} (estimator epochs {}, approximator epochs {})",
+                env!("CARGO_PKG_VERSION"),
+                cfg.seed,
+                cfg.estimator_epochs,
+                cfg.approximator_epochs
+            ),
+        },
         ..Default::default()
     };
     let mut clock = Instant::now();
@@ -314,28 +671,24 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
         clock = Instant::now();
     };
 
-    // 1. Healthy runs of the training trajectories: the estimators' rows. The calibration
-    //    trajectories past the training range are never trained on: held out.
-    let held_out = cfg.train.end.max(cfg.calibrate.start)..cfg.calibrate.end;
+    // 1. Healthy runs: the estimators' rows, and the held-out ones.
     let pb = bars.bar(
-        (cfg.train.len() + held_out.len()) as u64,
+        (plan.estimator.len() + plan.estimator_check.len()) as u64,
         "simulate healthy runs",
     );
-    let rows = healthy_rows(
-        &protocol,
-        cfg.train.clone(),
+    let rows = run_rows(
+        &plan.estimator,
         cfg.skip_s,
         cfg.estimator_stride,
         threads,
-        || pb.inc(1),
+        &pb,
     );
-    let held = healthy_rows(
-        &protocol,
-        held_out.clone(),
+    let held = run_rows(
+        &plan.estimator_check,
         cfg.skip_s,
         cfg.estimator_stride,
         threads,
-        || pb.inc(1),
+        &pb,
     );
     pb.finish();
     lap("simulate healthy runs", &mut timings);
@@ -344,6 +697,7 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
     let sig: Vec<TickSignals> = rows.iter().map(TickSignals::from).collect();
     let held_sig: Vec<TickSignals> = held.iter().map(TickSignals::from).collect();
     let x: Vec<f64> = sig.iter().flat_map(|s| s.estimator_inputs()).collect();
+    let held_x: Vec<f64> = held_sig.iter().flat_map(|s| s.estimator_inputs()).collect();
     let est_bars: Vec<ProgressBar> = EstimatorOutput::ALL
         .iter()
         .map(|o| {
@@ -358,10 +712,17 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
         threads,
         |i, o| {
             let y = sig.iter().map(|s| o.target(s)).collect();
+            let check = (plan.check_epochs && !held_sig.is_empty()).then(|| {
+                (
+                    held_x.clone(),
+                    held_sig.iter().map(|s| o.target(s)).collect(),
+                )
+            });
             train_one(
                 &format!("estimator {}", o.name()),
                 x.clone(),
                 y,
+                check,
                 cfg.estimator_epochs,
                 &est_bars[i],
             )
@@ -370,13 +731,16 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
     );
     let mut estimators = Vec::new();
     for (o, r) in EstimatorOutput::ALL.iter().zip(trained) {
-        let (anfis, train_rmse) = r?;
-        let e = Estimator { output: *o, anfis };
+        let fitted = r?;
+        let e = Estimator {
+            output: *o,
+            anfis: fitted.model,
+        };
         let n = o.name();
         meta.data_rows
             .insert(format!("estimator.{n}"), sig.len() as u64);
         meta.metrics
-            .insert(format!("estimator.{n}.train_rmse"), train_rmse);
+            .insert(format!("estimator.{n}.train_rmse"), fitted.train_rmse);
         meta.metrics.insert(
             format!("estimator.{n}.train_euler_rmse"),
             rmse_of(sig.iter().map(|s| o.target(s))),
@@ -389,9 +753,18 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
             format!("estimator.{n}.heldout_euler_rmse"),
             rmse_of(held_sig.iter().map(|s| o.target(s))),
         );
+        if plan.check_epochs {
+            meta.metrics
+                .insert(format!("estimator.{n}.epoch"), (fitted.epoch + 1) as f64);
+            meta.metrics.insert(
+                format!("estimator.{n}.heldout_linear_rmse"),
+                fitted.linear_check_rmse,
+            );
+        }
         estimators.push(e);
     }
     drop(x);
+    drop(held_x);
     lap("train estimators", &mut timings);
 
     // Placeholder approximators (never consulted with open thresholds) so that the
@@ -422,38 +795,17 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
     };
 
     // 3. Residual bands (M-ANFIS and observer) from the healthy calibration runs.
-    let cal_cases = protocol.healthy_cases(cfg.calibrate.clone());
-    let pb = bars.bar(cal_cases.len() as u64, "calibrate residual bands");
-    let cals = par_map(
-        &cal_cases,
-        threads,
-        |_, case| {
-            let mut manfis = ManfisDiagnoser::new(&model, Variant::Best, 0);
-            let mut obs = Observer::new(ObserverModel::uncalibrated(), 0);
-            let mut cal = Extremes::default();
-            let mut ocal = Extremes::default();
-            let mut prev = no_torque();
-            run(&protocol.loop_config(case, FtcRule::None), None, |r| {
-                let m = manfis.step(&r.state, &prev);
-                let o = obs.step(&r.state, &prev);
-                prev = r.torque;
-                if m.valid == 1 && r.state.t + 1e-9 >= cfg.arm_after_s {
-                    cal.add(&m);
-                }
-                if o.valid == 1 && r.state.t + 1e-9 >= fdi::detect::ARM_AFTER_S {
-                    ocal.add(&o);
-                }
-            });
-            (cal, ocal)
-        },
-        || pb.inc(1),
-    );
+    let pb = bars.bar(plan.calibrate.len() as u64, "calibrate residual bands");
+    let cals = residual_extremes(&plan.calibrate, &model, cfg.arm_after_s, threads, &pb);
     pb.finish();
     let mut cal = Calibrator::default();
     let mut ocal = ObserverCalibration::default();
     // Per-run extremes, merged in case order: the bands equal those of one pass over all
     // samples.
+    let (mut all_m, mut all_o) = (Extremes::default(), Extremes::default());
     for (c, o) in &cals {
+        all_m.merge(c);
+        all_o.merge(o);
         for x in c.samples() {
             cal.add(&Residuals {
                 r_q: x.r_q,
@@ -465,44 +817,57 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
             ocal.add(&x);
         }
     }
-    model.thresholds = cal.thresholds(cfg.detect_margin);
-    let observer = ocal.model(cfg.observer_margin);
-    meta.metrics
-        .insert("detect_margin".into(), cfg.detect_margin);
-    meta.metrics
-        .insert("observer_margin".into(), cfg.observer_margin);
-    meta.data_rows
-        .insert("calibration_runs".into(), cal_cases.len() as u64);
+    let mut detect_margin = cfg.detect_margin;
+    let mut observer_margin = cfg.observer_margin;
     lap("calibrate residual bands", &mut timings);
+    if !plan.validate.is_empty() {
+        // The margin each family of bands needs on the validate runs: M-ANFIS alarms on
+        // r_q, r_q̇, (r_q)' (fields 0–5), the observer on those and its momentum residual
+        // (fields 6–7, −f̂).
+        let pb = bars.bar(plan.validate.len() as u64, "validate residual bands");
+        let vals = residual_extremes(&plan.validate, &model, cfg.arm_after_s, threads, &pb);
+        pb.finish();
+        let (mut vm, mut vo) = (Extremes::default(), Extremes::default());
+        for (c, o) in &vals {
+            vm.merge(c);
+            vo.merge(o);
+        }
+        let need_m = needed_margin(&all_m, &vm)[..6]
+            .iter()
+            .fold(0.0f64, |a, &b| a.max(b));
+        let need_o = needed_margin(&all_o, &vo)
+            .iter()
+            .fold(0.0f64, |a, &b| a.max(b));
+        detect_margin = detect_margin.max(V2_MARGIN_HEADROOM * need_m);
+        observer_margin = observer_margin.max(V2_MARGIN_HEADROOM * need_o);
+        meta.metrics
+            .insert("validate.detect_margin_needed".into(), need_m);
+        meta.metrics
+            .insert("validate.observer_margin_needed".into(), need_o);
+        meta.data_rows
+            .insert("validate_runs".into(), plan.validate.len() as u64);
+        lap("validate residual bands", &mut timings);
+    }
+    model.thresholds = cal.thresholds(detect_margin);
+    let observer = ocal.model(observer_margin);
+    meta.metrics.insert("detect_margin".into(), detect_margin);
+    meta.metrics
+        .insert("observer_margin".into(), observer_margin);
+    meta.data_rows
+        .insert("calibration_runs".into(), plan.calibrate.len() as u64);
 
-    // 4. Approximator rows from the faulty training runs: after the fault (target f_j: α·τ on
-    //    the faulty joint, 0 on the other) and before it (target 0).
-    let faulty = protocol.faulty_cases(cfg.train.clone());
-    let pb = bars.bar(faulty.len() as u64, "simulate faulty runs");
-    let stride = cfg.approximator_stride.max(1);
-    let post_from = FAULT_TIME + cfg.post_fault_skip_s;
-    let approx_rows: Vec<Row> = par_map(
-        &faulty,
-        threads,
-        |_, case| {
-            simulate(&protocol, case, None, |r, _| {
-                let keep = if r.t + 1e-9 >= post_from {
-                    r.tick % stride == 0
-                } else {
-                    r.t + 1e-9 >= cfg.arm_after_s && r.t < FAULT_TIME && r.tick % (4 * stride) == 0
-                };
-                keep.then_some(*r)
-            })
-        },
-        || pb.inc(1),
-    )
-    .into_iter()
-    .flatten()
-    .collect();
+    // 4. Approximator rows from the faulty training runs (and the checking ones).
+    let pb = bars.bar(
+        (plan.approximator.len() + plan.approximator_check.len()) as u64,
+        "simulate faulty runs",
+    );
+    let approx_rows = approximator_rows(&plan.approximator, cfg, plan.lost_rad, threads, &pb);
+    let check_rows = approximator_rows(&plan.approximator_check, cfg, plan.lost_rad, threads, &pb);
     pb.finish();
     lap("simulate faulty runs", &mut timings);
 
     let feats: Vec<TickSignals> = approx_rows.iter().map(TickSignals::from).collect();
+    let check_feats: Vec<TickSignals> = check_rows.iter().map(TickSignals::from).collect();
     let jobs: Vec<(Variant, usize)> = Variant::ALL
         .iter()
         .flat_map(|&v| [(v, 0), (v, 1)])
@@ -531,29 +896,45 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
                     *d = (d.0.min(*v), d.1.max(*v));
                 }
             }
+            let check = (plan.check_epochs && !check_rows.is_empty()).then(|| {
+                (
+                    check_feats
+                        .iter()
+                        .flat_map(|s| approximator_inputs(v, s))
+                        .collect(),
+                    check_rows.iter().map(|r| r.f[j]).collect(),
+                )
+            });
             train_one(
                 &format!("{} f{}", v.name(), j + 1),
                 x,
                 y,
+                check,
                 cfg.approximator_epochs,
                 &ap_bars[i],
             )
-            .map(|(m, e)| (m, e, domain))
+            .map(|f| (f, domain))
         },
         || {},
     );
     let mut fitted = Vec::new();
     for ((v, j), r) in jobs.iter().zip(trained) {
-        let (m, e, domain) = r?;
-        meta.metrics.insert(
-            format!("approximator.{}.f{}.train_rmse", v.name(), j + 1),
-            e,
-        );
-        meta.data_rows.insert(
-            format!("approximator.{}.f{}", v.name(), j + 1),
-            approx_rows.len() as u64,
-        );
-        fitted.push((m, domain));
+        let (f, domain) = r?;
+        let key = format!("approximator.{}.f{}", v.name(), j + 1);
+        meta.metrics
+            .insert(format!("{key}.train_rmse"), f.train_rmse);
+        meta.data_rows.insert(key.clone(), approx_rows.len() as u64);
+        if plan.check_epochs {
+            meta.metrics
+                .insert(format!("{key}.epoch"), (f.epoch + 1) as f64);
+            meta.metrics
+                .insert(format!("{key}.check_rmse"), f.check_rmse);
+            meta.metrics
+                .insert(format!("{key}.check_linear_rmse"), f.linear_check_rmse);
+            meta.data_rows
+                .insert(format!("{key}.check"), check_rows.len() as u64);
+        }
+        fitted.push((f.model, domain));
     }
     let mut fitted = fitted.into_iter();
     for v in Variant::ALL {
@@ -569,26 +950,27 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
     }
     drop(feats);
     drop(approx_rows);
+    drop(check_feats);
+    drop(check_rows);
     lap("train approximators", &mut timings);
 
     // 5. On-thresholds from the faulty calibration runs: the healthy joint's output, from the
     //    approximators' activation on, must never stay above its threshold for the continuity
     //    time.
-    let cal_faulty = protocol.faulty_cases(cfg.calibrate.clone());
-    let pb = bars.bar(cal_faulty.len() as u64, "calibrate on-thresholds");
+    let pb = bars.bar(plan.on_threshold.len() as u64, "calibrate on-thresholds");
     let n_cont = (model.continuity_s / DT).round() as usize + 1;
     let levels = par_map(
-        &cal_faulty,
+        &plan.on_threshold,
         threads,
-        |_, case| on_levels(&protocol, case, &model, n_cont),
+        |_, r| on_levels(r, &model, n_cont),
         || pb.inc(1),
     );
     pb.finish();
     for v in Variant::ALL {
         let mut healthy = [0.0f64; 2];
         let mut faulty_min = [f64::INFINITY; 2];
-        for (case, l) in cal_faulty.iter().zip(&levels) {
-            let fj = case.fault.expect("faulty").0 as usize - 1;
+        for (run, l) in plan.on_threshold.iter().zip(&levels) {
+            let fj = run.faults[0].0 as usize - 1;
             let l = l[v.index()];
             healthy[1 - fj] = healthy[1 - fj].max(l[1 - fj]);
             faulty_min[fj] = faulty_min[fj].min(l[fj]);
@@ -625,11 +1007,11 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
 }
 
 /// Per variant and joint: the sustained level of the approximator output over the window in
-/// which it would be active (from the fault + the activation delay to the end of the run).
-fn on_levels(protocol: &Protocol, case: &Case, model: &ManfisModel, n: usize) -> [[f64; 2]; 2] {
-    let from = FAULT_TIME + model.activation_delay_s;
+/// which it would be active (from the first fault + the activation delay to the end of the run).
+fn on_levels(run_: &TrainRun, model: &ManfisModel, n: usize) -> [[f64; 2]; 2] {
+    let from = run_.faults[0].1 + model.activation_delay_s;
     let mut outs: [[Vec<f64>; 2]; 2] = Default::default();
-    simulate(protocol, case, None, |r, _| {
+    simulate_loop(&run_.cfg, run_.id, run_.faults[0].0, None, |r, _| {
         if r.t + 1e-9 >= from {
             let s = TickSignals::from(r);
             for v in Variant::ALL {
