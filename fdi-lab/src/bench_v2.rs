@@ -400,6 +400,8 @@ pub struct EvalV2Report {
     pub split: &'static str,
     pub model: String,
     pub model_seed: u64,
+    /// How the model was trained (its `meta.protocol`).
+    pub model_protocol: String,
     pub healthy_runs: usize,
     pub healthy_hours: f64,
     pub run_s: f64,
@@ -592,6 +594,7 @@ pub fn evaluate_v2(
         split: Split::Test.name(),
         model: model_name.to_string(),
         model_seed: model.meta.seed,
+        model_protocol: model.meta.protocol.clone(),
         healthy_runs: cfg.plan.healthy_runs,
         healthy_hours: cfg.plan.healthy_hours(),
         run_s: crate::protocol_v2::DURATION,
@@ -735,8 +738,18 @@ pub fn render_v2(r: &EvalV2Report) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "fdi eval --protocol v2: profile {}, seed {}, {} split; model {} (trained on seed {}, paper protocol, ideal plant)",
-        r.profile, r.seed, r.split, r.model, r.model_seed
+        "fdi eval --protocol v2: profile {}, seed {}, {} split; model {} (trained on seed {}, {})",
+        r.profile,
+        r.seed,
+        r.split,
+        r.model,
+        r.model_seed,
+        // The paper protocol's text predates this line: name its plant as before.
+        if r.model_protocol.starts_with("protocol v2") {
+            r.model_protocol.clone()
+        } else {
+            "paper protocol, ideal plant".to_string()
+        }
     );
     let fams: Vec<String> = r
         .cases_by_family

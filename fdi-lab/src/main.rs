@@ -95,7 +95,8 @@ struct TrainArgs {
     #[arg(long)]
     epochs: Option<usize>,
     /// Widening of the healthy residual extremes into the M-ANFIS bands, as a fraction of
-    /// each band's half-width (default: the value the shipped model uses).
+    /// each band's half-width (default: the value the shipped model uses; with --profile, a
+    /// floor under the margin chosen on the validate split, default 0).
     #[arg(long)]
     detect_margin: Option<f64>,
     /// The same for the observer's bands.

@@ -112,6 +112,18 @@ impl TrainConfig {
             profile: Some(profile.to_string()),
             // The v2 runs start on their reference, so there is no start transient to wait
             // out; the paper's 3 s are kept so that both protocols arm alike.
+            // The validate split's checking error still fell at the 10th epoch (MATLAB's
+            // default) for every estimator and approximator; it picks the epoch among 20.
+            estimator_epochs: 20,
+            approximator_epochs: 20,
+            // v2's onsets fall anywhere in [8, 30) s and the lost arms' rows are dropped, so
+            // every other tick of the paper's stride keeps the approximator rows at ~20 000.
+            approximator_stride: 10,
+            // No floor under the margins chosen on the validate split (V2_MARGIN_HEADROOM ×
+            // what its healthy runs need): the paper model's 3 and 1 were picked after looking
+            // at evaluation draws of the ideal plant.
+            detect_margin: 0.0,
+            observer_margin: 0.0,
             ..Self::standard(seed, &crate::protocol::DEFAULT_ALPHAS)
         }
     }
@@ -377,9 +389,10 @@ pub const V2_ESTIMATOR_CHECK_RUNS: usize = 40;
 /// healthy joint's level and the weakest faulty one, so the 0.05 bin would put it at the
 /// noise level.
 pub const V2_ON_THRESHOLD_MIN_ALPHA: f64 = 0.2;
-/// The band margin under protocol v2 is the larger of the configured one and this times the
-/// smallest margin that keeps every validate healthy run (5 h) inside the bands: the test split
-/// runs twice as long, and the extremes of a light-tailed residual grow slowly with the length.
+/// The band margin under protocol v2 is the larger of the configured one (a floor; 0 in
+/// [`TrainConfig::v2`]) and this times the smallest margin that keeps every validate healthy run
+/// (5 h) inside the bands: the test split runs twice as long, and the extremes of a light-tailed
+/// residual grow slowly with the length. Fixed before any test-split run of a margin so chosen.
 pub const V2_MARGIN_HEADROOM: f64 = 1.5;
 /// Tracking lost (rad), as the v2 benchmark counts it (`lost_tracking`).
 pub const V2_LOST_RAD: f64 = 0.1;
@@ -962,14 +975,25 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
     let levels = par_map(
         &plan.on_threshold,
         threads,
-        |_, r| on_levels(r, &model, n_cont),
+        |_, r| on_levels(r, &model, n_cont, plan.lost_rad),
         || pb.inc(1),
     );
     pb.finish();
+    if plan.lost_rad.is_some() {
+        meta.data_rows.insert(
+            "on_threshold_runs".into(),
+            levels.iter().filter(|l| l.is_some()).count() as u64,
+        );
+        meta.data_rows.insert(
+            "on_threshold_runs_lost".into(),
+            levels.iter().filter(|l| l.is_none()).count() as u64,
+        );
+    }
     for v in Variant::ALL {
         let mut healthy = [0.0f64; 2];
         let mut faulty_min = [f64::INFINITY; 2];
         for (run, l) in plan.on_threshold.iter().zip(&levels) {
+            let Some(l) = l else { continue };
             let fj = run.faults[0].0 as usize - 1;
             let l = l[v.index()];
             healthy[1 - fj] = healthy[1 - fj].max(l[1 - fj]);
@@ -1008,11 +1032,24 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
 
 /// Per variant and joint: the sustained level of the approximator output over the window in
 /// which it would be active (from the first fault + the activation delay to the end of the run).
-fn on_levels(run_: &TrainRun, model: &ManfisModel, n: usize) -> [[f64; 2]; 2] {
+/// With `lost_rad`, the window ends where the arm is lost (as in [`approximator_rows`]), and a
+/// run whose window is then shorter than the continuity filter gives None: there the
+/// approximators never had a chance to be on.
+fn on_levels(
+    run_: &TrainRun,
+    model: &ManfisModel,
+    n: usize,
+    lost_rad: Option<f64>,
+) -> Option<[[f64; 2]; 2]> {
     let from = run_.faults[0].1 + model.activation_delay_s;
     let mut outs: [[Vec<f64>; 2]; 2] = Default::default();
-    simulate_loop(&run_.cfg, run_.id, run_.faults[0].0, None, |r, _| {
-        if r.t + 1e-9 >= from {
+    let mut lost = false;
+    simulate_loop(&run_.cfg, run_.id, run_.faults[0].0, None, |r, rec| {
+        if let Some(lim) = lost_rad {
+            let e = (0..2).map(|j| (rec.torque.q_ref[j] - rec.state.q[j]).abs());
+            lost |= e.fold(0.0, f64::max) > lim;
+        }
+        if !lost && r.t + 1e-9 >= from {
             let s = TickSignals::from(r);
             for v in Variant::ALL {
                 let a = model.approximators(v);
@@ -1031,7 +1068,12 @@ fn on_levels(run_: &TrainRun, model: &ManfisModel, n: usize) -> [[f64; 2]; 2] {
         }
         None::<()>
     });
-    std::array::from_fn(|v| std::array::from_fn(|j| sustained_level(&outs[v][j], n)))
+    if lost_rad.is_some() && outs[0][0].len() < n {
+        return None;
+    }
+    Some(std::array::from_fn(|v| {
+        std::array::from_fn(|j| sustained_level(&outs[v][j], n))
+    }))
 }
 
 #[cfg(test)]
