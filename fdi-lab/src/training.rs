@@ -1139,6 +1139,149 @@ mod tests {
     }
 
     #[test]
+    fn the_v2_plan_never_touches_the_test_split() {
+        use crate::protocol_v2::{ProtocolV2, Split, DEFAULT_SEED};
+        let cfg = TrainConfig::v2(DEFAULT_SEED, "realistic");
+        let plan = RunPlan::v2(&cfg, "realistic").unwrap();
+        let p = ProtocolV2::new(DEFAULT_SEED, "realistic").unwrap();
+        let test_plan = Split::Test.plan();
+        let mut test = p.healthy(Split::Test, &test_plan);
+        test.extend(p.faulty(Split::Test, &test_plan));
+        let seeds: std::collections::HashSet<u64> =
+            test.iter().map(|c| c.uncertainty_seed).collect();
+        let phases = [
+            &plan.estimator,
+            &plan.estimator_check,
+            &plan.calibrate,
+            &plan.approximator,
+            &plan.approximator_check,
+            &plan.on_threshold,
+            &plan.validate,
+        ];
+        for runs in phases {
+            assert!(!runs.is_empty());
+            for r in runs.iter() {
+                assert!(!seeds.contains(&r.cfg.plant.uncertainty_seed), "{r:?}");
+                assert!(test
+                    .iter()
+                    .all(|c| c.trajectory != r.cfg.scenario.trajectory));
+                // The realistic plant (the fdi sees its measured signals), with the run's seed.
+                let mut want = plant::PlantProfile::named("realistic").unwrap();
+                want.seed = r.cfg.plant.profile.seed;
+                assert_eq!(r.cfg.plant.profile, want);
+            }
+        }
+        // Each phase draws from its split: training from train, checking data, margins and
+        // on-thresholds from validate, bands from calibrate.
+        let traj = |s: Split, healthy: bool| -> Vec<controller::Trajectory> {
+            let pl = s.plan();
+            let c = if healthy {
+                p.healthy(s, &pl)
+            } else {
+                p.faulty(s, &pl)
+            };
+            c.iter().map(|c| c.trajectory).collect()
+        };
+        let within = |runs: &[TrainRun], pool: &[controller::Trajectory]| {
+            runs.iter()
+                .all(|r| pool.contains(&r.cfg.scenario.trajectory))
+        };
+        assert!(within(&plan.estimator, &traj(Split::Train, true)));
+        assert!(within(&plan.approximator, &traj(Split::Train, false)));
+        assert!(within(&plan.calibrate, &traj(Split::Calibrate, true)));
+        assert!(within(&plan.estimator_check, &traj(Split::Validate, true)));
+        assert!(within(&plan.validate, &traj(Split::Validate, true)));
+        assert!(within(
+            &plan.approximator_check,
+            &traj(Split::Validate, false)
+        ));
+        assert!(within(&plan.on_threshold, &traj(Split::Validate, false)));
+        assert_eq!(plan.estimator_check.len(), V2_ESTIMATOR_CHECK_RUNS);
+        assert!(plan
+            .on_threshold
+            .iter()
+            .all(|r| r.faults.len() == 1 && r.cfg.scenario.faults[0].alpha >= 0.2));
+        assert!(plan.check_epochs && plan.lost_rad == Some(V2_LOST_RAD));
+        // The paper's gains are refused, and so is an unknown profile.
+        let pl = TrainConfig {
+            gains: Gains::paper_literal(),
+            ..cfg.clone()
+        };
+        assert!(matches!(
+            RunPlan::v2(&pl, "realistic"),
+            Err(TrainError::Config(_))
+        ));
+        assert!(matches!(
+            RunPlan::v2(&cfg, "lab"),
+            Err(TrainError::Config(_))
+        ));
+    }
+
+    #[test]
+    fn v2_training_is_deterministic_and_uses_its_checking_data() {
+        // A few runs of each phase of the realistic plan, 3 epochs.
+        let cfg = TrainConfig {
+            estimator_epochs: 3,
+            approximator_epochs: 3,
+            estimator_stride: 10,
+            ..TrainConfig::v2(crate::protocol_v2::DEFAULT_SEED, "realistic")
+        };
+        let mut plan = RunPlan::v2(&cfg, "realistic").unwrap();
+        plan.estimator.truncate(3);
+        plan.estimator_check.truncate(2);
+        plan.calibrate.truncate(3);
+        plan.validate.truncate(3);
+        // Mid-sized abrupt faults of both joints keep the arm.
+        let mid = |runs: &mut Vec<TrainRun>, n: usize| {
+            runs.retain(|r| {
+                let f = &r.cfg.scenario.faults;
+                f.len() == 1 && (0.3..0.5).contains(&f[0].alpha)
+            });
+            let j1 = runs.iter().position(|r| r.faults[0].0 == 1).unwrap();
+            let j2 = runs.iter().position(|r| r.faults[0].0 == 2).unwrap();
+            let mut keep = vec![runs[j1].clone(), runs[j2].clone()];
+            keep.extend(runs.iter().take(n).cloned());
+            *runs = keep;
+        };
+        mid(&mut plan.approximator, 2);
+        mid(&mut plan.approximator_check, 0);
+        mid(&mut plan.on_threshold, 0);
+        let run = |threads| {
+            train_plan(
+                &TrainConfig {
+                    threads,
+                    ..cfg.clone()
+                },
+                &plan,
+            )
+            .unwrap()
+        };
+        let (a, b) = (run(1), run(2));
+        assert_eq!(a.file.to_bytes().unwrap(), b.file.to_bytes().unwrap());
+        let m = &a.file.meta.metrics;
+        // The checking data chose an epoch and scored the linear fit beside each ANFIS.
+        for k in [
+            "estimator.q1",
+            "approximator.manfis.f1",
+            "approximator.manfis-paper.f2",
+        ] {
+            let e = m[&format!("{k}.epoch")];
+            assert!((1.0..=3.0).contains(&e), "{k}: epoch {e}");
+        }
+        assert!(m["estimator.qd1.heldout_linear_rmse"] > 0.0);
+        assert!(m["approximator.manfis.f1.check_rmse"].is_finite());
+        // The margin is the validate runs' need times the headroom (no floor).
+        let need = m["validate.detect_margin_needed"];
+        assert!((m["detect_margin"] - V2_MARGIN_HEADROOM * need).abs() < 1e-12);
+        assert!(a
+            .file
+            .meta
+            .protocol
+            .starts_with("protocol v2, profile realistic"));
+        assert!(a.file.meta.created_by.contains("--profile realistic"));
+    }
+
+    #[test]
     fn bad_configurations_are_errors() {
         let mut c = tiny(1);
         c.train = 0..0;

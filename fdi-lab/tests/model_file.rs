@@ -99,6 +99,44 @@ fn retraining_from_the_default_seed_reproduces_the_committed_file() {
     );
 }
 
+/// `fdi/models/realistic.fdim`, written by `fdi train --profile realistic`.
+const REALISTIC: &[u8] = include_bytes!("../../fdi/models/realistic.fdim");
+
+#[test]
+fn the_committed_realistic_model_decodes_and_says_how_it_was_trained() {
+    let m = ModelFile::from_bytes(REALISTIC, "realistic.fdim").unwrap();
+    assert_eq!(m.meta.seed, fdi_lab::protocol_v2::DEFAULT_SEED);
+    assert!(
+        m.meta
+            .protocol
+            .starts_with("protocol v2, profile realistic, seed 271828")
+            && m.meta.protocol.ends_with("test split unused"),
+        "{}",
+        m.meta.protocol
+    );
+    assert!(m.meta.created_by.contains("train --profile realistic"));
+    assert_eq!(m.to_bytes().unwrap(), REALISTIC);
+    // Bands from the realistic calibrate split: far wider than the ideal plant's (its r_q band
+    // is of order 0.1 mrad, the realistic encoder noise alone 0.05 mrad per reading).
+    let ideal = ModelFile::from_bytes(&committed(), "default").unwrap();
+    let w = |m: &ModelFile| m.manfis.thresholds.r_q_dot[0].1 - m.manfis.thresholds.r_q_dot[0].0;
+    assert!(w(&m) > 10.0 * w(&ideal), "{} vs {}", w(&m), w(&ideal));
+}
+
+/// `fdi train --profile realistic` from the default v2 seed reproduces the committed
+/// `realistic.fdim` bit for bit. About 2 minutes on two idle cores (3 min 14 s measured at a load
+/// average of 11).
+#[test]
+#[ignore]
+fn retraining_on_the_realistic_plant_reproduces_the_committed_file() {
+    let cfg = fdi_lab::training::TrainConfig::v2(fdi_lab::protocol_v2::DEFAULT_SEED, "realistic");
+    let t = fdi_lab::training::train(&cfg).unwrap();
+    assert!(
+        t.file.to_bytes().unwrap() == REALISTIC,
+        "retrained realistic model differs"
+    );
+}
+
 /// The documented figures of the full protocol (docs/FDI.md, docs/FTC.md, README "Results in
 /// brief" and its FTC table; `docs/results/eval-seed2024.txt`): 240 faulty + 40 healthy test runs
 /// per method, every FTC rule, default seed. This is `fdi eval --method all --ftc all` (3 000
