@@ -69,3 +69,41 @@ fn v2_realistic_plant_defeats_every_shipped_method() {
         assert_eq!(s.min_detectable_alpha, None, "{m}");
     }
 }
+
+/// `fdi eval --protocol v2 --profile realistic --model fdi/models/realistic.fdim`
+/// (docs/FDI.md, "Retrained on the realistic plant"; docs/results/eval-v2-realistic-retrained.txt).
+#[test]
+#[ignore = "slow: the retrained model's protocol-v2 figures on the realistic plant (about 3 min on 2 cores)"]
+fn v2_realistic_plant_with_the_retrained_model() {
+    let mut cfg = EvalV2Config::standard(DEFAULT_SEED, "realistic");
+    cfg.rules = vec![];
+    let model = fdi::model_file::ModelFile::from_bytes(
+        include_bytes!("../../fdi/models/realistic.fdim"),
+        "realistic.fdim",
+    )
+    .unwrap();
+    let r = evaluate_v2(&cfg, &model, "fdi/models/realistic.fdim").unwrap();
+    // (method, false alarms in 10 h, min detectable α, isolated of 96 abrupt α ≥ 0.2, median
+    // abrupt isolation delay (s)), as documented. The counts are exact in lockstep simulation;
+    // ±2 cases and ±10 % on the delay are for another platform's libm moving a marginal case.
+    for (m, fa, min_alpha, isolated, delay) in [
+        ("manfis", 2, 0.1, 78, 4.04),
+        ("manfis-paper", 2, 0.1, 89, 4.03),
+        ("observer", 0, 0.2, 96, 0.37),
+    ] {
+        let s = &r.methods[m];
+        assert_eq!(s.false_alarms, fa, "{m}");
+        assert_eq!(s.min_detectable_alpha, Some(min_alpha), "{m}");
+        let (k, n) = iso(&r, m);
+        assert_eq!(n, 96, "{m}");
+        assert!(
+            (k as i64 - isolated).abs() <= 2,
+            "{m}: {k}/{n}, documented {isolated}"
+        );
+        let d = s.families["abrupt"].isolation_delay_s.p50;
+        assert!(
+            (d - delay).abs() < 0.1 * delay,
+            "{m}: {d} s, documented {delay} s"
+        );
+    }
+}
