@@ -394,8 +394,11 @@ pub const V2_ON_THRESHOLD_MIN_ALPHA: f64 = 0.2;
 /// (5 h) inside the bands: the test split runs twice as long, and the extremes of a light-tailed
 /// residual grow slowly with the length. Fixed before any test-split run of a margin so chosen.
 pub const V2_MARGIN_HEADROOM: f64 = 1.5;
-/// Tracking lost (rad), as the v2 benchmark counts it (`lost_tracking`).
-pub const V2_LOST_RAD: f64 = 0.1;
+/// The arm counts as lost once the measured tracking error of a joint exceeds this (rad). On the
+/// validate split's abrupt runs with α ≥ 0.2, every run with α < 0.5 recovered from its
+/// post-fault transient, whose peak reached 0.26 rad; the runs that lose the arm pass 1 rad
+/// (most of those with α ≥ 0.65 reach 60–116 rad).
+pub const V2_LOST_RAD: f64 = 0.5;
 
 impl RunPlan {
     /// The paper's protocol (what built `models/default.fdim`).
