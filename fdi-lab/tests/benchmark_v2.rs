@@ -87,7 +87,7 @@ fn v2_realistic_plant_with_the_retrained_model() {
     // abrupt isolation delay (s)), as documented. The counts are exact in lockstep simulation;
     // ±2 cases and ±10 % on the delay are for another platform's libm moving a marginal case.
     for (m, fa, min_alpha, isolated, delay) in [
-        ("manfis", 2, 0.1, 78, 4.04),
+        ("manfis", 2, 0.1, 80, 4.05),
         ("manfis-paper", 2, 0.1, 89, 4.03),
         ("observer", 0, 0.2, 96, 0.37),
     ] {

@@ -124,8 +124,7 @@ fn the_committed_realistic_model_decodes_and_says_how_it_was_trained() {
 }
 
 /// `fdi train --profile realistic` from the default v2 seed reproduces the committed
-/// `realistic.fdim` bit for bit. About 2 minutes on two idle cores (3 min 14 s measured at a load
-/// average of 11).
+/// `realistic.fdim` bit for bit. 160 s measured on the shared two cores at a load average of 10.
 #[test]
 #[ignore]
 fn retraining_on_the_realistic_plant_reproduces_the_committed_file() {
