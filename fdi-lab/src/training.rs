@@ -395,9 +395,9 @@ pub const V2_ON_THRESHOLD_MIN_ALPHA: f64 = 0.2;
 /// residual grow slowly with the length. Fixed before any test-split run of a margin so chosen.
 pub const V2_MARGIN_HEADROOM: f64 = 1.5;
 /// The arm counts as lost once the measured tracking error of a joint exceeds this (rad). On the
-/// validate split's abrupt runs with α ≥ 0.2, every run with α < 0.5 recovered from its
-/// post-fault transient, whose peak reached 0.26 rad; the runs that lose the arm pass 1 rad
-/// (most of those with α ≥ 0.65 reach 60–116 rad).
+/// validate split's 48 abrupt runs with α ≥ 0.2 (seed 271828), every run with α < 0.5 recovered
+/// from its post-fault transient, which peaked at 0.26 rad at most; the 15 runs that passed
+/// 0.5 rad peaked at 0.98 rad or more (most of those with α ≥ 0.65 at 60–116 rad: lost).
 pub const V2_LOST_RAD: f64 = 0.5;
 
 impl RunPlan {

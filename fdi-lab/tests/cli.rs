@@ -354,6 +354,27 @@ fn bad_input_is_one_clear_line() {
         m_s,
     ]);
     assert_one_line_error(&out, "line 9, column 'y'");
+    // fdi train --profile: protocol v2's splits; the paper protocol's options are refused
+    // before anything runs.
+    let model = d.join("m.fdim");
+    let train = |extra: &[&str]| {
+        let mut a = vec!["train", "--out", model.to_str().unwrap(), "--quiet"];
+        a.extend_from_slice(extra);
+        fdi(&a)
+    };
+    assert_one_line_error(
+        &train(&["--profile", "lab"]),
+        "plant profile 'lab' is unknown",
+    );
+    assert_one_line_error(
+        &train(&["--profile", "realistic", "--alphas", "0.5"]),
+        "--alphas belongs to the paper's protocol",
+    );
+    assert_one_line_error(
+        &train(&["--profile", "realistic", "--gains", "paper-literal"]),
+        "--gains belongs to the paper's protocol",
+    );
+    assert!(!model.exists());
     let out = fdi(&["eval", "--out", d.to_str().unwrap(), "--method", "magic"]);
     assert_one_line_error(&out, "unknown fdi method 'magic'");
     let out = fdi(&["eval", "--out", d.to_str().unwrap(), "--ftc", "sometimes"]);

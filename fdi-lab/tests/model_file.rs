@@ -121,10 +121,44 @@ fn the_committed_realistic_model_decodes_and_says_how_it_was_trained() {
     let ideal = ModelFile::from_bytes(&committed(), "default").unwrap();
     let w = |m: &ModelFile| m.manfis.thresholds.r_q_dot[0].1 - m.manfis.thresholds.r_q_dot[0].0;
     assert!(w(&m) > 10.0 * w(&ideal), "{} vs {}", w(&m), w(&ideal));
+    // The training figures docs/FDI.md quotes ("Retrained on the realistic plant"), within
+    // 0.2 % (half a unit of the third printed digit): the file itself is reproduced bit for bit
+    // by the slow check below, so these only guard the documented rounding.
+    let k = |key: &str| m.meta.metrics[key];
+    let close = |key: &str, want: f64| {
+        let v = k(key);
+        assert!(
+            (v - want).abs() <= 2e-3 * want.abs(),
+            "{key}: {v} vs documented {want}"
+        );
+    };
+    close("detect_margin", 0.374);
+    close("validate.detect_margin_needed", 0.249);
+    close("observer_margin", 0.455);
+    close("validate.observer_margin_needed", 0.303);
+    for (name, anfis, linear) in [
+        ("estimator.q1.heldout", 1.420e-4, 2.021e-4),
+        ("estimator.q2.heldout", 1.844e-4, 2.230e-4),
+        ("estimator.qd1.heldout", 1.809e-2, 2.154e-2),
+        ("estimator.qd2.heldout", 2.094e-2, 2.359e-2),
+        ("approximator.manfis.f1.check", 1.677, 3.158),
+        ("approximator.manfis.f2.check", 0.787, 1.816),
+        ("approximator.manfis-paper.f1.check", 4.134, 3.223),
+        ("approximator.manfis-paper.f2.check", 1.582, 1.820),
+    ] {
+        close(&format!("{name}_rmse"), anfis);
+        close(&format!("{name}_linear_rmse"), linear);
+    }
+    for key in ["estimator.q1.epoch", "approximator.manfis-paper.f1.epoch"] {
+        assert_eq!(k(key), 20.0, "{key}");
+    }
+    assert_eq!(m.meta.data_rows["estimator.q1"], 75_200);
+    assert_eq!(m.meta.data_rows["on_threshold_runs"], 33);
+    assert_eq!(m.meta.data_rows["on_threshold_runs_lost"], 15);
 }
 
 /// `fdi train --profile realistic` from the default v2 seed reproduces the committed
-/// `realistic.fdim` bit for bit. 160 s measured on the shared two cores at a load average of 10.
+/// `realistic.fdim` bit for bit. 160–184 s measured on the shared two cores at a load average of 10.
 #[test]
 #[ignore]
 fn retraining_on_the_realistic_plant_reproduces_the_committed_file() {
