@@ -47,17 +47,23 @@ enum Cmd {
 
 #[derive(Args)]
 struct ProtocolArgs {
-    /// Seed of the 146-trajectory draw.
-    #[arg(long, default_value_t = DEFAULT_SEED)]
-    seed: u64,
-    /// Torque-loss levels of the fault set (joint 1 then joint 2, each level in order).
-    #[arg(long, default_value = "0.7,0.5,0.3")]
-    alphas: String,
+    /// Seed of the 146-trajectory draw (default 2024; with train --profile, of protocol v2's
+    /// splits, default 271828).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Torque-loss levels of the fault set (joint 1 then joint 2, each level in order; default
+    /// 0.7,0.5,0.3).
+    #[arg(long)]
+    alphas: Option<String>,
 }
 
 impl ProtocolArgs {
     fn alphas(&self) -> Result<Vec<f64>> {
-        parse_alphas(&self.alphas)
+        parse_alphas(self.alphas.as_deref().unwrap_or("0.7,0.5,0.3"))
+    }
+
+    fn seed(&self) -> u64 {
+        self.seed.unwrap_or(DEFAULT_SEED)
     }
 }
 
@@ -89,7 +95,8 @@ struct TrainArgs {
     #[arg(long)]
     epochs: Option<usize>,
     /// Widening of the healthy residual extremes into the M-ANFIS bands, as a fraction of
-    /// each band's half-width (default: the value the shipped model uses).
+    /// each band's half-width (default: the value the shipped model uses; with --profile, a
+    /// floor under the margin chosen on the validate split, default 0).
     #[arg(long)]
     detect_margin: Option<f64>,
     /// The same for the observer's bands.
@@ -99,6 +106,12 @@ struct TrainArgs {
     /// printed Kp 20, Kv 100, Ki 500, for a like-for-like reproduction).
     #[arg(long, default_value = "damped")]
     gains: String,
+    /// Train on protocol v2's splits on this plant profile (ideal or realistic) instead of the
+    /// paper's protocol: train split for the ANFIS, validate split for their epochs (checking
+    /// data), the band margin and the on-thresholds, calibrate split for the bands (docs/FDI.md,
+    /// "Retrained on the realistic plant").
+    #[arg(long)]
+    profile: Option<String>,
     /// Worker threads (the result does not depend on it).
     #[arg(long, default_value_t = 2)]
     threads: usize,
@@ -185,25 +198,37 @@ struct DatasetArgs {
     quiet: bool,
 }
 
+#[derive(Args)]
+struct FitArgs {
+    #[arg(long)]
+    data: PathBuf,
+    /// Comma-separated input columns.
+    #[arg(long)]
+    inputs: String,
+    #[arg(long)]
+    target: String,
+    /// Membership functions per input.
+    #[arg(long, default_value_t = 2)]
+    mfs: usize,
+    #[arg(long, default_value_t = 10)]
+    epochs: usize,
+    /// Checking data (MATLAB anfis's chkData): a CSV with the same input and target columns. Its
+    /// RMSE is evaluated after every epoch and the model of the epoch with the lowest checking
+    /// error is written (without it: the lowest training error's).
+    #[arg(long)]
+    check: Option<PathBuf>,
+    /// Initial MF centres per input: grid (evenly over the input's range, MATLAB genfis1),
+    /// quantile (at the input's quantiles) or kmeans (1-D k-means clusters).
+    #[arg(long, default_value = "grid")]
+    init: String,
+    #[arg(long)]
+    out: PathBuf,
+}
+
 #[derive(Subcommand)]
 enum AnfisCmd {
     /// Train an ANFIS (grid partition, gbell MFs, hybrid learning) on CSV columns.
-    Fit {
-        #[arg(long)]
-        data: PathBuf,
-        /// Comma-separated input columns.
-        #[arg(long)]
-        inputs: String,
-        #[arg(long)]
-        target: String,
-        /// Membership functions per input.
-        #[arg(long, default_value_t = 2)]
-        mfs: usize,
-        #[arg(long, default_value_t = 10)]
-        epochs: usize,
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Fit(FitArgs),
     /// Apply an ANFIS model to CSV data: RMSE if the target column is present, else predictions.
     Predict {
         #[arg(long)]
@@ -228,14 +253,7 @@ fn dispatch(cmd: Cmd) -> Result<()> {
         Cmd::Eval(a) => cmd_eval(a),
         Cmd::Dataset(a) => cmd_dataset(a),
         Cmd::Anfis { cmd } => match cmd {
-            AnfisCmd::Fit {
-                data,
-                inputs,
-                target,
-                mfs,
-                epochs,
-                out,
-            } => cmd_fit(data, inputs, target, mfs, epochs, out),
+            AnfisCmd::Fit(a) => cmd_fit(a),
             AnfisCmd::Predict { model, data } => cmd_predict(model, data),
         },
     }
@@ -243,7 +261,21 @@ fn dispatch(cmd: Cmd) -> Result<()> {
 
 fn cmd_train(a: TrainArgs) -> Result<()> {
     let alphas = a.protocol.alphas()?;
-    let mut cfg = TrainConfig::standard(a.protocol.seed, &alphas);
+    let mut cfg = match &a.profile {
+        None => TrainConfig::standard(a.protocol.seed(), &alphas),
+        Some(p) => {
+            plant::PlantProfile::named(p).map_err(anyhow::Error::msg)?;
+            if a.protocol.alphas.is_some() {
+                bail!("--alphas belongs to the paper's protocol (protocol v2 draws α in bins)");
+            }
+            if a.gains != "damped" {
+                bail!(
+                    "--gains belongs to the paper's protocol (protocol v2 runs the damped gains)"
+                );
+            }
+            TrainConfig::v2(a.protocol.seed.unwrap_or(protocol_v2::DEFAULT_SEED), p)
+        }
+    };
     if let Some(e) = a.epochs {
         if e == 0 {
             bail!("--epochs must be at least 1");
@@ -332,6 +364,44 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
             a1,
             c.h[b],
             meta.metrics[&format!("cusum.h{b}.max_healthy")]
+        );
+    }
+    if meta.metrics.contains_key("estimator.q1.epoch") {
+        // Protocol v2: the epochs the checking data chose, and the linear baseline there.
+        println!("\nchecking data (validate split): ANFIS beside the affine least-squares fit");
+        println!(
+            "  {:<16} {:>6} {:>13} {:>13}",
+            "", "epoch", "ANFIS RMSE", "linear RMSE"
+        );
+        for n in ["q1", "q2", "qd1", "qd2"] {
+            let m = |k: &str| meta.metrics[&format!("estimator.{n}.{k}")];
+            println!(
+                "  {:<16} {:>6} {:>13.3e} {:>13.3e}",
+                format!("estimator {n}"),
+                m("epoch"),
+                m("heldout_rmse"),
+                m("heldout_linear_rmse")
+            );
+        }
+        for v in ["manfis", "manfis-paper"] {
+            for j in 1..=2 {
+                let m = |k: &str| meta.metrics[&format!("approximator.{v}.f{j}.{k}")];
+                println!(
+                    "  {:<16} {:>6} {:>13.3} {:>13.3}",
+                    format!("{v} f{j}"),
+                    m("epoch"),
+                    m("check_rmse"),
+                    m("check_linear_rmse")
+                );
+            }
+        }
+        let m = |k: &str| meta.metrics[k];
+        println!(
+            "\nband margins: M-ANFIS {:.3} (validate runs need {:.3}), observer {:.3} (need {:.3})",
+            m("detect_margin"),
+            m("validate.detect_margin_needed"),
+            m("observer_margin"),
+            m("validate.observer_margin_needed")
         );
     }
     println!("\nwall time");
@@ -499,7 +569,7 @@ fn cmd_dataset(a: DatasetArgs) -> Result<()> {
     if a.stride == 0 {
         bail!("--stride must be at least 1");
     }
-    let protocol = Protocol::new(a.protocol.seed, &alphas);
+    let protocol = Protocol::new(a.protocol.seed(), &alphas);
     let bars = Bars::new(!a.quiet);
     let faulty = if a.faulty {
         protocol.faulty_cases(TRAIN)
@@ -546,49 +616,123 @@ fn split_cols(s: &str) -> Vec<String> {
         .collect()
 }
 
-fn cmd_fit(
-    data: PathBuf,
-    inputs: String,
-    target: String,
-    mfs: usize,
-    epochs: usize,
-    out: PathBuf,
-) -> Result<()> {
-    let name = data.display().to_string();
-    let table = Table::read(&data)?;
-    let cols = split_cols(&inputs);
+/// The named columns of a CSV file as a data set; `what` names the option in errors.
+fn read_dataset(
+    path: &std::path::Path,
+    cols: &[String],
+    target: &str,
+    what: &str,
+) -> Result<Dataset> {
+    let name = path.display().to_string();
+    let load = || -> Result<Dataset> {
+        let table = Table::read(path)?;
+        let x = table.select(cols, &name)?;
+        let y = table.select(&[target.to_string()], &name)?;
+        Ok(Dataset::new(x, cols.len(), y)?)
+    };
+    load().with_context(|| format!("{what} {name}"))
+}
+
+fn cmd_fit(a: FitArgs) -> Result<()> {
+    let cols = split_cols(&a.inputs);
     if cols.is_empty() {
         bail!("--inputs names no column");
     }
-    let x = table.select(&cols, &name)?;
-    let y = table.select(std::slice::from_ref(&target), &name)?;
-    let d = Dataset::new(x, cols.len(), y)?;
+    let init = anfis_train::Init::parse(&a.init).map_err(anyhow::Error::msg)?;
+    let d = read_dataset(&a.data, &cols, &a.target, "--data")?;
+    let check = a
+        .check
+        .as_deref()
+        .map(|p| read_dataset(p, &cols, &a.target, "--check"))
+        .transpose()?;
     let opts = TrainOptions {
-        mfs,
-        epochs,
+        mfs: a.mfs,
+        epochs: a.epochs,
+        init,
         ..TrainOptions::default()
     };
     let start = Instant::now();
-    let (model, report) = anfis_train::train(&d, None, &opts, &mut |e, r| {
+    let (trained, report) = anfis_train::train(&d, check.as_ref(), &opts, &mut |e, r| {
         eprintln!("epoch {:>3}: rmse {r:.6e}", e + 1);
     })?;
-    let rmse = report.epoch_rmse[report.best_epoch];
+    let secs = start.elapsed().as_secs_f64();
+    let epoch = report.chosen_epoch();
+    let model = report.chosen_model(&trained).clone();
+    let train_rmse = report.epoch_rmse[epoch];
+
+    println!("epoch  training RMSE  checking RMSE");
+    for (e, tr) in report.epoch_rmse.iter().enumerate() {
+        let ck = report
+            .check_rmse
+            .get(e)
+            .map_or_else(|| "-".to_string(), |c| format!("{c:.6e}"));
+        let mark = if e == epoch { "  <- chosen" } else { "" };
+        println!("{:>5}  {tr:>13.6e}  {ck:>13}{mark}", e + 1);
+    }
+    let curve = |v: &[f64]| {
+        let (imin, min) = v
+            .iter()
+            .copied()
+            .enumerate()
+            .fold(
+                (0, f64::INFINITY),
+                |b, (i, x)| if x < b.1 { (i, x) } else { b },
+            );
+        format!(
+            "first {:.6e}, lowest {min:.6e} (epoch {}), last {:.6e}",
+            v[0],
+            imin + 1,
+            v[v.len() - 1]
+        )
+    };
+    println!("training RMSE: {}", curve(&report.epoch_rmse));
+    if check.is_some() {
+        println!("checking RMSE: {}", curve(&report.check_rmse));
+    }
+    let rule = if check.is_some() {
+        "lowest checking error"
+    } else {
+        "lowest training error"
+    };
+    println!("chosen epoch {} ({rule})", epoch + 1);
+
+    // The affine baseline on the same data the choice was made on.
+    let linear = anfis_train::LinearFit::fit(&d)?;
+    let (on, eval) = match &check {
+        Some(c) => ("checking", c),
+        None => ("training", &d),
+    };
+    let anfis_rmse = anfis_train::rmse(&model, eval)?;
+    let linear_rmse = linear.rmse(eval)?;
+    println!(
+        "{on} data, {} rows: ANFIS RMSE {anfis_rmse:.6e}, linear least squares (y = w·x + b) RMSE \
+         {linear_rmse:.6e}{}",
+        eval.len(),
+        if anfis_rmse > linear_rmse {
+            " — the ANFIS is worse than the linear fit"
+        } else {
+            ""
+        }
+    );
+
     let file = AnfisFile {
         inputs: cols,
-        target,
+        target: a.target,
         model,
-        epochs,
-        train_rmse: rmse,
+        epochs: a.epochs,
+        train_rmse,
         rows: d.len() as u64,
     };
-    file.save(&out)?;
+    file.save(&a.out)?;
     println!(
-        "fitted {} rules on {} rows in {:.2} s: training RMSE {rmse:.6e} (best epoch {}); wrote {}",
+        "fitted {} rules on {} rows in {secs:.2} s ({} MFs per input, init {}): training RMSE \
+         {train_rmse:.6e} at epoch {}; wrote {}",
         file.model.n_rules(),
         d.len(),
-        start.elapsed().as_secs_f64(),
-        report.best_epoch + 1,
-        out.display()
+        a.mfs,
+        init.name(),
+        epoch + 1,
+        a.out.display()
     );
     Ok(())
 }
