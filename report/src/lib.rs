@@ -2,7 +2,9 @@
 //! table of columns and accessors), latency and jitter histograms ([`metrics`]) and the plots of
 //! the paper's figures plus the stack's timing ([`plots`]).
 
+pub mod channels;
 pub mod csv;
+pub mod mcap;
 pub mod metrics;
 pub mod plots;
 pub mod record;
