@@ -53,6 +53,19 @@ struct RunArgs {
     /// Do not draw the live status line.
     #[arg(long)]
     quiet: bool,
+    /// Do not write recording.mcap (the CSV is always written).
+    #[arg(long)]
+    no_mcap: bool,
+    /// Serve the run live over the Foxglove WebSocket protocol (the `live` process) at ADDR.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    live: Option<String>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Source {
+    Auto,
+    Csv,
+    Mcap,
 }
 
 #[derive(Debug, Subcommand)]
@@ -61,8 +74,11 @@ enum Cmd {
     Run(RunArgs),
     /// Render plots and the text summary from a recorded run directory.
     Report {
-        /// A directory written by `supervisor run` (recording.csv, report.json).
+        /// A directory written by `supervisor run` (recording.csv or recording.mcap, report.json).
         dir: PathBuf,
+        /// Which recording to read: auto (the CSV, else the MCAP), csv or mcap.
+        #[arg(long, value_enum, default_value = "auto")]
+        from: Source,
     },
     /// Print the embedded default config.
     Config,
@@ -140,7 +156,7 @@ fn main() {
 fn real_main() -> anyhow::Result<()> {
     match Cli::parse().cmd {
         Cmd::Run(a) => run_cmd(&a),
-        Cmd::Report { dir } => report_cmd(&dir),
+        Cmd::Report { dir, from } => report_cmd(&dir, from),
         Cmd::Soak {
             run: a,
             fault_every,
@@ -188,6 +204,8 @@ fn run_cmd(a: &RunArgs) -> anyhow::Result<()> {
         namespace: a.namespace.clone(),
         status_line: !a.quiet,
         plots: !a.no_plots,
+        mcap: !a.no_mcap,
+        live: a.live.clone(),
     };
     let report = run::run(&opts)?;
     print!("{}", run::summary(&report, &a.out));
@@ -208,8 +226,34 @@ fn run_cmd(a: &RunArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn report_cmd(dir: &Path) -> anyhow::Result<()> {
-    let rec = report::record::Recording::read(&dir.join("recording.csv"))?;
+/// The recording of a run directory, from the CSV or the MCAP (the same table either way).
+fn read_recording(dir: &Path, from: Source) -> anyhow::Result<report::record::Recording> {
+    let csv = dir.join("recording.csv");
+    let mcap = dir.join("recording.mcap");
+    let use_mcap = match from {
+        Source::Csv => false,
+        Source::Mcap => true,
+        Source::Auto => !csv.is_file() && mcap.is_file(),
+    };
+    if !use_mcap {
+        return Ok(report::record::Recording::read(&csv)?);
+    }
+    let (rec, info) = report::mcap::read(&mcap)?;
+    eprintln!(
+        "read {} ticks from {}{}",
+        rec.len(),
+        mcap.display(),
+        if info.complete {
+            ""
+        } else {
+            " (no footer: the writer was killed; read up to its last complete chunk)"
+        }
+    );
+    Ok(rec)
+}
+
+fn report_cmd(dir: &Path, from: Source) -> anyhow::Result<()> {
+    let rec = read_recording(dir, from)?;
     let report: Option<report::metrics::Report> =
         match std::fs::read_to_string(dir.join("report.json")) {
             Ok(t) => Some(

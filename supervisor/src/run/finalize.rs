@@ -25,6 +25,8 @@ pub(super) struct Slot {
     pub torque: Option<TorqueSample>,
     /// The selected fdi's output and the candidate's.
     pub fdi: Fdis,
+    /// When the supervisor took each sample in (CLOCK_MONOTONIC ns): the MCAP publish time.
+    pub seen: report::mcap::Seen,
 }
 
 #[derive(Debug, Clone, Copy, Default)]
@@ -69,12 +71,14 @@ impl Ticks {
 impl Session<'_> {
     /// Drains every sample that arrived into the ring.
     pub(super) fn receive(&mut self, p: &Ports) {
-        self.receive_states(p);
-        self.receive_torques(p);
-        self.receive_fdi(p);
+        // One clock reading per drain: what it costs is paid once per wake-up, not per sample.
+        let now = monotonic_ns();
+        self.receive_states(p, now);
+        self.receive_torques(p, now);
+        self.receive_fdi(p, now);
     }
 
-    fn receive_states(&mut self, p: &Ports) {
+    fn receive_states(&mut self, p: &Ports, now: u64) {
         let next = self.ticks.next;
         while let Ok(Some(s)) = p.state.receive() {
             let s = *s;
@@ -92,13 +96,17 @@ impl Session<'_> {
             self.ticks.ring[k as usize % RING] = Slot {
                 tick: k,
                 state: Some(s),
+                seen: report::mcap::Seen {
+                    state_ns: now,
+                    ..Default::default()
+                },
                 ..Default::default()
             };
             self.ticks.newest = Some(self.ticks.newest.map_or(k, |n| n.max(k)));
         }
     }
 
-    fn receive_torques(&mut self, p: &Ports) {
+    fn receive_torques(&mut self, p: &Ports, now: u64) {
         while let Ok(Some(t)) = p.torque.receive() {
             let t = *t;
             if validate::torque(&t).is_err() {
@@ -108,11 +116,12 @@ impl Session<'_> {
             self.heard_from(Role::Controller);
             if let Some(slot) = self.ticks.slot_of(t.header.tick) {
                 slot.torque = Some(t);
+                slot.seen.torque_ns = now;
             }
         }
     }
 
-    fn receive_fdi(&mut self, p: &Ports) {
+    fn receive_fdi(&mut self, p: &Ports, now: u64) {
         while let Ok(Some(f)) = p.fdi.receive() {
             let f = *f;
             let active = self.children.fdi.as_ref().map(|a| a.instance);
@@ -144,6 +153,7 @@ impl Session<'_> {
                     slot.fdi.candidate = Some(f);
                 } else {
                     slot.fdi.active = Some(f);
+                    slot.seen.fdi_ns = now;
                 }
             }
         }
@@ -219,11 +229,21 @@ impl Session<'_> {
         let fdi = slot.fdi.active;
         let gains = self.ftc.on_tick(&state, fdi.as_ref());
         let faults = &p.faults;
-        self.ftc.due_faults(state.t + DT, |c| {
-            let _ = bus::publish(faults, c);
+        let mcap = &mut self.mcap;
+        let mut mcap_err = None;
+        self.ftc.due_faults(state.t + DT, |mut c| {
+            if let Ok(stamp) = bus::publish(faults, c) {
+                c.header.stamp_ns = stamp;
+                if let Some(Err(e)) = mcap.as_mut().map(|m| m.fault(&c)) {
+                    mcap_err = Some(e);
+                }
+            }
         });
+        if let Some(e) = mcap_err {
+            return Err(e.into());
+        }
         // In lockstep this wakes the plant, for which the gains are the tick's acknowledgement.
-        p.gains.send(gains).map_err(anyhow::Error::msg)?;
+        let gains_stamp = p.gains.send(gains).map_err(anyhow::Error::msg)?;
         self.m.gains_origin[gains.seq as usize % 64] = gains.fdi_stamp_ns;
         self.measure(next, &slot, &state);
         if let (Some(f), Some(active)) = (&fdi, &self.children.fdi) {
@@ -245,6 +265,23 @@ impl Session<'_> {
             self.m.after.add(&record);
         }
         self.rec.row(&record, slot.torque.is_some())?;
+        if let Some(m) = &mut self.mcap {
+            // As published: the CSV has no gains stamp, the MCAP's log time is it.
+            let mut published = record;
+            published.gains.header.stamp_ns = gains_stamp;
+            m.tick(&published, slot.torque.is_some(), slot.seen)?;
+            for r in &self.report.restarts[self.restarts_recorded..] {
+                let e = report::channels::Event {
+                    tick: r.tick,
+                    t: state.t,
+                    kind: report::channels::EventKind::Restart,
+                    detail: format!("{}: {}", r.process, r.reason),
+                    ..Default::default()
+                };
+                m.event_at(&e, state.header.stamp_ns)?;
+            }
+            self.restarts_recorded = self.report.restarts.len();
+        }
         self.m.last_misses = self.m.misses_base + state.deadline_misses;
 
         self.swap_progress(p, next)?;

@@ -101,6 +101,26 @@ impl Launcher {
         ChildProc::spawn("controller", &exe, &a, &self.logs.join("controller.log"))
     }
 
+    /// The live view (crate `live`): never real-time, on the supervisor's core when it has
+    /// one, so that it shares no core with the plant and the controller.
+    pub fn spawn_live(&self, addr: &str) -> anyhow::Result<ChildProc> {
+        let exe = spawn::stack_binary("live")?;
+        let mut a = vec![
+            "--namespace".to_string(),
+            self.namespace.clone(),
+            "--addr".into(),
+            addr.to_string(),
+        ];
+        if let Some(c) = self.cfg.pinning.supervisor {
+            a.extend(["--core".into(), c.to_string()]);
+        }
+        let thr = self.logs.with_file_name("thresholds.json");
+        if thr.is_file() {
+            a.extend(["--thresholds".into(), thr.display().to_string()]);
+        }
+        ChildProc::spawn("live", &exe, &a, &self.logs.join("live.log"))
+    }
+
     /// Spawns an fdi variant with a fresh instance id.
     pub fn spawn_fdi(&mut self, variant: &str) -> anyhow::Result<FdiProc> {
         let v = self.cfg.fdi.variants.get(variant).with_context(|| {

@@ -30,6 +30,7 @@ use node::signals;
 use node::spawn::{self, ChildProc};
 use node::startup::{self, Waited};
 use report::metrics::Report;
+use report::mcap::McapRecorder;
 use report::record::Recorder;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -45,6 +46,10 @@ pub struct RunOptions {
     pub status_line: bool,
     /// Render the PNG plots into `out` at the end.
     pub plots: bool,
+    /// Also write `recording.mcap`.
+    pub mcap: bool,
+    /// Spawn the live view (crate `live`) serving the Foxglove WebSocket protocol here.
+    pub live: Option<String>,
 }
 
 pub fn run(opts: &RunOptions) -> anyhow::Result<Report> {
@@ -106,6 +111,9 @@ pub fn run_with(opts: &RunOptions, process_faults: &[ProcessFault]) -> anyhow::R
     let result = s.start(&bus).and_then(|()| s.run(&bus, &ports));
     s.status.finish();
     s.children.shutdown();
+    if let Some(l) = s.live.as_mut() {
+        l.terminate(Duration::from_secs(2));
+    }
     for r in s.retiring.iter_mut() {
         r.terminate(Duration::from_secs(2));
     }
@@ -117,8 +125,11 @@ pub fn run_with(opts: &RunOptions, process_faults: &[ProcessFault]) -> anyhow::R
     }
     report.namespace = opts.namespace.clone();
     let json = serde_json::to_string_pretty(&report)?;
-    std::fs::write(opts.out.join("report.json"), json)
+    std::fs::write(opts.out.join("report.json"), &json)
         .with_context(|| format!("cannot write {}/report.json", opts.out.display()))?;
+    if let Some(m) = s.mcap.take() {
+        m.finish(&json).context("finishing recording.mcap")?;
+    }
     result?;
     Ok(report)
 }
@@ -168,6 +179,12 @@ struct Session<'o> {
     /// Processes leaving the set (a swapped-out fdi, a failed candidate), reaped in the loop.
     retiring: Vec<ChildProc>,
     rec: Recorder,
+    /// `recording.mcap`, written beside the CSV (None with --no-mcap).
+    mcap: Option<McapRecorder>,
+    /// Restarts already told on the events channel.
+    restarts_recorded: usize,
+    /// The live view, when `--live` asked for it.
+    live: Option<ChildProc>,
     ticks: Ticks,
     m: Meters,
     proc_meters: ProcMeters,
@@ -218,6 +235,13 @@ impl<'o> Session<'o> {
             children: Children::default(),
             retiring: vec![],
             rec: Recorder::create(&opts.out.join("recording.csv"))?,
+            mcap: if opts.mcap {
+                Some(create_mcap(opts)?)
+            } else {
+                None
+            },
+            restarts_recorded: 0,
+            live: None,
             ticks: Ticks::new(),
             proc_meters: ProcMeters::new(),
             last_alarm: false,
@@ -244,6 +268,11 @@ impl<'o> Session<'o> {
         }
         let expected = 2 + usize::from(cfg.fdi_enabled());
         wait_connected(bus, expected, &mut self.children)?;
+        // After the check above: the live view subscribes to the state too, and must not stand
+        // in for a consumer the plant waits for. It may miss the first ticks.
+        if let Some(addr) = &self.opts.live {
+            self.live = Some(self.launcher.spawn_live(addr)?);
+        }
         self.children.plant = Some(self.launcher.spawn_plant(expected, None)?);
         self.watch.expected_subscribers = expected;
         Ok(())
@@ -268,11 +297,39 @@ impl<'o> Session<'o> {
             self.control_requests(p);
             self.finalize(p, overdue_ns)?;
             self.rec.flush()?;
+            if let Some(m) = &mut self.mcap {
+                m.flush()?;
+            }
             self.watch_children(bus)?;
             self.sample_processes();
         }
         Ok(())
     }
+}
+
+/// `recording.mcap` with the run's facts and the effective config.
+fn create_mcap(opts: &RunOptions) -> anyhow::Result<McapRecorder> {
+    let cfg = &opts.config;
+    let facts: std::collections::BTreeMap<String, String> = [
+        ("clock", cfg.run.clock.as_str().to_string()),
+        ("seed", cfg.run.seed.to_string()),
+        ("ftc", cfg.run.ftc.name().to_string()),
+        ("rt", cfg.run.rt.to_string()),
+        ("namespace", opts.namespace.clone()),
+        ("fdi", cfg.fdi.active.clone()),
+        ("layout_version", ipc_types::LAYOUT_VERSION.to_string()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    let toml = toml::to_string(cfg).unwrap_or_else(|e| format!("# not representable: {e}\n"));
+    let info = report::mcap::RunInfo {
+        facts,
+        config_toml: &toml,
+        monotonic_now_ns: node::time::monotonic_ns(),
+    };
+    let path = opts.out.join("recording.mcap");
+    Ok(McapRecorder::create(&path, &info, residual_thresholds(cfg))?)
 }
 
 /// Start-up only: waits until the controller and fdi have subscribed to the state service, so

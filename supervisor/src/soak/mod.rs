@@ -167,6 +167,8 @@ pub fn soak(
         namespace: namespace.to_string(),
         status_line,
         plots: false,
+        mcap: true,
+        live: None,
     };
     let report = run::run_with(&opts, &sched.process_faults)?;
     let rec = Recording::read(&out.join("recording.csv"))?;
