@@ -3,14 +3,15 @@
 //! events ([`crate::channels`]); the config and the report as attachments, the run's facts and the
 //! CSV column map as metadata.
 //!
-//! Written through like the CSV: chunks (zstd) are closed every [`CHUNK_TICKS`] ticks and handed
-//! to the OS, so a supervisor killed by SIGKILL leaves a file that a streaming reader reads up to
+//! Written through like the CSV: a chunk (zstd) is closed after every [`CHUNK_TICKS`] ticks and
+//! handed to the OS, so a supervisor killed by SIGKILL leaves a file that a streaming reader reads up to
 //! its last closed chunk; at most the ticks of the open chunk are lost. Only a finished file has
 //! the summary and footer that let a reader seek.
 //!
 //! Message order inside the file is the tick order: a tick's `/state` comes first, then its
-//! `/torque`, `/fdi` (each only if it reached the supervisor), `/gains`, `/timing`; faults,
-//! bands and events follow the state of the tick they belong to. [`read`] relies on it.
+//! `/torque`, `/fdi` (each only if it reached the supervisor), `/gains`, `/timing`, `/bands`
+//! and its `/events`; a fault command is written when it is published, before the state of the
+//! tick that publishes it. [`read`] relies on this order.
 
 use crate::channels::{self, Bands, Event, EventTracker};
 use crate::record::Recording;
@@ -177,6 +178,10 @@ impl McapRecorder {
             // Compress inline on the supervisor's own core: zstd's worker threads would run on
             // whatever core is free, the plant's included.
             .compression_threads(0)
+            // A chunk is built in memory and written whole: seeking back to patch its length
+            // would leave a chunk of length u64::MAX at the tail of a killed writer's file,
+            // which readers refuse, instead of a tail they can drop.
+            .disable_seeking(true)
             .profile("");
         let mut w = opts.create(BufWriter::with_capacity(256 * 1024, file))?;
         let mut add = |topic: &str, name: &str, schema: &str| -> Result<u16, McapError> {
@@ -308,6 +313,12 @@ impl McapRecorder {
         self.pending = pending;
         self.ticks += 1;
         self.ticks_in_chunk += 1;
+        if self.ticks_in_chunk == CHUNK_TICKS {
+            // Closes the chunk (compressing it) and hands it to the OS: from here on a kill of
+            // this process loses none of it. Between ticks, so every chunk holds whole ticks.
+            self.w.flush()?;
+            self.ticks_in_chunk = 0;
+        }
         Ok(())
     }
 
@@ -323,16 +334,6 @@ impl McapRecorder {
     pub fn event_at(&mut self, e: &Event, stamp_ns: u64) -> Result<(), McapError> {
         channels::EVENTS.encode(e, &mut self.buf);
         self.put(self.ids.events, stamp_ns, stamp_ns)
-    }
-
-    /// End of a batch of ticks: closes the chunk and hands it to the OS once it holds
-    /// [`CHUNK_TICKS`] ticks.
-    pub fn flush(&mut self) -> Result<(), McapError> {
-        if self.ticks_in_chunk >= CHUNK_TICKS {
-            self.w.flush()?;
-            self.ticks_in_chunk = 0;
-        }
-        Ok(())
     }
 
     pub fn ticks(&self) -> u64 {
@@ -528,7 +529,6 @@ mod tests {
             let (r, torque) = tick(k);
             csv.row(&r, torque).unwrap();
             m.tick(&r, torque, Seen::default()).unwrap();
-            m.flush().unwrap();
             if k == 249 {
                 // What a SIGKILL now would leave: the open chunk (ticks 200..249) is not there.
                 killed = std::fs::read(dir.join("r.mcap")).unwrap();

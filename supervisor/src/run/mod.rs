@@ -29,8 +29,8 @@ use node::cli::Clock;
 use node::signals;
 use node::spawn::{self, ChildProc};
 use node::startup::{self, Waited};
-use report::metrics::Report;
 use report::mcap::McapRecorder;
+use report::metrics::Report;
 use report::record::Recorder;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -297,9 +297,6 @@ impl<'o> Session<'o> {
             self.control_requests(p);
             self.finalize(p, overdue_ns)?;
             self.rec.flush()?;
-            if let Some(m) = &mut self.mcap {
-                m.flush()?;
-            }
             self.watch_children(bus)?;
             self.sample_processes();
         }
@@ -329,7 +326,11 @@ fn create_mcap(opts: &RunOptions) -> anyhow::Result<McapRecorder> {
         monotonic_now_ns: node::time::monotonic_ns(),
     };
     let path = opts.out.join("recording.mcap");
-    Ok(McapRecorder::create(&path, &info, residual_thresholds(cfg))?)
+    Ok(McapRecorder::create(
+        &path,
+        &info,
+        residual_thresholds(cfg),
+    )?)
 }
 
 /// Start-up only: waits until the controller and fdi have subscribed to the state service, so

@@ -1,0 +1,247 @@
+#!/usr/bin/env python3
+"""Load a run's recording.mcap with the official `mcap` reader into a table and plot one figure.
+
+    pip install mcap==1.6.0
+    python3 scripts/mcap_to_table.py out/run/recording.mcap --svg out/run/joints.svg
+    python3 scripts/mcap_to_table.py out/run/recording.mcap --compare out/run/recording.csv
+
+The table has the columns of recording.csv, rebuilt from the channels through the file's
+`csv_columns` metadata (column -> "topic path"); `table_to_pandas()` turns it into a DataFrame
+when pandas is installed (it is not needed otherwise). The figure (joint angles against their
+references) is written as SVG by the standard library, so no plotting package is needed.
+
+A recording whose supervisor was killed has no footer: the streaming reader used here reads it
+up to its last complete chunk and stops at the torn tail (reported as `complete: False`).
+"""
+
+import argparse
+import csv
+import json
+import math
+import sys
+
+from mcap.exceptions import EndOfFile
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+
+TICK_TOPICS = ("/state", "/torque", "/fdi", "/gains")
+
+
+def read_mcap(path):
+    """All messages in file order, the metadata records, the attachments' names, and whether the
+    file is complete (has its footer)."""
+    schemas, channels, messages, metadata, attachments = {}, {}, [], {}, []
+    complete = True
+    with open(path, "rb") as f:
+        try:
+            for r in StreamReader(f, skip_magic=False).records:
+                if isinstance(r, Schema):
+                    schemas[r.id] = r
+                elif isinstance(r, Channel):
+                    channels[r.id] = r
+                elif isinstance(r, Message):
+                    ch = channels[r.channel_id]
+                    messages.append(
+                        (ch.topic, r.log_time, r.publish_time, json.loads(r.data))
+                    )
+                elif isinstance(r, Metadata):
+                    metadata[r.name] = dict(r.metadata)
+                elif isinstance(r, Attachment):
+                    attachments.append(r.name)
+        except EndOfFile:
+            complete = False
+    schema_of = {
+        ch.topic: json.loads(schemas[ch.schema_id].data) for ch in channels.values()
+    }
+    return messages, metadata, attachments, complete, schema_of
+
+
+def lookup(msg, path):
+    cur = msg
+    for part in path.split("."):
+        name, _, idx = part.partition("[")
+        cur = cur[name]
+        if idx:
+            cur = cur[int(idx[:-1])]
+    return cur
+
+
+def to_table(messages, metadata):
+    """The CSV's columns, one row per /state message: a tick's other messages follow its state."""
+    order = metadata["csv_column_order"]["order"].split(",")
+    sources = {c: metadata["csv_columns"][c].split(" ", 1) for c in order}
+    table = {c: [] for c in order}
+
+    def flush(tick):
+        if "/state" not in tick:
+            return
+        for c in order:
+            topic, path = sources[c]
+            msg = tick.get(topic)
+            if path == "present":
+                table[c].append(1 if msg is not None else 0)
+            else:
+                table[c].append(lookup(msg, path) if msg is not None else 0)
+
+    tick = {}
+    for topic, _, _, msg in messages:
+        if topic not in TICK_TOPICS:
+            continue
+        if topic == "/state":
+            flush(tick)
+            tick = {}
+        tick[topic] = msg
+    flush(tick)
+    return table
+
+
+def check_schemas(messages, schema_of):
+    """Every message has exactly its schema's fields with its types. Returns the problems."""
+    problems = []
+    kinds = {
+        "integer": lambda v: isinstance(v, int),
+        "number": lambda v: isinstance(v, float),
+        "string": lambda v: isinstance(v, str),
+        "array": lambda v: isinstance(v, list) and all(isinstance(x, float) for x in v),
+        "object": lambda v: isinstance(v, dict),
+    }
+    for topic, _, _, msg in messages:
+        props = schema_of[topic]["properties"]
+        if set(msg) != set(props):
+            problems.append(f"{topic}: fields {sorted(msg)} vs schema {sorted(props)}")
+        for k, p in props.items():
+            if k in msg and not kinds[p["type"]](msg[k]):
+                problems.append(f"{topic}.{k}: {msg[k]!r} is not {p['type']}")
+        if len(problems) > 10:
+            break
+    return problems
+
+
+def read_csv(path):
+    with open(path, newline="") as f:
+        rows = list(csv.reader(f))
+    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
+    return {c: [float(r[i]) for r in body] for i, c in enumerate(header)}
+
+
+def compare(table, csv_table, prefix):
+    """Exact equality, column by column. With `prefix`, the MCAP may hold fewer ticks than the
+    CSV (a killed writer): its ticks must be the CSV's first ones."""
+    n = len(table["tick"])
+    m = len(csv_table["tick"])
+    if set(table) != set(csv_table):
+        return [f"columns differ: {sorted(set(table) ^ set(csv_table))}"]
+    if n != m and not (prefix and n <= m):
+        return [f"{n} ticks in the MCAP, {m} in the CSV"]
+    bad = []
+    for c in csv_table:
+        for i in range(n):
+            a, b = float(table[c][i]), csv_table[c][i]
+            if a != b and not (math.isnan(a) and math.isnan(b)):
+                bad.append(f"{c} row {i}: mcap {a!r} csv {b!r}")
+                break
+    return bad
+
+
+def table_to_pandas(table):
+    """A pandas DataFrame of the table, if pandas is installed (None otherwise)."""
+    try:
+        import pandas
+    except ImportError:
+        return None
+    return pandas.DataFrame(table)
+
+
+def svg_plot(table, path):
+    """q1, q2 and their references against t, as an SVG polyline plot."""
+    t = table["t"]
+    series = [
+        ("q1", "#1f77b4", None),
+        ("q1_ref", "#1f77b4", "4 3"),
+        ("q2", "#d62728", None),
+        ("q2_ref", "#d62728", "4 3"),
+    ]
+    # A reference is 0 on ticks whose torque never arrived; plot only ticks that have it.
+    keep = [i for i, p in enumerate(table["torque_present"]) if p == 1] or list(range(len(t)))
+    w, h, pad = 800, 400, 50
+    t0, t1 = min(t), max(t) if max(t) > min(t) else min(t) + 1
+    ys = [table[s][i] for s, _, _ in series for i in keep]
+    y0, y1 = min(ys), max(ys) if max(ys) > min(ys) else min(ys) + 1
+
+    def xy(i, s):
+        x = pad + (t[i] - t0) / (t1 - t0) * (w - 2 * pad)
+        y = h - pad - (table[s][i] - y0) / (y1 - y0) * (h - 2 * pad)
+        return f"{x:.1f},{y:.1f}"
+
+    out = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}">',
+        f'<rect width="{w}" height="{h}" fill="white"/>',
+        f'<text x="{w / 2}" y="20" text-anchor="middle">joint angles and references (rad) vs t (s)</text>',
+        f'<text x="{pad}" y="{h - 15}">{t0:.2f} s</text>',
+        f'<text x="{w - pad}" y="{h - 15}" text-anchor="end">{t1:.2f} s</text>',
+        f'<text x="5" y="{pad}">{y1:.3f}</text><text x="5" y="{h - pad}">{y0:.3f}</text>',
+    ]
+    step = max(1, len(keep) // 2000)
+    for k, (s, color, dash) in enumerate(series):
+        pts = " ".join(xy(i, s) for i in keep[::step])
+        d = f' stroke-dasharray="{dash}"' if dash else ""
+        out.append(f'<polyline fill="none" stroke="{color}"{d} points="{pts}"/>')
+        out.append(f'<text x="{w - 120}" y="{40 + 15 * k}" fill="{color}">{s}</text>')
+    out.append("</svg>")
+    with open(path, "w") as f:
+        f.write("\n".join(out) + "\n")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("mcap")
+    ap.add_argument("--svg", help="write the joints-vs-references figure here")
+    ap.add_argument("--compare", metavar="CSV", help="check the table equals this recording.csv")
+    ap.add_argument(
+        "--prefix",
+        action="store_true",
+        help="with --compare: the MCAP may hold only the CSV's first ticks (a killed run)",
+    )
+    a = ap.parse_args()
+    messages, metadata, attachments, complete, schema_of = read_mcap(a.mcap)
+    table = to_table(messages, metadata)
+    topics = {}
+    for topic, *_ in messages:
+        topics[topic] = topics.get(topic, 0) + 1
+    ticks = table["tick"]
+    print(
+        json.dumps(
+            {
+                "complete": complete,
+                "ticks": len(ticks),
+                "first_tick": ticks[0] if ticks else None,
+                "last_tick": ticks[-1] if ticks else None,
+                "consecutive": all(b == a + 1 for a, b in zip(ticks, ticks[1:])),
+                "columns": len(table),
+                "topics": topics,
+                "attachments": attachments,
+                "events": [
+                    (m["tick"], m["kind"]) for tp, _, _, m in messages if tp == "/events"
+                ][:20],
+            }
+        )
+    )
+    problems = check_schemas(messages, schema_of)
+    if a.compare:
+        problems += compare(table, read_csv(a.compare), a.prefix)
+    if a.svg:
+        svg_plot(table, a.svg)
+        print(f"figure: {a.svg}")
+    df = table_to_pandas(table)
+    if df is not None:
+        print(f"pandas: {df.shape[0]} rows x {df.shape[1]} columns")
+    for p in problems:
+        print(f"MISMATCH {p}")
+    if problems:
+        sys.exit(1)
+    if a.compare:
+        print(f"identical: {len(table)} columns x {len(ticks)} ticks equal {a.compare}")
+
+
+if __name__ == "__main__":
+    main()
