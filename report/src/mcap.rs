@@ -294,7 +294,7 @@ impl McapRecorder {
         self.put(self.ids.gains, g, g)?;
         channels::TIMING.encode(s, &mut self.buf);
         self.put(self.ids.timing, stamp, seen.state_ns)?;
-        if s.header.tick % channels::BANDS_EVERY == 0 && self.bands.is_some() {
+        if s.header.tick.checked_rem(channels::BANDS_EVERY) == Some(0) && self.bands.is_some() {
             let b = Bands {
                 tick: s.header.tick,
                 thr: self.bands,
@@ -484,7 +484,7 @@ mod tests {
         let mut r = TickRecord {
             state: Default::default(),
             torque: Default::default(),
-            fdi: (k % 3 != 0).then(FdiSample::default),
+            fdi: (!k.is_multiple_of(3)).then(FdiSample::default),
             gains: Default::default(),
         };
         r.state.header.tick = k;
@@ -504,7 +504,7 @@ mod tests {
         r.gains.kp = [100.0 + k as f64 / 9.0, 200.0];
         r.gains.seq = k;
         // As the supervisor records it: a torque that never arrived is all zeros.
-        let present = k % 5 != 0;
+        let present = !k.is_multiple_of(5);
         if !present {
             r.torque = Default::default();
         }
