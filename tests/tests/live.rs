@@ -1,0 +1,142 @@
+//! The live view speaks the Foxglove WebSocket protocol: a client written here from the
+//! protocol's description (subprotocol `foxglove.websocket.v1`, JSON text ops, binary
+//! `messageData` frames) connects to a running stack's `live` process, subscribes to the state
+//! channel and receives every tick at the stack's 100 Hz.
+
+use stack_tests::*;
+use std::net::TcpStream;
+use std::time::{Duration, Instant};
+use tungstenite::client::IntoClientRequest;
+use tungstenite::Message;
+
+fn free_port() -> u16 {
+    let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    l.local_addr().unwrap().port()
+}
+
+type Ws = tungstenite::WebSocket<TcpStream>;
+
+/// Connects (retrying while the stack starts) with the Foxglove subprotocol.
+fn connect(addr: &str, timeout: Duration) -> Ws {
+    let t0 = Instant::now();
+    loop {
+        if let Ok(stream) = TcpStream::connect(addr) {
+            stream
+                .set_read_timeout(Some(Duration::from_secs(3)))
+                .unwrap();
+            let mut req = format!("ws://{addr}/").into_client_request().unwrap();
+            req.headers_mut().insert(
+                "Sec-WebSocket-Protocol",
+                "foxglove.websocket.v1".parse().unwrap(),
+            );
+            let (ws, resp) = tungstenite::client(req, stream).expect("websocket handshake");
+            assert_eq!(
+                resp.headers()
+                    .get("Sec-WebSocket-Protocol")
+                    .and_then(|v| v.to_str().ok()),
+                Some("foxglove.websocket.v1"),
+                "the server must accept the Foxglove subprotocol"
+            );
+            return ws;
+        }
+        assert!(t0.elapsed() < timeout, "nothing listens on {addr}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+fn text(ws: &mut Ws) -> serde_json::Value {
+    loop {
+        match ws.read().expect("a message from the live view") {
+            Message::Text(t) => return serde_json::from_str(t.as_str()).unwrap(),
+            Message::Ping(_) | Message::Pong(_) => {}
+            other => panic!("expected a text op, got {other:?}"),
+        }
+    }
+}
+
+#[test]
+#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
+fn a_foxglove_client_receives_every_state_tick_at_100_hz() {
+    let out = out_dir("live");
+    let ns = namespace("live");
+    let addr = format!("127.0.0.1:{}", free_port());
+    let sup = spawn_run(&ns, &out, &["--duration", "14", "--live", &addr]);
+    let mut ws = connect(&addr, Duration::from_secs(20));
+
+    let info = text(&mut ws);
+    assert_eq!(info["op"], "serverInfo", "{info}");
+    let adv = text(&mut ws);
+    assert_eq!(adv["op"], "advertise", "{adv}");
+    let chans = adv["channels"].as_array().unwrap();
+    let topics: Vec<&str> = chans.iter().map(|c| c["topic"].as_str().unwrap()).collect();
+    for t in [
+        "/state", "/torque", "/fdi", "/gains", "/faults", "/timing", "/bands", "/events",
+    ] {
+        assert!(topics.contains(&t), "{t} not advertised: {topics:?}");
+    }
+    let state = chans.iter().find(|c| c["topic"] == "/state").unwrap();
+    assert_eq!(state["encoding"], "json");
+    assert_eq!(state["schemaName"], "ftc.StateSample.v2");
+    assert_eq!(state["schemaEncoding"], "jsonschema");
+    let sub_id = 42u32;
+    let subscribe = serde_json::json!({
+        "op": "subscribe",
+        "subscriptions": [{"id": sub_id, "channelId": state["id"]}],
+    });
+    ws.send(Message::text(subscribe.to_string())).unwrap();
+
+    // Five seconds of samples, timed from the first one received.
+    let mut ticks = vec![];
+    let mut stamps = vec![];
+    let mut first: Option<Instant> = None;
+    let window = Duration::from_secs(5);
+    let mut last = Instant::now();
+    while first.is_none_or(|f| f.elapsed() < window) {
+        let Message::Binary(frame) = ws.read().expect("state samples") else {
+            continue;
+        };
+        assert!(frame.len() > 13 && frame[0] == 0x01, "not messageData");
+        let sub = u32::from_le_bytes(frame[1..5].try_into().unwrap());
+        assert_eq!(sub, sub_id);
+        let log_time = u64::from_le_bytes(frame[5..13].try_into().unwrap());
+        let msg: serde_json::Value = serde_json::from_slice(&frame[13..]).unwrap();
+        first.get_or_insert_with(Instant::now);
+        last = Instant::now();
+        ticks.push(msg["header"]["tick"].as_u64().unwrap());
+        stamps.push(log_time);
+    }
+    let elapsed = (last - first.unwrap()).as_secs_f64();
+    drop(ws);
+    let run = sup.wait_with_output().unwrap();
+    assert!(run.status.success(), "supervisor: {}", stderr(&run));
+
+    let gaps: Vec<(u64, u64)> = ticks
+        .windows(2)
+        .filter(|w| w[1] != w[0] + 1)
+        .map(|w| (w[0], w[1]))
+        .collect();
+    assert!(
+        gaps.is_empty(),
+        "ticks not consecutive at {gaps:?}; {}",
+        host_context(&out)
+    );
+    // Received rate over the window (the view forwards what it polls every 5 ms, so the ends of
+    // the window are uncertain by one poll, 0.1 % of 5 s) and the rate of the samples' own
+    // stamps: both must be the stack's 100 Hz within ±2 Hz.
+    let received_hz = (ticks.len() - 1) as f64 / elapsed;
+    let span_s = (stamps[stamps.len() - 1] - stamps[0]) as f64 / 1e9;
+    let stamped_hz = (ticks.len() - 1) as f64 / span_s;
+    eprintln!(
+        "{} state samples over {elapsed:.3} s: received {received_hz:.2} Hz, stamped {stamped_hz:.2} Hz",
+        ticks.len()
+    );
+    for (what, hz) in [("received", received_hz), ("stamped", stamped_hz)] {
+        assert!(
+            (98.0..=102.0).contains(&hz),
+            "{what} {hz:.2} Hz; {}",
+            host_context(&out)
+        );
+    }
+    let log = std::fs::read_to_string(out.join("logs").join("live.log")).unwrap();
+    assert!(log.contains("foxglove.websocket.v1"), "{log}");
+}
