@@ -850,3 +850,44 @@ mod tests {
         );
     }
 }
+
+#[cfg(test)]
+mod layout_tests {
+    use super::*;
+
+    /// Every series of the shipped Foxglove layout (docs/foxglove/ftc-layout.json) names a
+    /// channel and a field that exist, so the layout cannot drift from the schemas.
+    #[test]
+    fn the_foxglove_layout_plots_only_fields_that_exist() {
+        let layout: serde_json::Value =
+            serde_json::from_str(include_str!("../../docs/foxglove/ftc-layout.json")).unwrap();
+        let known: Vec<(&str, Vec<String>)> = vec![
+            (STATE.topic, STATE.paths()),
+            (TORQUE.topic, TORQUE.paths()),
+            (FDI.topic, FDI.paths()),
+            (GAINS.topic, GAINS.paths()),
+            (FAULTS.topic, FAULTS.paths()),
+            (TIMING.topic, TIMING.paths()),
+            (BANDS.topic, BANDS.paths()),
+            (EVENTS.topic, EVENTS.paths()),
+        ];
+        let mut n = 0;
+        for (id, panel) in layout["configById"].as_object().unwrap() {
+            for s in panel["paths"].as_array().into_iter().flatten() {
+                let v = s["value"].as_str().unwrap();
+                let (topic, field) = v.split_at(v.find('.').unwrap());
+                let paths = &known
+                    .iter()
+                    .find(|(t, _)| *t == topic)
+                    .unwrap_or_else(|| panic!("{id}: no channel {topic}"))
+                    .1;
+                assert!(paths.iter().any(|p| *p == field[1..]), "{id}: {v}");
+                n += 1;
+            }
+            if let Some(t) = panel.get("topicPath").and_then(|t| t.as_str()) {
+                assert!(known.iter().any(|(k, _)| *k == t), "{id}: {t}");
+            }
+        }
+        assert!(n >= 30, "{n} series");
+    }
+}
