@@ -712,6 +712,36 @@ impl EventTracker {
     }
 }
 
+fn doc_line<T: Default>(c: &Channel<T>) -> String {
+    let mut fields: Vec<&str> = vec![];
+    if c.header.is_some() {
+        fields.push("header");
+    }
+    fields.extend(c.fields.iter().map(|f| f.name));
+    format!(
+        "- `{}` (`{}`): {}. Fields: `{}`.",
+        c.topic,
+        c.schema_name,
+        c.doc,
+        fields.join(", ")
+    )
+}
+
+/// One line per channel (topic, schema, what it holds, its fields), as docs/INTERFACES.md
+/// lists them; a test keeps the two equal.
+pub fn doc_lines() -> Vec<String> {
+    vec![
+        doc_line(&STATE),
+        doc_line(&TORQUE),
+        doc_line(&FDI),
+        doc_line(&GAINS),
+        doc_line(&FAULTS),
+        doc_line(&TIMING),
+        doc_line(&BANDS),
+        doc_line(&EVENTS),
+    ]
+}
+
 /// Every channel's topic, schema name and JSON Schema, in the order a writer adds them.
 pub fn all() -> Vec<(&'static str, &'static str, String)> {
     vec![
@@ -854,6 +884,19 @@ mod tests {
 #[cfg(test)]
 mod layout_tests {
     use super::*;
+
+    /// docs/INTERFACES.md lists the channels for users of Foxglove and of the MCAP: it must be
+    /// these tables.
+    #[test]
+    fn the_documented_channels_are_the_tables() {
+        let doc = include_str!("../../docs/INTERFACES.md").replace("\n  ", " ");
+        if std::env::var_os("PRINT_CHANNEL_DOC").is_some() {
+            println!("{}", doc_lines().join("\n"));
+        }
+        for line in doc_lines() {
+            assert!(doc.contains(&line), "docs/INTERFACES.md lacks:\n{line}");
+        }
+    }
 
     /// Every series of the shipped Foxglove layout (docs/foxglove/ftc-layout.json) names a
     /// channel and a field that exist, so the layout cannot drift from the schemas.

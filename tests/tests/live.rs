@@ -140,3 +140,114 @@ fn a_foxglove_client_receives_every_state_tick_at_100_hz() {
     let log = std::fs::read_to_string(out.join("logs").join("live.log")).unwrap();
     assert!(log.contains("foxglove.websocket.v1"), "{log}");
 }
+
+/// A client that subscribes to every channel and reads until the server goes away; returns the
+/// messages it received.
+fn subscribe_all(addr: String) -> std::thread::JoinHandle<u64> {
+    std::thread::spawn(move || {
+        let mut ws = connect(&addr, Duration::from_secs(30));
+        let _info = text(&mut ws);
+        let adv = text(&mut ws);
+        let subs: Vec<serde_json::Value> = adv["channels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| serde_json::json!({"id": c["id"], "channelId": c["id"]}))
+            .collect();
+        let sub = serde_json::json!({"op": "subscribe", "subscriptions": subs});
+        ws.send(Message::text(sub.to_string())).unwrap();
+        let mut n = 0;
+        while let Ok(m) = ws.read() {
+            n += u64::from(matches!(m, Message::Binary(_)));
+        }
+        n
+    })
+}
+
+/// What one `--rt` run cost, from its report.json and recording.mcap.
+#[derive(Debug)]
+struct Cost {
+    state_to_torque_p99_us: f64,
+    deadline_misses: u64,
+    supervisor_p50_us: f64,
+    supervisor_p99_us: f64,
+    mcap_bytes: u64,
+    csv_bytes: u64,
+}
+
+fn rt_run(test: &str, duration_s: u32, extra: &[&str]) -> (Cost, std::path::PathBuf) {
+    let out = out_dir(test);
+    let ns = namespace(test);
+    let d = duration_s.to_string();
+    let mut args = vec!["--duration", d.as_str(), "--rt"];
+    args.extend_from_slice(extra);
+    let sup = spawn_run(&ns, &out, &args);
+    let o = sup.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = report(&out);
+    let size = |f: &str| std::fs::metadata(out.join(f)).map(|m| m.len()).unwrap_or(0);
+    let sup_us = &r["processes"]["supervisor"]["compute_us"];
+    (
+        Cost {
+            state_to_torque_p99_us: r["latency_us"]["state_to_torque"]["p99"].as_f64().unwrap(),
+            deadline_misses: r["deadline_misses"].as_u64().unwrap(),
+            supervisor_p50_us: sup_us["p50"].as_f64().unwrap(),
+            supervisor_p99_us: sup_us["p99"].as_f64().unwrap(),
+            mcap_bytes: size("recording.mcap"),
+            csv_bytes: size("recording.csv"),
+        },
+        out,
+    )
+}
+
+/// docs/PERFORMANCE.md ("The live view and the MCAP recording"): one 60 s `--rt` run each with
+/// the live view and a client subscribed to every channel, without it, and without the MCAP.
+#[test]
+#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests (3 minutes)"]
+fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
+    let secs = 60;
+    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    let (plain, _) = rt_run("cost-plain", secs, &[]);
+    let addr = format!("127.0.0.1:{}", free_port());
+    let client = subscribe_all(addr.clone());
+    let (live, out) = rt_run("cost-live", secs, &["--live", &addr]);
+    let received = client.join().unwrap();
+    let (nomcap, _) = rt_run("cost-nomcap", secs, &["--no-mcap"]);
+    let load2 = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    eprintln!("loadavg before {} after {}", load.trim(), load2.trim());
+    eprintln!("without the live view: {plain:?}");
+    eprintln!("with the live view and a client ({received} messages received): {live:?}");
+    eprintln!("without the MCAP: {nomcap:?}");
+    let mcap_per_min = plain.mcap_bytes as f64 * 60.0 / secs as f64;
+    eprintln!(
+        "MCAP {:.0} kB per minute (CSV {:.0} kB per minute)",
+        mcap_per_min / 1e3,
+        plain.csv_bytes as f64 * 60.0 / secs as f64 / 1e3
+    );
+    // Every tick's state, torque, fdi, gains and timing went to the client: 5 per tick at least.
+    assert!(
+        received >= 5 * 100 * (secs as u64 - 10),
+        "the client received {received} messages; {}",
+        host_context(&out)
+    );
+    // Bounds from the measured figures (docs/PERFORMANCE.md) with room for a shared machine:
+    // the round trip's p99 with the view at most 1.5 times (or 100 µs more than) the one
+    // without; deadline misses at most 5 more; the MCAP at most 1.5 times its measured size.
+    let bound = (plain.state_to_torque_p99_us * 1.5).max(plain.state_to_torque_p99_us + 100.0);
+    assert!(
+        live.state_to_torque_p99_us <= bound,
+        "p99 {} µs with the view vs {} µs without; {}",
+        live.state_to_torque_p99_us,
+        plain.state_to_torque_p99_us,
+        host_context(&out)
+    );
+    assert!(live.deadline_misses <= plain.deadline_misses + 5);
+    assert!(
+        mcap_per_min <= MCAP_BYTES_PER_MIN * 1.5,
+        "{mcap_per_min} B/min"
+    );
+}
+
+/// Bytes of recording.mcap per minute of the default run, measured: 2 738 914 bytes in 60 s
+/// (docs/PERFORMANCE.md).
+const MCAP_BYTES_PER_MIN: f64 = 2.74e6;
