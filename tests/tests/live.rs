@@ -246,6 +246,20 @@ fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
         mcap_per_min <= MCAP_BYTES_PER_MIN * 1.5,
         "{mcap_per_min} B/min"
     );
+    // The supervisor's own compute with the MCAP: measured p50 57 µs (28 µs without it) and
+    // p99 0.71 ms (the chunk's compression once every 100 ticks); bounds at +100 µs on the
+    // median and 2 ms on the p99 leave room for a shared machine and keep it a fifth of a tick.
+    assert!(
+        plain.supervisor_p50_us <= nomcap.supervisor_p50_us + 100.0,
+        "supervisor p50 {} µs with the MCAP, {} µs without",
+        plain.supervisor_p50_us,
+        nomcap.supervisor_p50_us
+    );
+    assert!(
+        plain.supervisor_p99_us <= 2000.0,
+        "supervisor p99 {} µs with the MCAP",
+        plain.supervisor_p99_us
+    );
 }
 
 /// Bytes of recording.mcap per minute of the default run, measured: 2 738 914 bytes in 60 s
