@@ -138,9 +138,9 @@ fn run_sums(proto: &ProtocolV2, case: &CaseV2, model: CusumModel) -> Sums {
     signals(proto, case, model, |r, x, _, _| {
         let x = Vecf::from_column_slice(x);
         s.gram += x * x.transpose();
-        for j in 0..2 {
-            s.xty[j] += x * r[j];
-            s.yy[j] += r[j] * r[j];
+        for ((xty, yy), r) in s.xty.iter_mut().zip(&mut s.yy).zip(r) {
+            *xty += x * r;
+            *yy += r * r;
         }
         s.n += 1;
     });
@@ -153,9 +153,8 @@ fn solve(total: &Sums) -> Result<[[f64; FEATURES]; 2], CusumFitError> {
     let a = total.gram + Gram::identity() * ridge;
     let chol = a.cholesky().ok_or(CusumFitError::Singular)?;
     let mut beta = [[0.0; FEATURES]; 2];
-    for j in 0..2 {
-        let b = chol.solve(&total.xty[j]);
-        beta[j].copy_from_slice(b.as_slice());
+    for (b, xty) in beta.iter_mut().zip(&total.xty) {
+        b.copy_from_slice(chol.solve(xty).as_slice());
     }
     Ok(beta)
 }

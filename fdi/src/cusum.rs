@@ -354,6 +354,7 @@ impl Diagnoser for CusumDiagnoser {
             .t_start
             .is_some_and(|t0| s.t + 1e-9 >= t0 + m.arm_after_s);
         let forget = (-DT / ALPHA_TAU_S).exp();
+        #[allow(clippy::needless_range_loop)] // j indexes five per-joint arrays in step
         for j in 0..2 {
             let e = Self::corrected(&m, j, r, &x_f);
             out.f_hat[j] = -e;

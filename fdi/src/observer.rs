@@ -183,8 +183,8 @@ impl Diagnoser for Observer {
                 return out;
             }
         };
-        let tau = prev_torque.tau;
-        self.r = self.momentum.update(&prev, s, tau);
+        let tau = Vector2::from(prev_torque.tau);
+        self.r = self.momentum.update(&prev, s, prev_torque.tau);
 
         let (q_hat, qd_hat) = self.predict(&prev, prev_torque.tau);
         let res = self.detector.residuals(s.q, s.qd, q_hat, qd_hat);
