@@ -53,6 +53,13 @@ struct RunArgs {
     /// Do not draw the live status line.
     #[arg(long)]
     quiet: bool,
+    /// Also run `bridge serve`: the stack's services over Zenoh (default: listens on
+    /// tcp/127.0.0.1:7447, multicast scouting off).
+    #[arg(long)]
+    bridge: bool,
+    /// An argument for the bridge, e.g. --bridge-arg=--robot=arm1 (repeatable; implies --bridge).
+    #[arg(long, allow_hyphen_values = true)]
+    bridge_arg: Vec<String>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -79,6 +86,18 @@ enum Cmd {
         /// Mean seconds between process faults (kill or stop).
         #[arg(long, default_value_t = 60.0)]
         kill_every: f64,
+    },
+    /// A live status line per robot from Zenoh (runs `bridge monitor` beside this binary).
+    Monitor {
+        /// The Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (a robot's bridge).
+        #[arg(long)]
+        zenoh: String,
+        /// Only this robot (default: every robot seen).
+        #[arg(long)]
+        robot: Option<String>,
+        /// Stop after this many seconds (default: until interrupted).
+        #[arg(long)]
+        duration: Option<f64>,
     },
     /// Talk to a running supervisor.
     Ctl {
@@ -154,6 +173,11 @@ fn real_main() -> anyhow::Result<()> {
                 kill_every_s: kill_every,
             },
         ),
+        Cmd::Monitor {
+            zenoh,
+            robot,
+            duration,
+        } => monitor_cmd(&zenoh, robot, duration),
         Cmd::Config => {
             print!("{}", supervisor::config::DEFAULT_TOML);
             Ok(())
@@ -188,6 +212,7 @@ fn run_cmd(a: &RunArgs) -> anyhow::Result<()> {
         namespace: a.namespace.clone(),
         status_line: !a.quiet,
         plots: !a.no_plots,
+        bridge: (a.bridge || !a.bridge_arg.is_empty()).then(|| a.bridge_arg.clone()),
     };
     let report = run::run(&opts)?;
     print!("{}", run::summary(&report, &a.out));
@@ -206,6 +231,22 @@ fn run_cmd(a: &RunArgs) -> anyhow::Result<()> {
         std::process::exit(130);
     }
     Ok(())
+}
+
+/// Execs `bridge monitor`: the supervisor itself does not link Zenoh.
+fn monitor_cmd(endpoint: &str, robot: Option<String>, duration: Option<f64>) -> anyhow::Result<()> {
+    use std::os::unix::process::CommandExt;
+    let exe = node::spawn::stack_binary("bridge")?;
+    let mut cmd = std::process::Command::new(&exe);
+    cmd.args(["monitor", "--connect", endpoint]);
+    if let Some(r) = robot {
+        cmd.args(["--robot", &r]);
+    }
+    if let Some(d) = duration {
+        cmd.arg(format!("--duration={d}"));
+    }
+    let err = cmd.exec();
+    Err(anyhow::anyhow!("cannot run {}: {err}", exe.display()))
 }
 
 fn report_cmd(dir: &Path) -> anyhow::Result<()> {

@@ -25,6 +25,8 @@ pub(super) struct Children {
     pub fdi: Option<FdiProc>,
     /// The fdi warming up during a swap.
     pub candidate: Option<FdiProc>,
+    /// The Zenoh bridge (`--bridge`): outside the loop, never restarted.
+    pub bridge: Option<ChildProc>,
 }
 
 impl Children {
@@ -50,6 +52,7 @@ impl Children {
             .chain(self.controller.iter_mut())
             .chain(self.fdi.iter_mut().map(|f| &mut f.proc))
             .chain(self.candidate.iter_mut().map(|f| &mut f.proc))
+            .chain(self.bridge.iter_mut())
     }
 
     /// SIGTERM to all (plant first, so that ticking stops), then reap each.
@@ -118,6 +121,14 @@ impl Launcher {
             instance,
             proc: ChildProc::spawn(variant, &program, &args, &log)?,
         })
+    }
+
+    /// Spawns `bridge serve` on this namespace with the extra arguments given.
+    pub fn spawn_bridge(&self, extra: &[String]) -> anyhow::Result<ChildProc> {
+        let mut a: Vec<String> = vec!["serve".into(), "--namespace".into(), self.namespace.clone()];
+        a.extend(extra.iter().cloned());
+        let exe = spawn::stack_binary("bridge")?;
+        ChildProc::spawn("bridge", &exe, &a, &self.logs.join("bridge.log"))
     }
 
     fn common(&self) -> Common<'_> {

@@ -137,6 +137,8 @@ pub(super) struct ProcMeters {
     /// None until the process has been sampled once.
     pub procs: PerRole<Option<ProcTrack>>,
     pub supervisor: Option<ProcTrack>,
+    /// The Zenoh bridge of `--bridge`.
+    pub bridge: Option<ProcTrack>,
     pub last_sample: Instant,
 }
 
@@ -145,6 +147,7 @@ impl ProcMeters {
         Self {
             procs: PerRole::default(),
             supervisor: None,
+            bridge: None,
             // The first loop iteration samples at once.
             last_sample: Instant::now() - Duration::from_secs(2),
         }
@@ -168,6 +171,11 @@ impl Session<'_> {
         pm.supervisor
             .get_or_insert_with(ProcTrack::new)
             .sample(std::process::id(), self.started);
+        if let Some(pid) = self.children.bridge.as_ref().map(|c| c.pid) {
+            pm.bridge
+                .get_or_insert_with(ProcTrack::new)
+                .sample(pid, self.started);
+        }
         self.status.update(
             self.ticks.next,
             self.m.last_misses,
@@ -205,6 +213,12 @@ impl Session<'_> {
             report
                 .processes
                 .insert("supervisor".into(), p.stats(&m.supervisor_compute));
+        }
+        if let Some(p) = &pm.bridge {
+            // The bridge has no per-tick compute of its own to report.
+            report
+                .processes
+                .insert("bridge".into(), p.stats(&Default::default()));
         }
         report.wall_s = self.started.elapsed().as_secs_f64();
         report

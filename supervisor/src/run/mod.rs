@@ -45,6 +45,8 @@ pub struct RunOptions {
     pub status_line: bool,
     /// Render the PNG plots into `out` at the end.
     pub plots: bool,
+    /// Spawn `bridge serve` with these extra arguments (docs/INTERFACES.md, "Over Zenoh").
+    pub bridge: Option<Vec<String>>,
 }
 
 pub fn run(opts: &RunOptions) -> anyhow::Result<Report> {
@@ -68,6 +70,9 @@ pub fn run_with(opts: &RunOptions, process_faults: &[ProcessFault]) -> anyhow::R
     spawn::stack_binary("controller")?;
     if cfg.fdi.variants.values().any(|v| v.command.is_none()) {
         spawn::stack_binary("fdi")?;
+    }
+    if opts.bridge.is_some() {
+        spawn::stack_binary("bridge")?;
     }
     signals::install_termination_handler();
     let rt = node::rt::apply(cfg.pinning.supervisor, false, 0);
@@ -238,11 +243,17 @@ impl<'o> Session<'o> {
     /// that the first tick has them.
     fn start(&mut self, bus: &Bus) -> anyhow::Result<()> {
         let cfg = &self.opts.config;
+        // The bridge subscribes before the first tick, but nothing waits for it.
+        if let Some(extra) = &self.opts.bridge {
+            self.children.bridge = Some(self.launcher.spawn_bridge(extra)?);
+        }
         self.children.controller = Some(self.launcher.spawn_controller()?);
         if cfg.fdi_enabled() {
             self.children.fdi = Some(self.launcher.spawn_fdi(&cfg.fdi.active)?);
         }
-        let expected = 2 + usize::from(cfg.fdi_enabled());
+        let expected = 2
+            + usize::from(cfg.fdi_enabled())
+            + usize::from(self.children.bridge.is_some());
         wait_connected(bus, expected, &mut self.children)?;
         self.children.plant = Some(self.launcher.spawn_plant(expected, None)?);
         self.watch.expected_subscribers = expected;

@@ -75,6 +75,19 @@ impl Session<'_> {
     /// Reaps children, detects hangs, restarts the dead per policy.
     pub(super) fn watch_children(&mut self, bus: &Bus) -> anyhow::Result<()> {
         self.kill_hung();
+        if let Some(status) = self.children.bridge.as_mut().and_then(|c| c.poll_exit()) {
+            // Outside the loop: the run goes on without it, and a restarted plant no longer
+            // waits for its subscription.
+            let c = self.children.bridge.take().expect("the bridge that exited");
+            eprintln!(
+                "supervisor: warning: the bridge exited ({}); the run goes on without it; its \
+                 log {} ends with:\n{}",
+                spawn::describe(&status),
+                c.log.display(),
+                c.log_tail(4)
+            );
+            self.watch.expected_subscribers = self.watch.expected_subscribers.saturating_sub(1);
+        }
         for role in Role::ALL {
             if let Some(status) = self.children.get_mut(role).and_then(|c| c.poll_exit()) {
                 self.died(role, status)?;

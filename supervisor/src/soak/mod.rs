@@ -167,6 +167,7 @@ pub fn soak(
         namespace: namespace.to_string(),
         status_line,
         plots: false,
+        bridge: None,
     };
     let report = run::run_with(&opts, &sched.process_faults)?;
     let rec = Recording::read(&out.join("recording.csv"))?;

@@ -1,0 +1,223 @@
+//! The stack over Zenoh (docs/INTERFACES.md, "Over Zenoh"): a live run's bridge and other Zenoh
+//! peers on loopback — the latency probe, the remote monitor, a Python client that decodes the
+//! state key from the documented layout alone, and a remote fdi swapped in through the bridge.
+//!
+//! Every peer here connects to an explicit 127.0.0.1 endpoint; multicast scouting is off in all
+//! of them.
+
+use stack_tests::*;
+use std::process::{Command, Output, Stdio};
+use std::time::Duration;
+
+/// A loopback TCP port that was free a moment ago.
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .expect("bind 127.0.0.1:0")
+        .port()
+}
+
+fn endpoint() -> String {
+    format!("tcp/127.0.0.1:{}", free_port())
+}
+
+fn text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
+/// `bridge latency`'s JSON line.
+fn latency(ep: &str, robot: &str, ns: &str, count: usize) -> serde_json::Value {
+    let o = Command::new(bin("bridge"))
+        .args(["latency", "--connect", ep, "--robot", robot, "--namespace", ns])
+        .args(["--count", &count.to_string(), "--timeout", "20"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "bridge latency: {}", text(&o));
+    serde_json::from_slice(&o.stdout).unwrap_or_else(|e| panic!("{e}: {}", text(&o)))
+}
+
+const FAULT_CFG: &str = "[scenario]\nfaults = [{ time = 3.0, joint = 1, alpha = 0.5 }]\n";
+
+#[test]
+#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
+fn a_live_stack_reaches_zenoh_peers_on_loopback() {
+    let out = out_dir("zbridge");
+    let ns = namespace("zbridge");
+    let ep = endpoint();
+    let cfg = config(&out, FAULT_CFG);
+    let listen = format!("--bridge-arg=--listen={ep}");
+    let sup = spawn_run(
+        &ns,
+        &out,
+        &[
+            "--duration",
+            "9",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--bridge",
+            &listen,
+            "--bridge-arg=--robot=r1",
+        ],
+    );
+    wait_for_ticks(&out, 20, Duration::from_secs(20));
+
+    // Peer 2: every state sample of 3 s, in order, from publication to receipt.
+    let lat = latency(&ep, "r1", &ns, 300);
+    eprintln!("state → zenoh subscriber on loopback: {lat}");
+    assert_eq!(lat["count"], 300);
+    assert_eq!(lat["gaps"], 0, "state samples lost on the way: {lat}");
+    // Measured p99 ≈ 0.3–1.5 ms on this 2-core machine (docs/PERFORMANCE.md); the bound is one
+    // tick: a bridge that kept a sample for a tick would be late for a remote fdi.
+    assert!(lat["p99_us"].as_f64().unwrap() < 10_000.0, "{lat}");
+
+    // Peer 3: the remote monitor, through the supervisor's own command.
+    let mon = supervisor(&["monitor", "--zenoh", &ep, "--robot", "r1", "--duration", "3.5"]);
+    let mon_text = text(&mon);
+    eprintln!("supervisor monitor:\n{mon_text}");
+    assert!(mon.status.success(), "{mon_text}");
+    let lines: Vec<&str> = mon_text
+        .lines()
+        .filter(|l| l.starts_with(&format!("robot r1 ns {ns}:")))
+        .collect();
+    assert!(lines.len() >= 2, "{mon_text}");
+    let rate = |l: &str| -> f64 {
+        let w: Vec<&str> = l.split_whitespace().collect();
+        let i = w.iter().position(|x| *x == "rate").unwrap();
+        w[i + 1].parse().unwrap()
+    };
+    // After the first line (a partial window), a 100 Hz stack shows about 100 Hz.
+    for l in &lines[1..] {
+        assert!((80.0..=120.0).contains(&rate(l)), "{l}");
+        assert!(l.contains(" misses ") && l.contains(" alpha_hat "), "{l}");
+    }
+
+    let run = sup.wait_with_output().unwrap();
+    assert!(run.status.success(), "supervisor: {}", stderr(&run));
+    let r = report(&out);
+    // The fault at 3 s was isolated on joint 1, and the monitor saw what the supervisor saw.
+    let iso = r["detections"][0]["isolated_joint"].as_u64();
+    eprintln!("detections: {}", r["detections"]);
+    if iso == Some(1) {
+        assert!(
+            lines.last().unwrap().contains("alarm 1 isolated 1"),
+            "{}",
+            lines.last().unwrap()
+        );
+    }
+    let bridge = &r["processes"]["bridge"];
+    eprintln!(
+        "bridge cpu {} %, rss {} kB; state→torque p99 {} µs",
+        bridge["cpu_pct"], bridge["rss_kb_max"], r["latency_us"]["state_to_torque"]["p99"]
+    );
+    assert!(bridge["cpu_pct"].as_f64().is_some(), "{}", r["processes"]);
+    let log = std::fs::read_to_string(out.join("logs/bridge.log")).unwrap();
+    assert!(log.contains("samples mirrored out"), "the bridge did not end cleanly: {log}");
+    assert!(nodes_of(&ns).is_empty(), "left behind: {:?}", nodes_of(&ns));
+}
+
+fn python() -> String {
+    std::env::var("FTC_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
+}
+
+#[test]
+#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
+fn a_python_zenoh_client_decodes_the_state_key() {
+    let py = python();
+    let v = Command::new(&py)
+        .args([
+            "-c",
+            "import importlib.metadata, zenoh; print(importlib.metadata.version('eclipse-zenoh'))",
+        ])
+        .output();
+    match v {
+        Ok(o) if o.status.success() => {
+            let v = String::from_utf8_lossy(&o.stdout).trim().to_string();
+            eprintln!("{py}: eclipse-zenoh {v}");
+            assert_eq!(v, "1.10.2", "docs/INTERFACES.md pins eclipse-zenoh==1.10.2");
+        }
+        other => {
+            let why = other.map(|o| text(&o)).unwrap_or_else(|e| e.to_string());
+            let msg = format!(
+                "the eclipse-zenoh Python package is not importable by {py} ({}); install it \
+                 (pip install eclipse-zenoh==1.10.2, .ci/run does so into a venv) and set \
+                 FTC_PYTHON",
+                why.lines().last().unwrap_or("")
+            );
+            assert!(!in_ci(), "CI=true: the Zenoh client test must run, but {msg}");
+            eprintln!("SKIPPED: {msg}");
+            return;
+        }
+    }
+    let out = out_dir("zpy");
+    let ns = namespace("zpy");
+    let ep = endpoint();
+    let cfg = config(
+        &out,
+        "[fdi]\nactive = \"none\"\n[scenario]\nfaults = [{ time = 0.5, joint = 2, alpha = 0.5 }]\n",
+    );
+    let listen = format!("--bridge-arg=--listen={ep}");
+    let sup = spawn_run(
+        &ns,
+        &out,
+        &[
+            "--duration",
+            "5",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--bridge",
+            &listen,
+            "--bridge-arg=--robot=pyarm",
+        ],
+    );
+    let script = bin_dir().join("../../scripts/zenoh_state.py");
+    let client = Command::new(&py)
+        .arg(&script)
+        .args(["--connect", &ep, "--robot", "pyarm", "--namespace", &ns])
+        .args(["--count", "150", "--timeout", "20"])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let run = sup.wait_with_output().unwrap();
+    let printed = String::from_utf8_lossy(&client.stdout);
+    assert!(client.status.success(), "python: {}", text(&client));
+    assert!(run.status.success(), "supervisor: {}", stderr(&run));
+    let lines: Vec<Vec<&str>> = printed
+        .lines()
+        .map(|l| l.split_whitespace().collect::<Vec<_>>())
+        .collect();
+    eprintln!(
+        "the Python client's first and last samples:\n{}\n{}",
+        printed.lines().next().unwrap_or(""),
+        printed.lines().last().unwrap_or("")
+    );
+    assert_eq!(lines.len(), 150, "{printed}");
+    let rec = report::record::Recording::read(&out.join("recording.csv")).unwrap();
+    let col = |name| rec.col(name).unwrap();
+    let (tick, q1, q2, a2) = (col("tick"), col("q1"), col("q2"), col("alpha2_true"));
+    let mut ticks = vec![];
+    let mut faulted = 0;
+    for w in &lines {
+        // `tick N  t T s  q1 Q1  q2 Q2 rad  alpha A1,A2`
+        assert_eq!((w.len(), w[0], w[5], w[10]), (12, "tick", "q1", "alpha"), "{w:?}");
+        let k: u64 = w[1].parse().unwrap();
+        let t: f64 = w[3].parse().unwrap();
+        assert!((t - k as f64 * ipc_types::DT).abs() <= 0.005 + 1e-9, "{w:?}");
+        let row = tick.iter().position(|&x| x == k as f64).expect("tick recorded");
+        let (p1, p2): (f64, f64) = (w[6].parse().unwrap(), w[8].parse().unwrap());
+        assert!((p1 - q1[row]).abs() <= 5e-6 && (p2 - q2[row]).abs() <= 5e-6, "{w:?}");
+        let alpha2: f64 = w[11].split(',').nth(1).unwrap().parse().unwrap();
+        assert!((alpha2 - a2[row]).abs() <= 0.005, "{w:?}");
+        faulted += usize::from(alpha2 > 0.0);
+        ticks.push(k);
+    }
+    assert!(ticks.windows(2).all(|w| w[1] == w[0] + 1), "{ticks:?}");
+    assert!(faulted > 0, "the fault on joint 2 from 0.5 s is not in the samples read");
+}
