@@ -34,9 +34,10 @@ impl Mode {
 /// The Zenoh options every bridge command takes.
 #[derive(Debug, Clone, Args)]
 pub struct ZenohArgs {
-    /// Zenoh mode.
-    #[arg(long, value_enum, default_value_t = Mode::Peer)]
-    pub mode: Mode,
+    /// Zenoh mode (default: peer for `serve`; client for the commands that connect to it, so
+    /// that the bridge routes between them: Zenoh peers do not forward for other peers).
+    #[arg(long, value_enum)]
+    pub mode: Option<Mode>,
     /// Endpoint to listen on, e.g. tcp/127.0.0.1:7447 (repeatable; `none`: listen nowhere).
     #[arg(long)]
     pub listen: Vec<String>,
@@ -73,9 +74,13 @@ pub fn endpoints(a: &ZenohArgs, role: Role) -> (Vec<String>, Vec<String>) {
 /// The settings the session is opened with, as (key, JSON5 value) pairs over Zenoh's defaults.
 pub fn settings(a: &ZenohArgs, role: Role) -> Vec<(&'static str, String)> {
     let (listen, connect) = endpoints(a, role);
+    let mode = a.mode.unwrap_or(match role {
+        Role::Listener => Mode::Peer,
+        Role::Connector => Mode::Client,
+    });
     let list = |v: &[String]| serde_json::to_string(v).expect("strings serialize");
     vec![
-        ("mode", format!("\"{}\"", a.mode.as_str())),
+        ("mode", format!("\"{}\"", mode.as_str())),
         // Always set, even empty: a router's default listens on every interface.
         ("listen/endpoints", list(&listen)),
         ("connect/endpoints", list(&connect)),
@@ -119,7 +124,7 @@ mod tests {
 
     fn args(listen: &[&str], connect: &[&str]) -> ZenohArgs {
         ZenohArgs {
-            mode: Mode::Peer,
+            mode: None,
             listen: listen.iter().map(|s| s.to_string()).collect(),
             connect: connect.iter().map(|s| s.to_string()).collect(),
             robot: None,
@@ -136,9 +141,11 @@ mod tests {
         assert_eq!(get(&s, "listen/endpoints"), r#"["tcp/127.0.0.1:7447"]"#);
         assert_eq!(get(&s, "connect/endpoints"), "[]");
         assert_eq!(get(&s, "scouting/multicast/enabled"), "false");
+        assert_eq!(get(&s, "mode"), r#""peer""#);
         let c = settings(&args(&[], &[]), Role::Connector);
         assert_eq!(get(&c, "listen/endpoints"), "[]");
         assert_eq!(get(&c, "connect/endpoints"), r#"["tcp/127.0.0.1:7447"]"#);
+        assert_eq!(get(&c, "mode"), r#""client""#);
         assert_eq!(get(&c, "scouting/multicast/enabled"), "false");
     }
 
@@ -156,7 +163,7 @@ mod tests {
     fn every_setting_is_one_zenoh_accepts() {
         for mode in [Mode::Peer, Mode::Client, Mode::Router] {
             let mut a = args(&[], &["tcp/127.0.0.1:7001"]);
-            a.mode = mode;
+            a.mode = Some(mode);
             let mut cfg = zenoh::Config::default();
             for (k, v) in settings(&a, Role::Connector) {
                 cfg.insert_json5(k, &v).unwrap_or_else(|e| panic!("{k}: {e}"));

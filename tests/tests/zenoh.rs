@@ -99,7 +99,7 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
     assert!(run.status.success(), "supervisor: {}", stderr(&run));
     let r = report(&out);
     // The fault at 3 s was isolated on joint 1, and the monitor saw what the supervisor saw.
-    let iso = r["detections"][0]["isolated_joint"].as_u64();
+    let iso = r["detections"][0]["joint"].as_u64();
     eprintln!("detections: {}", r["detections"]);
     if iso == Some(1) {
         assert!(
@@ -220,4 +220,208 @@ fn a_python_zenoh_client_decodes_the_state_key() {
     }
     assert!(ticks.windows(2).all(|w| w[1] == w[0] + 1), "{ticks:?}");
     assert!(faulted > 0, "the fault on joint 2 from 0.5 s is not in the samples read");
+}
+
+/// Two network namespaces joined by a veth pair, removed again on drop: "robot" holds the
+/// stack and its bridge, "remote" the remote diagnosis. Addresses exist only inside them.
+struct NetPair {
+    robot: String,
+    remote: String,
+    veth_robot: String,
+}
+
+const ROBOT_ADDR: &str = "198.18.0.1";
+const REMOTE_ADDR: &str = "198.18.0.2";
+
+fn ip(args: &[&str]) -> Result<(), String> {
+    let o = Command::new("ip")
+        .args(args)
+        .output()
+        .map_err(|e| format!("cannot run ip: {e}"))?;
+    if o.status.success() {
+        Ok(())
+    } else {
+        Err(format!("ip {}: {}", args.join(" "), text(&o).trim()))
+    }
+}
+
+impl NetPair {
+    fn create(tag: &str) -> Result<Self, String> {
+        let id = std::process::id() % 100_000;
+        let n = Self {
+            robot: format!("ftc{tag}r{id}"),
+            remote: format!("ftc{tag}f{id}"),
+            veth_robot: format!("vr{id}"),
+        };
+        let veth_remote = format!("vf{id}");
+        ip(&["netns", "add", &n.robot])?;
+        ip(&["netns", "add", &n.remote])?;
+        let (r, f) = (n.robot.as_str(), n.remote.as_str());
+        let steps: [&[&str]; 9] = [
+            &["link", "add", &n.veth_robot, "type", "veth", "peer", "name", &veth_remote],
+            &["link", "set", &n.veth_robot, "netns", r],
+            &["link", "set", &veth_remote, "netns", f],
+            &["-n", r, "addr", "add", &format!("{ROBOT_ADDR}/30"), "dev", &n.veth_robot],
+            &["-n", f, "addr", "add", &format!("{REMOTE_ADDR}/30"), "dev", &veth_remote],
+            &["-n", r, "link", "set", "lo", "up"],
+            &["-n", f, "link", "set", "lo", "up"],
+            &["-n", r, "link", "set", &n.veth_robot, "up"],
+            &["-n", f, "link", "set", &veth_remote, "up"],
+        ];
+        for s in steps {
+            ip(s)?;
+        }
+        Ok(n)
+    }
+
+    /// Cuts (false) or restores (true) the link, from the robot's side.
+    fn link(&self, up: bool) {
+        let state = if up { "up" } else { "down" };
+        ip(&["-n", &self.robot, "link", "set", &self.veth_robot, state]).unwrap();
+    }
+
+    /// `program args…` inside namespace `netns`.
+    fn exec(netns: &str, program: &std::path::Path) -> Command {
+        let mut c = Command::new("ip");
+        c.args(["netns", "exec", netns]).arg(program);
+        c
+    }
+}
+
+impl Drop for NetPair {
+    fn drop(&mut self) {
+        // Deleting a namespace deletes the veth end inside it, and so the pair.
+        let _ = ip(&["netns", "del", &self.robot]);
+        let _ = ip(&["netns", "del", &self.remote]);
+    }
+}
+
+/// Kills a child it owns on drop (the test's own background processes).
+struct Reap(std::process::Child);
+
+impl Drop for Reap {
+    fn drop(&mut self) {
+        // SAFETY: signalling a child this test spawned and has not reaped yet.
+        unsafe { libc::kill(self.0.id() as i32, libc::SIGTERM) };
+        let t0 = std::time::Instant::now();
+        while t0.elapsed() < Duration::from_secs(3) {
+            if let Ok(Some(_)) = self.0.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+#[test]
+#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
+fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
+    let net = match NetPair::create("z") {
+        Ok(n) => n,
+        Err(why) => {
+            let msg = format!("network namespaces are refused here ({why})");
+            assert!(!in_ci(), "CI=true: the network-namespace test must run, but {msg}");
+            eprintln!("SKIPPED: {msg}");
+            return;
+        }
+    };
+    let out = out_dir("znet");
+    let ns = namespace("znet");
+    let remote_ns = namespace("znetf");
+    let robot_ep = format!("tcp/{ROBOT_ADDR}:7447");
+    // The remote host: its own iceoryx2 namespace, fed only through Zenoh.
+    let fdi = Reap(
+        NetPair::exec(&net.remote, &bin("fdi"))
+            .args(["serve", "--method", "manfis", "--instance", "7"])
+            .args(["--namespace", &remote_ns])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    let remote_bridge = Reap(
+        NetPair::exec(&net.remote, &bin("bridge"))
+            .args(["remote-fdi", "--namespace", &remote_ns, "--stack-namespace", &ns])
+            .args(["--robot", "r1", "--connect", &robot_ep])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap(),
+    );
+    // The robot: the stack with its bridge; the remote fdi is the variant "remote", a relay
+    // that connects to the bridge; swapped in at 2 s, the fault at 6 s, the link cut at 10 s
+    // for 3 s.
+    let cfg = config(
+        &out,
+        &format!(
+            "[run]\nduration = 20.0\n[fdi]\nactive = \"observer\"\n\
+             [fdi.variants.remote]\ncommand = [\"{}\", \"fdi-relay\", \"--robot\", \"r1\", \
+             \"--connect\", \"{robot_ep}\"]\n\
+             [scenario]\nfaults = [{{ time = 6.0, joint = 1, alpha = 0.5 }}]\n\
+             swaps = [{{ time = 2.0, to = \"remote\" }}]\n",
+            bin("bridge").display()
+        ),
+    );
+    let sup = NetPair::exec(&net.robot, &bin("supervisor"))
+        .args(["run", "--namespace", &ns, "--out"])
+        .arg(&out)
+        .args(["--no-plots", "--quiet", "--config", cfg.to_str().unwrap()])
+        .args(["--bridge", &format!("--bridge-arg=--listen={robot_ep}")])
+        .arg("--bridge-arg=--robot=r1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for_ticks(&out, 300, Duration::from_secs(40));
+    // Across the veth pair, from the remote namespace: the state's publication → receipt.
+    let lat = {
+        let o = NetPair::exec(&net.remote, &bin("bridge"))
+            .args(["latency", "--connect", &robot_ep, "--robot", "r1", "--namespace", &ns])
+            .args(["--count", "200", "--timeout", "10"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "bridge latency: {}", text(&o));
+        serde_json::from_slice::<serde_json::Value>(&o.stdout).unwrap()
+    };
+    eprintln!("state → zenoh subscriber across the namespaces: {lat}");
+    assert_eq!(lat["gaps"], 0, "{lat}");
+    wait_for_ticks(&out, 1000, Duration::from_secs(40));
+    net.link(false);
+    std::thread::sleep(Duration::from_secs(3));
+    net.link(true);
+    let run = sup.wait_with_output().unwrap();
+    drop(remote_bridge);
+    drop(fdi);
+    let run_err = stderr(&run);
+    eprintln!("supervisor stderr:\n{run_err}");
+    assert!(run.status.success(), "supervisor: {run_err}");
+    let r = report(&out);
+    eprintln!(
+        "swaps {} refusals {} detections {} restarts {} lost {}",
+        r["fdi_swaps"], r["fdi_swap_refusals"], r["detections"], r["restarts"], r["lost_samples"]
+    );
+    // The remote fdi was swapped in, and it detected and isolated the fault on joint 1.
+    assert_eq!(r["fdi_swaps"][0]["to"], "remote", "{}", r["fdi_swaps"]);
+    let d = &r["detections"][0];
+    assert_eq!(d["fdi"], "remote", "{d}");
+    assert_eq!(d["joint"], 1, "{d}");
+    // The cut: the silent relay was killed as hung and restarted, and the run went on to its end
+    // with every tick recorded.
+    let restarts = r["restarts"].as_array().unwrap();
+    assert!(
+        restarts.iter().any(|x| x["reason"].as_str().unwrap_or("").contains("hung")),
+        "{restarts:?}"
+    );
+    assert_eq!(r["ticks"], 2000, "{}", r["ticks"]);
+    let rec = report::record::Recording::read(&out.join("recording.csv")).unwrap();
+    let (tick, comp1) = (rec.col("tick").unwrap(), rec.col("comp1").unwrap());
+    assert_eq!(tick.len(), 2000, "every tick recorded");
+    // The fallback: through the silence and the relay's restarts the compensation that the
+    // remote fdi's isolation put in force stays (a silent fdi is no cleared fault).
+    let cut = tick.iter().position(|&k| k == 1000.0).unwrap();
+    let held = comp1[cut..].iter().cloned().fold(f64::INFINITY, f64::min);
+    assert!(held > 1.0, "the compensation was dropped after the cut: min comp1 {held}");
+    assert!(nodes_of(&ns).is_empty(), "left behind: {:?}", nodes_of(&ns));
 }
