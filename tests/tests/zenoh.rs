@@ -70,9 +70,11 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
     eprintln!("state → zenoh subscriber on loopback: {lat}");
     assert_eq!(lat["count"], 300);
     assert_eq!(lat["gaps"], 0, "state samples lost on the way: {lat}");
-    // Measured p99 ≈ 0.3–1.5 ms on this 2-core machine (docs/PERFORMANCE.md); the bound is one
-    // tick: a bridge that kept a sample for a tick would be late for a remote fdi.
-    assert!(lat["p99_us"].as_f64().unwrap() < 10_000.0, "{lat}");
+    // Measured p50 ≈ 0.4 ms, p99 3–7 ms while other builds loaded this 2-core machine
+    // (docs/PERFORMANCE.md); the bound is two ticks, so a bridge that held samples back by more
+    // than that fails.
+    assert!(lat["p99_us"].as_f64().unwrap() < 20_000.0, "{lat}");
+    assert!(lat["p50_us"].as_f64().unwrap() < 5_000.0, "{lat}");
 
     // Peer 3: the remote monitor, through the supervisor's own command.
     let mon = supervisor(&["monitor", "--zenoh", &ep, "--robot", "r1", "--duration", "3.5"]);
@@ -98,15 +100,18 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
     let run = sup.wait_with_output().unwrap();
     assert!(run.status.success(), "supervisor: {}", stderr(&run));
     let r = report(&out);
-    // The fault at 3 s was isolated on joint 1, and the monitor saw what the supervisor saw.
-    let iso = r["detections"][0]["joint"].as_u64();
+    // The monitor saw what the supervisor recorded: each line's alarm and isolation are those
+    // of the fdi output it names.
+    let d = &r["detections"][0];
     eprintln!("detections: {}", r["detections"]);
-    if iso == Some(1) {
-        assert!(
-            lines.last().unwrap().contains("alarm 1 isolated 1"),
-            "{}",
-            lines.last().unwrap()
-        );
+    assert_eq!(d["joint"], 1, "the fault at 3 s on joint 1: {d}");
+    let (det, iso) = (d["tick"].as_u64().unwrap(), d["isolation_tick"].as_u64().unwrap());
+    for l in &lines {
+        let w: Vec<&str> = l.split_whitespace().collect();
+        let at = |k: &str| w[w.iter().position(|x| *x == k).unwrap() + 1];
+        let k: u64 = at("fdi_tick").parse().unwrap();
+        assert_eq!(at("alarm"), if k >= det { "1" } else { "0" }, "{l}");
+        assert_eq!(at("isolated"), if k >= iso { "1" } else { "-" }, "{l}");
     }
     let bridge = &r["processes"]["bridge"];
     eprintln!(
