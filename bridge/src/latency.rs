@@ -84,7 +84,12 @@ pub fn run(a: &LatencyArgs) -> anyhow::Result<()> {
         .ok_or_else(|| anyhow::anyhow!("no state sample on {key} within {} s", a.timeout))?;
     println!("{}", serde_json::to_string(&s)?);
     if s.count < a.count {
-        anyhow::bail!("only {} of {} samples on {key} within {} s", s.count, a.count, a.timeout);
+        anyhow::bail!(
+            "only {} of {} samples on {key} within {} s",
+            s.count,
+            a.count,
+            a.timeout
+        );
     }
     Ok(())
 }

@@ -98,10 +98,12 @@ impl Board {
 fn line(robot: &str, ns: &str, v: &View, rate: f64, now: Instant) -> String {
     let mut out = format!("robot {robot} ns {ns}:");
     match &v.state {
-        Some(s) => out += &format!(
-            " tick {} t {:.2} s rate {rate:.1} Hz misses {} safety {}",
-            s.header.tick, s.t, s.deadline_misses, s.safety_mode
-        ),
+        Some(s) => {
+            out += &format!(
+                " tick {} t {:.2} s rate {rate:.1} Hz misses {} safety {}",
+                s.header.tick, s.t, s.deadline_misses, s.safety_mode
+            )
+        }
         None => out += " no state yet",
     }
     match &v.fdi {
@@ -214,7 +216,11 @@ mod tests {
         assert!(b.take("ftc/arm2/x/state", wire::to_bytes(&s2), t0));
         let lines = b.lines(t0 + Duration::from_millis(500));
         assert_eq!(lines.len(), 2);
-        assert!(lines[0].starts_with("robot arm1 ns ftc: tick 49"), "{}", lines[0]);
+        assert!(
+            lines[0].starts_with("robot arm1 ns ftc: tick 49"),
+            "{}",
+            lines[0]
+        );
         assert!(lines[0].contains("rate 100.0 Hz misses 2"), "{}", lines[0]);
         assert!(
             lines[0].contains("alarm 1 isolated 1 alpha_hat 0.500,0.000"),

@@ -40,7 +40,13 @@ macro_rules! wire {
         }
     )*};
 }
-wire!(StateSample, TorqueSample, FdiSample, GainsSample, FaultCommand);
+wire!(
+    StateSample,
+    TorqueSample,
+    FdiSample,
+    GainsSample,
+    FaultCommand
+);
 
 /// The sample's bytes, as they lie in shared memory.
 pub fn to_bytes<T: Wire>(s: &T) -> &[u8] {
@@ -103,7 +109,11 @@ mod tests {
         let b = to_bytes(&f).to_vec();
         assert!(matches!(
             from_bytes::<FdiSample>(&b[..100]),
-            Err(WireError::Size { got: 100, want: 144, .. })
+            Err(WireError::Size {
+                got: 100,
+                want: 144,
+                ..
+            })
         ));
         assert!(from_bytes::<StateSample>(&b).is_err());
         let mut old = f;

@@ -98,7 +98,11 @@ pub fn settings(a: &ZenohArgs, role: Role) -> Vec<(&'static str, String)> {
     ]
 }
 
-/// Opens the Zenoh session.
+/// How often a command that connects tries again while its endpoint is not up.
+const RETRY_OPEN: std::time::Duration = std::time::Duration::from_millis(500);
+
+/// Opens the Zenoh session. A connecting command waits for its endpoint (a Zenoh client refuses
+/// to open without one), trying again every 0.5 s until it is up or the process is told to stop.
 pub fn open(a: &ZenohArgs, role: Role) -> anyhow::Result<zenoh::Session> {
     use zenoh::Wait;
     let mut cfg = zenoh::Config::default();
@@ -106,9 +110,20 @@ pub fn open(a: &ZenohArgs, role: Role) -> anyhow::Result<zenoh::Session> {
         cfg.insert_json5(k, &v)
             .map_err(|e| anyhow::anyhow!("zenoh setting {k} = {v}: {e}"))?;
     }
-    zenoh::open(cfg)
-        .wait()
-        .map_err(|e| anyhow::anyhow!("cannot open the zenoh session: {e}"))
+    let mut told = false;
+    loop {
+        match zenoh::open(cfg.clone()).wait() {
+            Ok(s) => return Ok(s),
+            Err(e) if role == Role::Connector && !node::signals::termination_requested() => {
+                if !told {
+                    eprintln!("bridge: waiting for {:?}: {e}", endpoints(a, role).1);
+                    told = true;
+                }
+                std::thread::sleep(RETRY_OPEN);
+            }
+            Err(e) => anyhow::bail!("cannot open the zenoh session: {e}"),
+        }
+    }
 }
 
 /// The robot name in force, checked.
@@ -166,7 +181,8 @@ mod tests {
             a.mode = Some(mode);
             let mut cfg = zenoh::Config::default();
             for (k, v) in settings(&a, Role::Connector) {
-                cfg.insert_json5(k, &v).unwrap_or_else(|e| panic!("{k}: {e}"));
+                cfg.insert_json5(k, &v)
+                    .unwrap_or_else(|e| panic!("{k}: {e}"));
             }
             // A router's own default would listen on every interface.
             let listen = cfg.get_json("listen/endpoints").unwrap();

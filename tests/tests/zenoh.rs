@@ -32,7 +32,15 @@ fn text(o: &Output) -> String {
 /// `bridge latency`'s JSON line.
 fn latency(ep: &str, robot: &str, ns: &str, count: usize) -> serde_json::Value {
     let o = Command::new(bin("bridge"))
-        .args(["latency", "--connect", ep, "--robot", robot, "--namespace", ns])
+        .args([
+            "latency",
+            "--connect",
+            ep,
+            "--robot",
+            robot,
+            "--namespace",
+            ns,
+        ])
         .args(["--count", &count.to_string(), "--timeout", "20"])
         .output()
         .unwrap();
@@ -77,7 +85,15 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
     assert!(lat["p50_us"].as_f64().unwrap() < 5_000.0, "{lat}");
 
     // Peer 3: the remote monitor, through the supervisor's own command.
-    let mon = supervisor(&["monitor", "--zenoh", &ep, "--robot", "r1", "--duration", "3.5"]);
+    let mon = supervisor(&[
+        "monitor",
+        "--zenoh",
+        &ep,
+        "--robot",
+        "r1",
+        "--duration",
+        "3.5",
+    ]);
     let mon_text = text(&mon);
     eprintln!("supervisor monitor:\n{mon_text}");
     assert!(mon.status.success(), "{mon_text}");
@@ -105,7 +121,10 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
     let d = &r["detections"][0];
     eprintln!("detections: {}", r["detections"]);
     assert_eq!(d["joint"], 1, "the fault at 3 s on joint 1: {d}");
-    let (det, iso) = (d["tick"].as_u64().unwrap(), d["isolation_tick"].as_u64().unwrap());
+    let (det, iso) = (
+        d["tick"].as_u64().unwrap(),
+        d["isolation_tick"].as_u64().unwrap(),
+    );
     for l in &lines {
         let w: Vec<&str> = l.split_whitespace().collect();
         let at = |k: &str| w[w.iter().position(|x| *x == k).unwrap() + 1];
@@ -120,7 +139,10 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
     );
     assert!(bridge["cpu_pct"].as_f64().is_some(), "{}", r["processes"]);
     let log = std::fs::read_to_string(out.join("logs/bridge.log")).unwrap();
-    assert!(log.contains("samples mirrored out"), "the bridge did not end cleanly: {log}");
+    assert!(
+        log.contains("samples mirrored out"),
+        "the bridge did not end cleanly: {log}"
+    );
     assert!(nodes_of(&ns).is_empty(), "left behind: {:?}", nodes_of(&ns));
 }
 
@@ -156,7 +178,10 @@ fn a_python_zenoh_client_decodes_the_state_key() {
                  FTC_PYTHON",
                 why.lines().last().unwrap_or("")
             );
-            assert!(!in_ci(), "CI=true: the Zenoh client test must run, but {msg}");
+            assert!(
+                !in_ci(),
+                "CI=true: the Zenoh client test must run, but {msg}"
+            );
             eprintln!("SKIPPED: {msg}");
             return;
         }
@@ -211,20 +236,36 @@ fn a_python_zenoh_client_decodes_the_state_key() {
     let mut faulted = 0;
     for w in &lines {
         // `tick N  t T s  q1 Q1  q2 Q2 rad  alpha A1,A2`
-        assert_eq!((w.len(), w[0], w[5], w[10]), (12, "tick", "q1", "alpha"), "{w:?}");
+        assert_eq!(
+            (w.len(), w[0], w[5], w[10]),
+            (12, "tick", "q1", "alpha"),
+            "{w:?}"
+        );
         let k: u64 = w[1].parse().unwrap();
         let t: f64 = w[3].parse().unwrap();
-        assert!((t - k as f64 * ipc_types::DT).abs() <= 0.005 + 1e-9, "{w:?}");
-        let row = tick.iter().position(|&x| x == k as f64).expect("tick recorded");
+        assert!(
+            (t - k as f64 * ipc_types::DT).abs() <= 0.005 + 1e-9,
+            "{w:?}"
+        );
+        let row = tick
+            .iter()
+            .position(|&x| x == k as f64)
+            .expect("tick recorded");
         let (p1, p2): (f64, f64) = (w[6].parse().unwrap(), w[8].parse().unwrap());
-        assert!((p1 - q1[row]).abs() <= 5e-6 && (p2 - q2[row]).abs() <= 5e-6, "{w:?}");
+        assert!(
+            (p1 - q1[row]).abs() <= 5e-6 && (p2 - q2[row]).abs() <= 5e-6,
+            "{w:?}"
+        );
         let alpha2: f64 = w[11].split(',').nth(1).unwrap().parse().unwrap();
         assert!((alpha2 - a2[row]).abs() <= 0.005, "{w:?}");
         faulted += usize::from(alpha2 > 0.0);
         ticks.push(k);
     }
     assert!(ticks.windows(2).all(|w| w[1] == w[0] + 1), "{ticks:?}");
-    assert!(faulted > 0, "the fault on joint 2 from 0.5 s is not in the samples read");
+    assert!(
+        faulted > 0,
+        "the fault on joint 2 from 0.5 s is not in the samples read"
+    );
 }
 
 /// Two network namespaces joined by a veth pair, removed again on drop: "robot" holds the
@@ -263,11 +304,36 @@ impl NetPair {
         ip(&["netns", "add", &n.remote])?;
         let (r, f) = (n.robot.as_str(), n.remote.as_str());
         let steps: [&[&str]; 9] = [
-            &["link", "add", &n.veth_robot, "type", "veth", "peer", "name", &veth_remote],
+            &[
+                "link",
+                "add",
+                &n.veth_robot,
+                "type",
+                "veth",
+                "peer",
+                "name",
+                &veth_remote,
+            ],
             &["link", "set", &n.veth_robot, "netns", r],
             &["link", "set", &veth_remote, "netns", f],
-            &["-n", r, "addr", "add", &format!("{ROBOT_ADDR}/30"), "dev", &n.veth_robot],
-            &["-n", f, "addr", "add", &format!("{REMOTE_ADDR}/30"), "dev", &veth_remote],
+            &[
+                "-n",
+                r,
+                "addr",
+                "add",
+                &format!("{ROBOT_ADDR}/30"),
+                "dev",
+                &n.veth_robot,
+            ],
+            &[
+                "-n",
+                f,
+                "addr",
+                "add",
+                &format!("{REMOTE_ADDR}/30"),
+                "dev",
+                &veth_remote,
+            ],
             &["-n", r, "link", "set", "lo", "up"],
             &["-n", f, "link", "set", "lo", "up"],
             &["-n", r, "link", "set", &n.veth_robot, "up"],
@@ -327,7 +393,10 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
         Ok(n) => n,
         Err(why) => {
             let msg = format!("network namespaces are refused here ({why})");
-            assert!(!in_ci(), "CI=true: the network-namespace test must run, but {msg}");
+            assert!(
+                !in_ci(),
+                "CI=true: the network-namespace test must run, but {msg}"
+            );
             eprintln!("SKIPPED: {msg}");
             return;
         }
@@ -348,7 +417,13 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
     );
     let remote_bridge = Reap(
         NetPair::exec(&net.remote, &bin("bridge"))
-            .args(["remote-fdi", "--namespace", &remote_ns, "--stack-namespace", &ns])
+            .args([
+                "remote-fdi",
+                "--namespace",
+                &remote_ns,
+                "--stack-namespace",
+                &ns,
+            ])
             .args(["--robot", "r1", "--connect", &robot_ep])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
@@ -356,15 +431,15 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
             .unwrap(),
     );
     // The robot: the stack with its bridge; the remote fdi is the variant "remote", a relay
-    // that connects to the bridge; swapped in at 2 s, the fault at 6 s, the link cut at 10 s
-    // for 3 s.
+    // that connects to the bridge; swapped in at 2 s, the fault at 4 s (isolated about 4 s
+    // later), the link cut at 12 s for 3 s.
     let cfg = config(
         &out,
         &format!(
-            "[run]\nduration = 20.0\n[fdi]\nactive = \"observer\"\n\
+            "[run]\nduration = 22.0\n[fdi]\nactive = \"observer\"\n\
              [fdi.variants.remote]\ncommand = [\"{}\", \"fdi-relay\", \"--robot\", \"r1\", \
              \"--connect\", \"{robot_ep}\"]\n\
-             [scenario]\nfaults = [{{ time = 6.0, joint = 1, alpha = 0.5 }}]\n\
+             [scenario]\nfaults = [{{ time = 4.0, joint = 1, alpha = 0.5 }}]\n\
              swaps = [{{ time = 2.0, to = \"remote\" }}]\n",
             bin("bridge").display()
         ),
@@ -383,7 +458,15 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
     // Across the veth pair, from the remote namespace: the state's publication → receipt.
     let lat = {
         let o = NetPair::exec(&net.remote, &bin("bridge"))
-            .args(["latency", "--connect", &robot_ep, "--robot", "r1", "--namespace", &ns])
+            .args([
+                "latency",
+                "--connect",
+                &robot_ep,
+                "--robot",
+                "r1",
+                "--namespace",
+                &ns,
+            ])
             .args(["--count", "200", "--timeout", "10"])
             .output()
             .unwrap();
@@ -392,7 +475,7 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
     };
     eprintln!("state → zenoh subscriber across the namespaces: {lat}");
     assert_eq!(lat["gaps"], 0, "{lat}");
-    wait_for_ticks(&out, 1000, Duration::from_secs(40));
+    wait_for_ticks(&out, 1200, Duration::from_secs(40));
     net.link(false);
     std::thread::sleep(Duration::from_secs(3));
     net.link(true);
@@ -416,17 +499,27 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
     // with every tick recorded.
     let restarts = r["restarts"].as_array().unwrap();
     assert!(
-        restarts.iter().any(|x| x["reason"].as_str().unwrap_or("").contains("hung")),
+        restarts
+            .iter()
+            .any(|x| x["reason"].as_str().unwrap_or("").contains("hung")),
         "{restarts:?}"
     );
-    assert_eq!(r["ticks"], 2000, "{}", r["ticks"]);
+    assert_eq!(r["ticks"], 2200, "{}", r["ticks"]);
     let rec = report::record::Recording::read(&out.join("recording.csv")).unwrap();
     let (tick, comp1) = (rec.col("tick").unwrap(), rec.col("comp1").unwrap());
-    assert_eq!(tick.len(), 2000, "every tick recorded");
+    assert_eq!(tick.len(), 2200, "every tick recorded");
     // The fallback: through the silence and the relay's restarts the compensation that the
     // remote fdi's isolation put in force stays (a silent fdi is no cleared fault).
-    let cut = tick.iter().position(|&k| k == 1000.0).unwrap();
+    let cut = tick.iter().position(|&k| k == 1200.0).unwrap();
+    let iso = d["isolation_tick"].as_u64().unwrap();
+    assert!(
+        iso < 1150,
+        "isolated at tick {iso}, too late to see the fallback at the cut"
+    );
     let held = comp1[cut..].iter().cloned().fold(f64::INFINITY, f64::min);
-    assert!(held > 1.0, "the compensation was dropped after the cut: min comp1 {held}");
+    assert!(
+        held > 1.0,
+        "the compensation was dropped after the cut: min comp1 {held}"
+    );
     assert!(nodes_of(&ns).is_empty(), "left behind: {:?}", nodes_of(&ns));
 }

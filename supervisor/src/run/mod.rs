@@ -251,9 +251,8 @@ impl<'o> Session<'o> {
         if cfg.fdi_enabled() {
             self.children.fdi = Some(self.launcher.spawn_fdi(&cfg.fdi.active)?);
         }
-        let expected = 2
-            + usize::from(cfg.fdi_enabled())
-            + usize::from(self.children.bridge.is_some());
+        let expected =
+            2 + usize::from(cfg.fdi_enabled()) + usize::from(self.children.bridge.is_some());
         wait_connected(bus, expected, &mut self.children)?;
         self.children.plant = Some(self.launcher.spawn_plant(expected, None)?);
         self.watch.expected_subscribers = expected;
