@@ -137,7 +137,19 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
         "bridge cpu {} %, rss {} kB; state→torque p99 {} µs",
         bridge["cpu_pct"], bridge["rss_kb_max"], r["latency_us"]["state_to_torque"]["p99"]
     );
-    assert!(bridge["cpu_pct"].as_f64().is_some(), "{}", r["processes"]);
+    // Measured 1.1–1.3 % of one core at 100 Hz with five services mirrored (docs/PERFORMANCE.md);
+    // ten times that is a bridge that polls or copies far more than it should.
+    let cpu = bridge["cpu_pct"].as_f64().unwrap();
+    assert!(cpu > 0.0 && cpu < 12.0, "bridge cpu {cpu} %");
+    // The tick does not wait for the bridge: state→torque p99 measured 141–197 µs with it and
+    // 217 µs without it in the same pair of runs; 2 ms is far above both and far below the
+    // plant's 5 ms budget.
+    let p99 = r["latency_us"]["state_to_torque"]["p99"].as_f64().unwrap();
+    assert!(p99 < 2000.0, "state→torque p99 {p99} µs with the bridge on");
+    for pid in bridge["pid"].as_array().unwrap() {
+        let pid = pid.as_u64().unwrap() as u32;
+        assert!(!pid_exists(pid), "bridge pid {pid} still exists");
+    }
     let log = std::fs::read_to_string(out.join("logs/bridge.log")).unwrap();
     assert!(
         log.contains("samples mirrored out"),
@@ -475,6 +487,9 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
     };
     eprintln!("state → zenoh subscriber across the namespaces: {lat}");
     assert_eq!(lat["gaps"], 0, "{lat}");
+    // Measured p50 0.36–0.46 ms, p99 0.6–4.4 ms (docs/PERFORMANCE.md); bounds as on loopback.
+    assert!(lat["p50_us"].as_f64().unwrap() < 5_000.0, "{lat}");
+    assert!(lat["p99_us"].as_f64().unwrap() < 20_000.0, "{lat}");
     wait_for_ticks(&out, 1200, Duration::from_secs(40));
     net.link(false);
     std::thread::sleep(Duration::from_secs(3));
