@@ -137,7 +137,7 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
         "bridge cpu {} %, rss {} kB; state→torque p99 {} µs",
         bridge["cpu_pct"], bridge["rss_kb_max"], r["latency_us"]["state_to_torque"]["p99"]
     );
-    // Measured 1.1–1.3 % of one core at 100 Hz with five services mirrored (docs/PERFORMANCE.md);
+    // Measured 1.1–1.6 % of one core at 100 Hz with five services mirrored (docs/PERFORMANCE.md);
     // ten times that is a bridge that polls or copies far more than it should.
     let cpu = bridge["cpu_pct"].as_f64().unwrap();
     assert!(cpu > 0.0 && cpu < 12.0, "bridge cpu {cpu} %");
