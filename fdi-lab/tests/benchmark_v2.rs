@@ -90,6 +90,7 @@ fn v2_realistic_plant_with_the_retrained_model() {
         ("manfis", 2, 0.1, 80, 4.05),
         ("manfis-paper", 2, 0.1, 89, 4.03),
         ("observer", 0, 0.2, 96, 0.37),
+        ("cusum", 0, 0.05, 96, 0.09),
     ] {
         let s = &r.methods[m];
         assert_eq!(s.false_alarms, fa, "{m}");
@@ -101,9 +102,16 @@ fn v2_realistic_plant_with_the_retrained_model() {
             "{m}: {k}/{n}, documented {isolated}"
         );
         let d = s.families["abrupt"].isolation_delay_s.p50;
-        assert!(
-            (d - delay).abs() < 0.1 * delay,
-            "{m}: {d} s, documented {delay} s"
-        );
+        // The cusum's 0.09 s is 9 ticks: ±10 % would be less than a tick, so ±1 tick.
+        let tol = (0.1 * delay).max(0.0101);
+        assert!((d - delay).abs() < tol, "{m}: {d} s, documented {delay} s");
     }
+    // The cusum method's incipient and two-joint figures (docs/FDI.md, "The CUSUM method on
+    // protocol v2"): 79 of 80 incipient faults detected before α reached 0.2 (±2 cases), 76 of
+    // 80 two-joint cases with both joints isolated (±2).
+    let c = &r.methods["cusum"].families;
+    let early = c["incipient"].detected_before_alpha_0_2.unwrap();
+    assert!((early.k as i64 - 79).abs() <= 2, "{early:?}");
+    let two = &c["two-joint"].isolation;
+    assert!((two.k as i64 - 76).abs() <= 2, "{two:?}");
 }

@@ -59,6 +59,13 @@ struct RunArgs {
     /// Serve the run live over the Foxglove WebSocket protocol (the `live` process) at ADDR.
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     live: Option<String>,
+    /// Also run `bridge serve`: the stack's services over Zenoh (default: listens on
+    /// tcp/127.0.0.1:7447, multicast scouting off).
+    #[arg(long)]
+    bridge: bool,
+    /// An argument for the bridge, e.g. --bridge-arg=--robot=arm1 (repeatable; implies --bridge).
+    #[arg(long, allow_hyphen_values = true)]
+    bridge_arg: Vec<String>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -95,6 +102,18 @@ enum Cmd {
         /// Mean seconds between process faults (kill or stop).
         #[arg(long, default_value_t = 60.0)]
         kill_every: f64,
+    },
+    /// A live status line per robot from Zenoh (runs `bridge monitor` beside this binary).
+    Monitor {
+        /// The Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (a robot's bridge).
+        #[arg(long)]
+        zenoh: String,
+        /// Only this robot (default: every robot seen).
+        #[arg(long)]
+        robot: Option<String>,
+        /// Stop after this many seconds (default: until interrupted).
+        #[arg(long)]
+        duration: Option<f64>,
     },
     /// Talk to a running supervisor.
     Ctl {
@@ -170,6 +189,11 @@ fn real_main() -> anyhow::Result<()> {
                 kill_every_s: kill_every,
             },
         ),
+        Cmd::Monitor {
+            zenoh,
+            robot,
+            duration,
+        } => monitor_cmd(&zenoh, robot, duration),
         Cmd::Config => {
             print!("{}", supervisor::config::DEFAULT_TOML);
             Ok(())
@@ -206,6 +230,7 @@ fn run_cmd(a: &RunArgs) -> anyhow::Result<()> {
         plots: !a.no_plots,
         mcap: !a.no_mcap,
         live: a.live.clone(),
+        bridge: (a.bridge || !a.bridge_arg.is_empty()).then(|| a.bridge_arg.clone()),
     };
     let report = run::run(&opts)?;
     print!("{}", run::summary(&report, &a.out));
@@ -224,6 +249,22 @@ fn run_cmd(a: &RunArgs) -> anyhow::Result<()> {
         std::process::exit(130);
     }
     Ok(())
+}
+
+/// Execs `bridge monitor`: the supervisor itself does not link Zenoh.
+fn monitor_cmd(endpoint: &str, robot: Option<String>, duration: Option<f64>) -> anyhow::Result<()> {
+    use std::os::unix::process::CommandExt;
+    let exe = node::spawn::stack_binary("bridge")?;
+    let mut cmd = std::process::Command::new(&exe);
+    cmd.args(["monitor", "--connect", endpoint]);
+    if let Some(r) = robot {
+        cmd.args(["--robot", &r]);
+    }
+    if let Some(d) = duration {
+        cmd.arg(format!("--duration={d}"));
+    }
+    let err = cmd.exec();
+    Err(anyhow::anyhow!("cannot run {}: {err}", exe.display()))
 }
 
 /// The recording of a run directory, from the CSV or the MCAP (the same table either way).

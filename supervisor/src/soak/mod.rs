@@ -169,6 +169,7 @@ pub fn soak(
         plots: false,
         mcap: true,
         live: None,
+        bridge: None,
     };
     let report = run::run_with(&opts, &sched.process_faults)?;
     let rec = Recording::read(&out.join("recording.csv"))?;
