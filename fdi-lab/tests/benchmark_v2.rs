@@ -27,7 +27,7 @@ fn v2_ideal_plant_figures_hold() {
         "{} h",
         r.healthy_hours
     );
-    for m in ["manfis", "manfis-paper", "observer"] {
+    for m in ["manfis", "manfis-paper", "observer", "cusum"] {
         let s = &r.methods[m];
         // Documented: 0 false alarms in 10 h; the count is exact in lockstep simulation.
         assert_eq!(s.false_alarms, 0, "{m}");
@@ -41,6 +41,7 @@ fn v2_ideal_plant_figures_hold() {
         ("manfis", 85.4),
         ("manfis-paper", 94.8),
         ("observer", 100.0),
+        ("cusum", 100.0),
     ] {
         let (k, n_m) = iso(&r, m);
         assert_eq!(n_m, n);
@@ -54,6 +55,8 @@ fn v2_ideal_plant_figures_hold() {
     let d = |m: &str| r.methods[m].families["abrupt"].isolation_delay_s.p50;
     assert!((d("observer") - 0.31).abs() < 0.031, "{}", d("observer"));
     assert!((d("manfis") - 4.01).abs() < 0.401, "{}", d("manfis"));
+    // cusum: 0.08 s, 8 ticks; ±1 tick (±10 % is less than one).
+    assert!((d("cusum") - 0.08).abs() < 0.0101, "{}", d("cusum"));
 }
 
 #[test]
