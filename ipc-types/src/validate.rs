@@ -196,4 +196,102 @@ mod tests {
         };
         assert!(gains(&g).is_err());
     }
+
+    #[test]
+    fn torque_and_fdi_samples_are_checked_field_by_field() {
+        let t = TorqueSample {
+            header: Header::new(1, 0),
+            tau: [MAX_TORQUE, -MAX_TORQUE],
+            ..Default::default()
+        };
+        // The limit itself is plausible: only beyond it is absurd.
+        assert_eq!(torque(&t), Ok(()));
+        let bad = TorqueSample {
+            tau: [0.0, f64::NEG_INFINITY],
+            ..t
+        };
+        assert!(matches!(
+            torque(&bad),
+            Err(SampleError::NotFinite { field: "tau", .. })
+        ));
+        let other = TorqueSample {
+            header: Header {
+                layout_version: LAYOUT_VERSION + 1,
+                ..t.header
+            },
+            ..t
+        };
+        assert!(matches!(
+            torque(&other),
+            Err(SampleError::LayoutVersion { .. })
+        ));
+
+        let f = FdiSample {
+            header: Header::new(1, 0),
+            alpha_hat: [10.0, -10.0],
+            isolated_joint: 2,
+            ..Default::default()
+        };
+        assert_eq!(fdi(&f), Ok(()));
+        for joint in [0, 1] {
+            assert_eq!(
+                fdi(&FdiSample {
+                    isolated_joint: joint,
+                    ..f
+                }),
+                Ok(())
+            );
+        }
+        assert_eq!(
+            fdi(&FdiSample {
+                isolated_joint: 3,
+                ..f
+            }),
+            Err(SampleError::Invalid {
+                field: "isolated_joint",
+                value: 3
+            })
+        );
+        assert!(matches!(
+            fdi(&FdiSample {
+                alpha_hat: [10.5, 0.0],
+                ..f
+            }),
+            Err(SampleError::Absurd {
+                field: "alpha_hat",
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn gains_at_the_limits_are_accepted() {
+        let g = GainsSample {
+            header: Header::new(0, 0),
+            kp: [MAX_GAIN; 2],
+            comp: [1.0, 100.0],
+            ..Default::default()
+        };
+        assert_eq!(gains(&g), Ok(()));
+        assert!(gains(&GainsSample {
+            kp: [MAX_GAIN * 1.01, 0.0],
+            ..g
+        })
+        .is_err());
+    }
+
+    #[test]
+    fn a_reset_stream_accepts_any_tick_again() {
+        let mut o = TickOrder::default();
+        assert_eq!(o.last(), None);
+        o.accept(7).unwrap();
+        assert_eq!(o.last(), Some(7));
+        assert!(o.accept(3).is_err());
+        // The refused tick is not remembered.
+        assert_eq!(o.last(), Some(7));
+        o.reset();
+        assert_eq!(o.last(), None);
+        assert_eq!(o.accept(0), Ok(()));
+        assert_eq!(o.last(), Some(0));
+    }
 }
