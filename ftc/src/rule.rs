@@ -530,4 +530,141 @@ mod tests {
         }
         assert!(FtcRule::parse("magic").unwrap_err().contains("magic"));
     }
+
+    /// gs-sudden or gs isolated at tick 500 (α̂ 0.5 on joint 1), the alarm cleared at tick 800.
+    fn cleared_at_800(rule: FtcRule) -> Vec<GainsSample> {
+        let mut s = FtcSupervisor::new(FtcConfig::new(rule, Gains::damped()), vec![]);
+        (0..4000u64)
+            .map(|k| {
+                let f = match k {
+                    0..=99 | 800.. => fdi(k, false, 0, 0.0, 0),
+                    100..=499 => fdi(k, true, 0, 0.0, 100),
+                    _ => fdi(k, true, 1, 0.5, 100),
+                };
+                s.on_tick(&state(k), Some(&f))
+            })
+            .collect()
+    }
+
+    #[test]
+    fn raised_gains_ramp_back_to_base_after_a_clear_and_settle_exactly() {
+        for rule in [FtcRule::GsSudden, FtcRule::Gs] {
+            let g = cleared_at_800(rule);
+            let raised = g[799].kp[0];
+            assert!(raised > 149.0, "{rule:?}: Kp1 {raised} before the clear");
+            // The way back is the first-order ramp (τ = ramp_s = 1 s), not a step.
+            let a = 1.0 - (-DT).exp();
+            let first = 100.0 + (raised - 100.0) * (1.0 - a);
+            assert!(
+                (g[800].kp[0] - first).abs() < 1e-9,
+                "{rule:?}: {} vs {first}",
+                g[800].kp[0]
+            );
+            let after_1s = 100.0 + (raised - 100.0) * (-1.0f64).exp();
+            assert!((g[899].kp[0] - after_1s).abs() < 1e-6, "{rule:?}");
+            // Then exactly the base gains, and the published sequence stops moving.
+            let last = g[3999];
+            assert_eq!((last.kp, last.ki, last.kv), (g[0].kp, g[0].ki, g[0].kv));
+            assert_eq!(g[3000].seq, last.seq, "{rule:?}: seq still moving");
+            assert!(last.seq > g[799].seq);
+        }
+    }
+
+    #[test]
+    fn the_compensation_ramp_has_the_configured_time_constant() {
+        for ramp_s in [0.5, 2.0] {
+            let mut cfg = FtcConfig::new(FtcRule::Comp, Gains::damped());
+            cfg.ramp_s = ramp_s;
+            let mut s = FtcSupervisor::new(cfg, vec![]);
+            let mut comp = vec![];
+            for k in 0..1000u64 {
+                let f = if k < 500 {
+                    fdi(k, false, 0, 0.0, 0)
+                } else {
+                    fdi(k, true, 1, 0.5, 500)
+                };
+                comp.push(s.on_tick(&state(k), Some(&f)).comp[0]);
+            }
+            // Target 1/(1 − 0.5) = 2, reached as 2 − e^(−n·DT/ramp_s) after n steps.
+            let n = (ramp_s / DT).round() as usize;
+            let expect = 2.0 - (-1.0f64).exp();
+            assert!(
+                (comp[499 + n] - expect).abs() < 1e-9,
+                "ramp_s {ramp_s}: {} vs {expect}",
+                comp[499 + n]
+            );
+        }
+    }
+
+    #[test]
+    fn a_change_of_any_single_gain_is_published() {
+        // Bases with only one non-zero gain: the other two stay 0 under eq. (5), and the
+        // change must still reach the controller (a new seq).
+        for base in [
+            Gains::uniform(100.0, 0.0, 0.0),
+            Gains::uniform(0.0, 500.0, 0.0),
+            Gains::uniform(0.0, 0.0, 20.0),
+        ] {
+            let mut s = FtcSupervisor::new(FtcConfig::new(FtcRule::GsSudden, base), vec![]);
+            s.on_tick(&state(0), Some(&fdi(0, false, 0, 0.0, 0)));
+            let g = s.on_tick(&state(1), Some(&fdi(1, true, 2, 0.5, 1)));
+            assert_eq!(g.seq, 1, "{base:?}");
+            assert_eq!(g.kp[1], base.kp[1] * 1.5);
+            assert_eq!(g.ki[1], base.ki[1] * 1.5);
+            assert_eq!(g.kv[1], base.kv[1] * 1.5);
+        }
+    }
+
+    #[test]
+    fn gs_counts_from_the_fdi_detection_tick_or_from_the_first_alarm_seen() {
+        let t_of = |k: u64| k as f64 * DT;
+        let kp = |t: f64, t_det: f64| 100.0 * (1.0 + 0.5 * (1.0 - (-(t - t_det)).exp()));
+        // The first alarm this supervisor sees (tick 150) says detection was at tick 100.
+        let mut s = FtcSupervisor::new(FtcConfig::new(FtcRule::Gs, Gains::damped()), vec![]);
+        let mut g = s.on_tick(&state(0), None);
+        for k in 150..300 {
+            g = s.on_tick(&state(k), Some(&fdi(k, true, 1, 0.5, 100)));
+        }
+        assert!((g.kp[0] - kp(t_of(299), 1.0)).abs() < 1e-9, "{}", g.kp[0]);
+        // An alarm without a detection tick counts from when it was first seen.
+        let mut s = FtcSupervisor::new(FtcConfig::new(FtcRule::Gs, Gains::damped()), vec![]);
+        for k in 150..300 {
+            let mut f = fdi(k, true, 1, 0.5, 0);
+            f.detection_tick = ipc_types::NO_TICK;
+            g = s.on_tick(&state(k), Some(&f));
+        }
+        assert!((g.kp[0] - kp(t_of(299), 1.5)).abs() < 1e-9, "{}", g.kp[0]);
+    }
+
+    #[test]
+    fn invalid_fdi_outputs_are_ignored() {
+        let mut s = FtcSupervisor::new(FtcConfig::new(FtcRule::GsSudden, Gains::damped()), vec![]);
+        let mut f = fdi(1, true, 1, 0.5, 1);
+        f.valid = 0;
+        let g = s.on_tick(&state(1), Some(&f));
+        assert_eq!((g.seq, g.kp), (0, [100.0; 2]));
+        assert_eq!(s.isolation(), None);
+    }
+
+    #[test]
+    fn each_fault_is_sent_exactly_fault_lead_ahead_in_time_order_with_its_own_seq() {
+        let mut s = FtcSupervisor::new(
+            FtcConfig::new(FtcRule::None, Gains::damped()),
+            vec![FaultSpec::abrupt(24.0, 2, 0.3), FaultSpec::abrupt(0.34, 1, 0.5)],
+        );
+        let mut sent = vec![];
+        for k in 0..3000u64 {
+            s.due_faults(k as f64 * DT, |c| sent.push((k, c)));
+        }
+        assert_eq!(sent.len(), 2);
+        // 0.34 − 0.1 is tick 24, though 24·DT + 0.1 rounds just below 0.34.
+        let ticks: Vec<u64> = sent.iter().map(|(k, _)| *k).collect();
+        assert_eq!(ticks, [24, 2390]);
+        for (i, (k, c)) in sent.iter().enumerate() {
+            assert_eq!(c.header.tick, *k);
+            assert_eq!(c.seq, i as u64 + 1);
+        }
+        assert_eq!((sent[0].1.joint, sent[0].1.start_time), (1, 0.34));
+        assert_eq!((sent[1].1.joint, sent[1].1.alpha), (2, 0.3));
+    }
 }
