@@ -207,4 +207,96 @@ mod tests {
         }
         assert_eq!(passed, Some(80));
     }
+
+    #[test]
+    fn residuals_of_both_joints() {
+        let mut d = Detector::default();
+        d.residuals([1.0, 2.0], [3.0, 4.0], [0.5, 1.5], [2.0, 1.0]);
+        let r = d.residuals([1.0, 2.0], [3.0, -4.0], [0.25, 1.0], [2.5, -1.0]);
+        assert_eq!(r.r_q, [0.75, 1.0]);
+        assert_eq!(r.r_qd, [0.5, -3.0]);
+        assert!((r.r_q_dot[0] - 0.25 / DT).abs() < 1e-9);
+        assert!((r.r_q_dot[1] - 0.5 / DT).abs() < 1e-9);
+    }
+
+    #[test]
+    fn thresholds_widen_each_side_by_margin_times_half_the_band() {
+        let mut c = Calibrator::default();
+        for x in [-1.0, 3.0, 0.5] {
+            c.add(&Residuals {
+                r_q: [x, 2.0 * x],
+                r_qd: [x, 0.0],
+                r_q_dot: [-x, x],
+            });
+        }
+        let t = c.thresholds(0.25);
+        // [−1, 3]: half-width 2, widened by 0.5 on each side.
+        assert_eq!(t.r_q[0], (-1.5, 3.5));
+        assert_eq!(t.r_q[1], (-3.0, 7.0));
+        assert_eq!(t.r_q_dot[0], (-3.5, 1.5));
+        // A residual that never moved still gets a band (of 1e-12), never an inverted one.
+        assert!(t.r_qd[1].0 < 0.0 && t.r_qd[1].1 > 0.0 && t.r_qd[1].1 < 1e-12);
+    }
+
+    #[test]
+    fn the_band_is_closed_and_every_residual_of_either_joint_can_cross_it() {
+        let thr = Thresholds {
+            r_q: [(-1.0, 1.0), (-2.0, 2.0)],
+            r_qd: [(-3.0, 3.0), (-4.0, 4.0)],
+            r_q_dot: [(-5.0, 5.0), (-6.0, 6.0)],
+        };
+        // Residual k of joint j set to v, every other residual 0.
+        let one = |j: usize, k: usize, v: f64| {
+            let mut r = Residuals::default();
+            [&mut r.r_q, &mut r.r_qd, &mut r.r_q_dot][k][j] = v;
+            r
+        };
+        for j in 0..2 {
+            for k in 0..3 {
+                let band = [thr.r_q, thr.r_qd, thr.r_q_dot][k][j];
+                for (edge, side) in [(band.0, -1.0), (band.1, 1.0)] {
+                    // On the edge: still healthy (calibration extremes with margin 0 are).
+                    assert!(
+                        !crosses(&one(j, k, edge), &thr),
+                        "joint {j} residual {k} at {edge}"
+                    );
+                    let beyond = edge + side * 1e-6;
+                    assert!(
+                        crosses(&one(j, k, beyond), &thr),
+                        "joint {j} residual {k} at {beyond}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn arming_at_exactly_arm_after_s_and_the_first_alarm_tick_is_kept() {
+        let thr = Thresholds {
+            r_q: [(-1.0, 1.0); 2],
+            r_qd: [(-1.0, 1.0); 2],
+            r_q_dot: [(-1.0, 1.0); 2],
+        };
+        let big = Residuals {
+            r_q: [0.0, 5.0],
+            ..Default::default()
+        };
+        let mut d = Detector::default();
+        assert!(!d.check(99, 0.99, &big, &thr));
+        // A tick time that is ARM_AFTER_S up to rounding already counts.
+        assert!(d.check(100, ARM_AFTER_S - 1e-12, &big, &thr));
+        assert!(d.check(150, 1.5, &big, &thr));
+        assert_eq!(d.alarm_tick, Some(100));
+    }
+
+    #[test]
+    fn continuity_passes_at_exactly_the_minimum_duration() {
+        let mut c = Continuity::default();
+        assert!(!c.update(2.0, true, 0.5));
+        assert!(!c.update(2.25, true, 0.5));
+        assert!(c.update(2.5, true, 0.5));
+        assert!(c.update(2.75, true, 0.5));
+        assert!(!c.update(3.0, false, 0.5));
+        assert!(!c.update(3.25, true, 0.5));
+    }
 }

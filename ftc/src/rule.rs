@@ -650,7 +650,10 @@ mod tests {
     fn each_fault_is_sent_exactly_fault_lead_ahead_in_time_order_with_its_own_seq() {
         let mut s = FtcSupervisor::new(
             FtcConfig::new(FtcRule::None, Gains::damped()),
-            vec![FaultSpec::abrupt(24.0, 2, 0.3), FaultSpec::abrupt(0.34, 1, 0.5)],
+            vec![
+                FaultSpec::abrupt(24.0, 2, 0.3),
+                FaultSpec::abrupt(0.34, 1, 0.5),
+            ],
         );
         let mut sent = vec![];
         for k in 0..3000u64 {
