@@ -411,4 +411,22 @@ mod tests {
         f.update(200.0);
         assert!(f.schedule(2, 0.1, 1.0).is_ok());
     }
+
+    #[test]
+    fn an_incipient_fault_is_exactly_alpha_from_onset_plus_ramp_despite_rounding() {
+        // 0.3 − 0.1 rounds to just below the 0.2 s ramp: the ramp has still ended at 0.3 s,
+        // so from there the fault is the abrupt one bit for bit.
+        let shape = FaultShape::Incipient { ramp_s: 0.2 };
+        assert!(0.3 - 0.1 < 0.2);
+        assert_eq!(shape.alpha_at(0.4, 0.1, 0.3), 0.4);
+        assert_eq!(shape.alpha_at(0.4, 0.1, 0.2), 0.2);
+    }
+
+    #[test]
+    fn family_names_are_the_config_spellings() {
+        assert_eq!(FaultFamily::Abrupt.name(), "abrupt");
+        assert_eq!(FaultFamily::Incipient.name(), "incipient");
+        assert_eq!(FaultFamily::Intermittent.name(), "intermittent");
+        assert_eq!(FaultFamily::from_code(3), None);
+    }
 }
