@@ -330,4 +330,241 @@ mod tests {
         assert_eq!(Gains::preset("damped").unwrap().kp, [100.0; 2]);
         assert!(Gains::preset("nope").is_none());
     }
+
+    fn v2(a: [f64; 2]) -> Vector2<f64> {
+        Vector2::new(a[0], a[1])
+    }
+
+    fn close(a: [f64; 2], b: [f64; 2], tol: f64) -> bool {
+        (0..2).all(|j| (a[j] - b[j]).abs() <= tol * (1.0 + b[j].abs()))
+    }
+
+    /// Eq. (3) written out: τ = comp ⊙ (M(q)(q̈_d + Kv·ė + Kp·e + Ki·∫e) + V + G).
+    fn eq3(
+        g: &Gains,
+        comp: [f64; 2],
+        r: &Reference,
+        q: [f64; 2],
+        qd: [f64; 2],
+        int: [f64; 2],
+    ) -> [f64; 2] {
+        let acc = Vector2::from_fn(|j, _| {
+            r.qdd[j] + g.kv[j] * (r.qd[j] - qd[j]) + g.kp[j] * (r.q[j] - q[j]) + g.ki[j] * int[j]
+        });
+        let tau = ArmParams::default().inverse(&v2(q), &v2(qd), &acc);
+        [tau[0] * comp[0], tau[1] * comp[1]]
+    }
+
+    fn uneven() -> Gains {
+        Gains {
+            kp: [100.0, 60.0],
+            ki: [500.0, 300.0],
+            kv: [20.0, 12.0],
+        }
+    }
+
+    #[test]
+    fn the_law_is_eq3_with_a_rectangle_rule_integral_bounded_both_ways() {
+        let tr = Trajectory::eq10();
+        let g = uneven();
+        let mut c = ControllerCore::new(ArmParams::default(), tr, g);
+        // Held far off the reference (e ≈ −2.2 and +2.5 rad): the integral hits −5 and +5.
+        let (q, qd) = ([3.0, -2.5], [0.4, -0.3]);
+        let mut int = [0.0; 2];
+        for k in 0..400 {
+            let out = c.step(&state(k, q, qd));
+            let r = tr.at(k as f64 * DT);
+            // A fresh start at tick 0 follows the trajectory itself (no take-over blend).
+            assert_eq!((out.q_ref, out.qd_ref), (r.q, r.qd));
+            for j in 0..2 {
+                int[j] = (int[j] + (r.q[j] - q[j]) * DT).clamp(-INTEGRAL_LIMIT, INTEGRAL_LIMIT);
+            }
+            let expect = eq3(&g, [1.0; 2], &r, q, qd, int);
+            assert!(
+                close(out.tau, expect, 1e-12),
+                "tick {k}: {:?} vs {expect:?}",
+                out.tau
+            );
+        }
+        assert_eq!(int, [-INTEGRAL_LIMIT, INTEGRAL_LIMIT]);
+    }
+
+    #[test]
+    fn the_compensation_multiplies_each_joint_torque() {
+        let tr = Trajectory::eq10();
+        let mut c = ControllerCore::new(ArmParams::default(), tr, Gains::damped());
+        let g = Gains {
+            kp: [80.0, 50.0],
+            ki: [0.0; 2],
+            kv: [15.0, 10.0],
+        };
+        c.offer_gains(&GainsSample {
+            header: Header::new(0, 0),
+            seq: 1,
+            effective_tick: 5,
+            kp: g.kp,
+            ki: g.ki,
+            kv: g.kv,
+            comp: [2.0, 1.25],
+            fdi_stamp_ns: 0,
+        });
+        let (q, qd) = ([0.5, 0.3], [-0.2, 0.1]);
+        for k in 0..10 {
+            let out = c.step(&state(k, q, qd));
+            if k > 5 {
+                let expect = eq3(&g, [2.0, 1.25], &tr.at(k as f64 * DT), q, qd, [0.0; 2]);
+                assert!(
+                    close(out.tau, expect, 1e-12),
+                    "tick {k}: {:?} vs {expect:?}",
+                    out.tau
+                );
+                assert_eq!((out.gains_seq, out.comp), (1, [2.0, 1.25]));
+            }
+        }
+        assert_eq!(c.gains(), g);
+    }
+
+    #[test]
+    fn the_switch_is_bumpless_on_both_joints_of_a_moving_arm() {
+        let tr = Trajectory::eq10();
+        let mut c = ControllerCore::new(ArmParams::default(), tr, Gains::damped());
+        let moving = |k: u64| {
+            let r = tr.at(k as f64 * DT);
+            state(
+                k,
+                [r.q[0] + 0.05, r.q[1] - 0.03],
+                [r.qd[0] - 0.1, r.qd[1] + 0.2],
+            )
+        };
+        for k in 0..50 {
+            c.step(&moving(k));
+        }
+        c.offer_gains(&GainsSample {
+            header: Header::new(49, 0),
+            seq: 1,
+            effective_tick: 50,
+            kp: [150.0, 80.0],
+            ki: [1000.0, 250.0],
+            kv: [30.0, 10.0],
+            comp: [2.0, 1.25],
+            fdi_stamp_ns: 0,
+        });
+        let mut old = c.clone();
+        old.next = None;
+        let expect = old.step(&moving(50)).tau;
+        let at = c.step(&moving(50));
+        assert_eq!(at.gains_seq, 1);
+        assert!(close(at.tau, expect, 1e-9), "{:?} vs {expect:?}", at.tau);
+        assert!(c.integral.iter().all(|i| i.abs() < INTEGRAL_LIMIT));
+        let (a, b) = (c.step(&moving(51)).tau, old.step(&moving(51)).tau);
+        assert!((a[0] - b[0]).abs() > 1e-6 && (a[1] - b[1]).abs() > 1e-6);
+    }
+
+    #[test]
+    fn a_take_over_blend_is_its_own_derivative_and_ends_on_the_trajectory() {
+        let tr = Trajectory::eq10();
+        let arm = ArmParams::default();
+        let mut c = ControllerCore::new(arm, tr, Gains::damped());
+        let k0 = 1500;
+        let (q0, qd0) = ([-0.5, 0.2], [0.3, -0.4]);
+        let first = c.step(&state(k0, q0, qd0));
+        // The blended reference starts on the arm's actual state.
+        assert!(close(first.q_ref, q0, 1e-12) && close(first.qd_ref, qd0, 1e-12));
+        // Keep the arm exactly on the blended reference: e = ė = 0, so τ = M·q̈_ref + V + G,
+        // which gives q̈_ref back.
+        let (mut qs, mut qds, mut qdds) = (vec![first.q_ref], vec![first.qd_ref], vec![]);
+        for k in k0 + 1..k0 + 100 {
+            let r = c.clone().step(&state(k, [0.0; 2], [0.0; 2]));
+            let out = c.step(&state(k, r.q_ref, r.qd_ref));
+            let qdd = arm.forward(&v2(r.q_ref), &v2(r.qd_ref), &v2(out.tau), &[1.0; 3]);
+            qs.push(r.q_ref);
+            qds.push(r.qd_ref);
+            qdds.push([qdd[0], qdd[1]]);
+        }
+        // Central differences: q_ref' = qd_ref and qd_ref' = qdd_ref (O(DT²) ≈ 1e-4 here).
+        for i in 1..qs.len() - 1 {
+            for j in 0..2 {
+                let dq = (qs[i + 1][j] - qs[i - 1][j]) / (2.0 * DT);
+                let dqd = (qds[i + 1][j] - qds[i - 1][j]) / (2.0 * DT);
+                assert!(
+                    (dq - qds[i][j]).abs() < 2e-3,
+                    "tick {i} joint {j}: {dq} vs {}",
+                    qds[i][j]
+                );
+                assert!(
+                    (dqd - qdds[i - 1][j]).abs() < 2e-2,
+                    "tick {i} joint {j}: {dqd} vs {}",
+                    qdds[i - 1][j]
+                );
+            }
+        }
+        // The shift is dropped at the first tick past 10 time constants: from the next tick on
+        // the reference is the trajectory exactly.
+        c.step(&state(k0 + 600, [0.0; 2], [0.0; 2]));
+        let late = c.step(&state(k0 + 601, [0.0; 2], [0.0; 2]));
+        let r = tr.at((k0 + 601) as f64 * DT);
+        assert_eq!((late.q_ref, late.qd_ref), (r.q, r.qd));
+    }
+
+    #[test]
+    fn only_a_newer_sequence_number_replaces_the_gains() {
+        let tr = Trajectory::eq10();
+        let sample = |seq, effective_tick, kp| GainsSample {
+            header: Header::new(0, 0),
+            seq,
+            effective_tick,
+            kp: [kp; 2],
+            ki: [500.0; 2],
+            kv: [20.0; 2],
+            comp: [1.0; 2],
+            fdi_stamp_ns: 0,
+        };
+        let mut c = ControllerCore::new(ArmParams::default(), tr, Gains::damped());
+        c.offer_gains(&sample(2, 10, 200.0));
+        c.offer_gains(&sample(1, 5, 150.0));
+        c.offer_gains(&sample(3, 12, 300.0));
+        let kp: Vec<f64> = (0..15)
+            .map(|k| c.step(&state(k, [0.0; 2], [0.0; 2])).kp[0])
+            .collect();
+        assert_eq!(kp[11], 100.0, "an older or replaced sample took effect");
+        assert_eq!(kp[12], 300.0);
+    }
+
+    #[test]
+    fn the_gains_in_force_offered_again_change_nothing() {
+        // In lockstep the supervisor acknowledges every tick with the gains in force.
+        let tr = Trajectory::eq10();
+        let mut plain = ControllerCore::new(ArmParams::default(), tr, Gains::damped());
+        let mut acked = plain.clone();
+        let ack = GainsSample {
+            header: Header::new(0, 0),
+            seq: 0,
+            effective_tick: 0,
+            kp: [100.0; 2],
+            ki: [500.0; 2],
+            kv: [20.0; 2],
+            comp: [1.0; 2],
+            fdi_stamp_ns: 0,
+        };
+        for k in 0..200 {
+            let s = state(k, [0.1 + 0.001 * k as f64, -0.2], [0.05, 0.1]);
+            acked.offer_gains(&GainsSample {
+                effective_tick: k,
+                ..ack
+            });
+            assert_eq!(acked.step(&s).tau, plain.step(&s).tau, "tick {k}");
+        }
+    }
+
+    #[test]
+    fn gains_must_be_finite_and_non_negative() {
+        assert!(Gains::damped().is_valid() && Gains::uniform(0.0, 0.0, 0.0).is_valid());
+        let p = Gains::paper_literal();
+        assert_eq!((p.kp, p.ki, p.kv), ([20.0; 2], [500.0; 2], [100.0; 2]));
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let mut g = Gains::damped();
+            g.ki[1] = bad;
+            assert!(!g.is_valid(), "{bad}");
+        }
+    }
 }
