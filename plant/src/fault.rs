@@ -416,9 +416,10 @@ mod tests {
     fn an_incipient_fault_is_exactly_alpha_from_onset_plus_ramp_despite_rounding() {
         // 0.3 − 0.1 rounds to just below the 0.2 s ramp: the ramp has still ended at 0.3 s,
         // so from there the fault is the abrupt one bit for bit.
-        let shape = FaultShape::Incipient { ramp_s: 0.2 };
-        assert!(0.3 - 0.1 < 0.2);
-        assert_eq!(shape.alpha_at(0.4, 0.1, 0.3), 0.4);
+        let (start, ramp_s, t) = (0.1, 0.2, 0.3);
+        let shape = FaultShape::Incipient { ramp_s };
+        assert!(std::hint::black_box(t) - start < ramp_s);
+        assert_eq!(shape.alpha_at(0.4, start, t), 0.4);
         assert_eq!(shape.alpha_at(0.4, 0.1, 0.2), 0.2);
     }
 
