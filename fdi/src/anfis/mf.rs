@@ -124,4 +124,18 @@ mod tests {
             }
         }
     }
+
+    #[test]
+    fn validity_needs_every_parameter_finite_and_a_positive() {
+        assert!(Bell::new(1.0, 2.0, 0.0).is_valid());
+        for bad in [
+            Bell::new(f64::INFINITY, 2.0, 0.0),
+            Bell::new(1.0, f64::NAN, 0.0),
+            Bell::new(1.0, 2.0, f64::NEG_INFINITY),
+            Bell::new(0.0, 2.0, 0.0),
+            Bell::new(-1.0, 2.0, 0.0),
+        ] {
+            assert!(!bad.is_valid(), "{bad:?}");
+        }
+    }
 }

@@ -112,4 +112,54 @@ mod tests {
         }
         .is_valid());
     }
+
+    #[test]
+    fn zscore_with_a_large_offset_and_a_non_unit_spread() {
+        // Column 0: mean 1e6, sample std 0.5; column 1: constant at 1e8 + 0.1, whose mean
+        // rounds off by ~1e-8 — the relative floor must still call it constant.
+        let c = 1e8 + 0.1;
+        let data = [1e6 - 0.5, c, 1e6, c, 1e6 + 0.5, c];
+        let n = Normalizer::fit(&data, 2);
+        assert_eq!(n.n_inputs(), 2);
+        assert_eq!(n.mean[0], 1e6);
+        assert!((n.std[0] - 0.5).abs() < 1e-12, "{}", n.std[0]);
+        assert_eq!(n.std[1], 1.0);
+        let mut z = [0.0; 2];
+        n.apply(&[1e6 + 1.0, c], &mut z);
+        assert!((z[0] - 2.0).abs() < 1e-9, "{}", z[0]);
+        assert!(z[1].abs() < 1e-6);
+        assert!((n.apply_one(0, 1e6 - 0.25) + 0.5).abs() < 1e-9);
+        // One row: no spread to measure, so every std is 1.
+        let one = Normalizer::fit(&[4.0, -2.0], 2);
+        assert_eq!((one.mean, one.std), (vec![4.0, -2.0], vec![1.0; 2]));
+        // No rows: the identity.
+        assert_eq!(Normalizer::fit(&[], 2), Normalizer::identity(2));
+    }
+
+    #[test]
+    fn validity_needs_matching_lengths_finite_means_and_positive_finite_stds() {
+        let ok = Normalizer::identity(2);
+        assert!(ok.is_valid());
+        let bad = [
+            Normalizer {
+                mean: vec![0.0; 2],
+                std: vec![1.0; 3],
+            },
+            Normalizer {
+                mean: vec![f64::NAN, 0.0],
+                std: vec![1.0; 2],
+            },
+            Normalizer {
+                mean: vec![0.0; 2],
+                std: vec![1.0, f64::INFINITY],
+            },
+            Normalizer {
+                mean: vec![0.0; 2],
+                std: vec![1.0, -1.0],
+            },
+        ];
+        for n in bad {
+            assert!(!n.is_valid(), "{n:?}");
+        }
+    }
 }
