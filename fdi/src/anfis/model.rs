@@ -468,4 +468,96 @@ pub(crate) mod tests {
         assert_eq!(back, model);
         assert!(back.validate().is_ok());
     }
+
+    #[test]
+    fn the_largest_supported_sizes_are_accepted() {
+        // MAX_INPUTS inputs of 2 MFs, and one input of MAX_MFS MFs.
+        let wide = Anfis::new(
+            Normalizer::identity(MAX_INPUTS),
+            vec![vec![Bell::new(1.0, 2.0, -1.0), Bell::new(1.0, 2.0, 1.0)]; MAX_INPUTS],
+            vec![0.5; (1 << MAX_INPUTS) * (MAX_INPUTS + 1)],
+        )
+        .unwrap();
+        assert_eq!(wide.n_rules(), 1 << MAX_INPUTS);
+        assert_eq!(wide.n_premise_params(), 3 * 2 * MAX_INPUTS);
+        // Every rule's output is 0.5·(Σz + 1): at z = 0 that is 0.5.
+        assert!((wide.predict(&[0.0; MAX_INPUTS]) - 0.5).abs() < 1e-12);
+        let deep = Anfis::new(
+            Normalizer::identity(1),
+            (0..1)
+                .map(|_| {
+                    (0..MAX_MFS)
+                        .map(|k| Bell::new(1.0, 2.0, k as f64))
+                        .collect()
+                })
+                .collect(),
+            (0..MAX_MFS).flat_map(|k| [0.0, k as f64]).collect(),
+        )
+        .unwrap();
+        // x = 1: μ = 1/2, 1, 1/2, 1/17 for the MFs centred at 0..3, whose rules output 0..3.
+        let y = deep.predict(&[1.0]);
+        assert!((y - 37.0 / 35.0).abs() < 1e-14, "{y}");
+        assert_eq!(tiny_model().n_premise_params(), 12);
+    }
+
+    #[test]
+    fn corrupt_sizes_give_nan_not_a_panic() {
+        let model = tiny_model();
+        let mut short_mean = model.clone();
+        short_mean.normalizer.mean.pop();
+        let mut short_std = model.clone();
+        short_std.normalizer.std.pop();
+        for bad in [&short_mean, &short_std] {
+            assert!(bad.predict(&[1.0, 0.0]).is_nan());
+            assert!(matches!(bad.validate(), Err(AnfisError::InvalidModel(_))));
+        }
+        // An input without membership functions (so no rules, no consequents).
+        let mut no_mfs = model.clone();
+        no_mfs.mfs[1].clear();
+        no_mfs.consequents.clear();
+        assert!(no_mfs.predict(&[1.0, 0.0]).is_nan());
+        assert!(matches!(
+            no_mfs.validate(),
+            Err(AnfisError::InvalidModel(_))
+        ));
+        // No inputs at all, with a lone consequent.
+        let empty = Anfis {
+            normalizer: Normalizer::identity(0),
+            mfs: vec![],
+            consequents: vec![1.0],
+        };
+        assert!(empty.predict(&[]).is_nan());
+        assert_eq!(empty.validate(), Err(AnfisError::NoInputs));
+        let mut out = [0.0; 1];
+        assert_eq!(
+            empty.predict_batch(&[], &mut out),
+            Err(AnfisError::NoInputs)
+        );
+    }
+
+    #[test]
+    fn batches_of_any_length_and_an_overflowing_output() {
+        let model = tiny_model();
+        let rows = [1.0, 0.0, 0.5, 1.0, 1.0, 0.0];
+        let mut out = [0.0; 3];
+        model.predict_batch(&rows, &mut out).unwrap();
+        assert_eq!(out[0], model.predict(&[1.0, 0.0]));
+        assert_eq!(out[1], model.predict(&[0.5, 1.0]));
+        assert_eq!(out[2], out[0]);
+        assert_eq!(
+            model.predict_batch(&rows[..5], &mut out),
+            Err(AnfisError::FlatLength {
+                len: 5,
+                n_inputs: 2,
+                targets: 3
+            })
+        );
+        // Finite weights and consequents can still overflow the weighted sum.
+        let mut huge = model.clone();
+        huge.consequents.iter_mut().for_each(|c| *c = 1e308);
+        assert_eq!(
+            huge.try_predict(&[10.0, 10.0]),
+            Err(AnfisError::NonFiniteOutput)
+        );
+    }
 }
