@@ -184,4 +184,33 @@ mod tests {
             [tau[0] * scale[0], tau[1] * scale[1]]
         );
     }
+
+    #[test]
+    fn off_means_every_effect_off() {
+        assert!(ActuatorSpec::default().is_off());
+        assert!(!ActuatorSpec::realistic().is_off());
+        let off = ActuatorSpec::default();
+        for on in [
+            ActuatorSpec {
+                torque_limit: [0.0, 87.0],
+                ..off
+            },
+            ActuatorSpec {
+                ripple: 0.02,
+                ..off
+            },
+            ActuatorSpec {
+                noise_nm: 0.2,
+                ..off
+            },
+        ] {
+            assert!(!on.is_off(), "{on:?}");
+        }
+        // Cycles per revolution alone change nothing without a ripple amplitude.
+        assert!(ActuatorSpec {
+            ripple_cycles_per_rev: 200.0,
+            ..off
+        }
+        .is_off());
+    }
 }

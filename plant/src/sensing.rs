@@ -332,4 +332,27 @@ mod tests {
         off.sample([0.5, 0.6], [0.7, 0.8]);
         assert_eq!((off.position(), off.velocity()), ([0.5, 0.6], [0.7, 0.8]));
     }
+
+    #[test]
+    fn off_means_every_effect_off() {
+        assert!(EncoderSpec::default().is_off());
+        assert!(!EncoderSpec::realistic().is_off());
+        let off = EncoderSpec::default();
+        for on in [
+            EncoderSpec {
+                counts_per_rev: 1 << 18,
+                ..off
+            },
+            EncoderSpec {
+                noise_rad: 5e-5,
+                ..off
+            },
+            EncoderSpec {
+                velocity_cutoff_hz: 50.0,
+                ..off
+            },
+        ] {
+            assert!(!on.is_off(), "{on:?}");
+        }
+    }
 }
