@@ -509,7 +509,9 @@ pub(crate) mod tests {
         short_std.normalizer.std.pop();
         for bad in [&short_mean, &short_std] {
             assert!(bad.predict(&[1.0, 0.0]).is_nan());
-            assert!(matches!(bad.validate(), Err(AnfisError::InvalidModel(_))));
+            // The error names the length mismatch, not a bad value.
+            let e = bad.validate().unwrap_err().to_string();
+            assert!(e.contains("entries for 2 inputs"), "{e}");
         }
         // An input without membership functions (so no rules, no consequents).
         let mut no_mfs = model.clone();
