@@ -106,7 +106,7 @@ fn v2_realistic_plant_with_the_retrained_model() {
         );
         let d = s.families["abrupt"].isolation_delay_s.p50;
         // The cusum's 0.09 s is 9 ticks: ±10 % would be less than a tick, so ±1 tick.
-        let tol = (0.1 * delay).max(0.0101);
+        let tol = f64::max(0.1 * delay, 0.0101);
         assert!((d - delay).abs() < tol, "{m}: {d} s, documented {delay} s");
     }
     // The cusum method's incipient and two-joint figures (docs/FDI.md, "The CUSUM method on
