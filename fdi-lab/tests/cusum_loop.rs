@@ -82,7 +82,11 @@ fn an_abrupt_loss_is_isolated_fast_with_its_alpha() {
         let r = rises(&out);
         assert_eq!(r.len(), 1, "joint {joint}: rises {r:?}");
         // Measured on the validate split: median 0.09 s; bound 0.5 s (the goal).
-        assert!(r[0] >= 12.0 && r[0] < 12.5, "joint {joint}: alarm at {}", r[0]);
+        assert!(
+            r[0] >= 12.0 && r[0] < 12.5,
+            "joint {joint}: alarm at {}",
+            r[0]
+        );
         let at = |t: f64| &out[(t / DT).round() as usize];
         assert_eq!(at(r[0]).isolated_joint, joint);
         let a = at(15.0).alpha_hat[joint as usize - 1];
@@ -110,7 +114,11 @@ fn an_intermittent_fault_is_cleared_and_detected_again() {
             panic!("on-phase at {on} s not detected afresh; rises {r:?}")
         };
         assert_eq!(out[(t / DT).round() as usize].isolated_joint, 1);
-        assert_eq!(out[((on - 0.1) / DT).round() as usize].alarm, 0, "{on}: still up");
+        assert_eq!(
+            out[((on - 0.1) / DT).round() as usize].alarm,
+            0,
+            "{on}: still up"
+        );
     }
     // What this small fit (16 calibrate runs) also does: the transient after an on-phase ends
     // can isolate the healthy joint briefly, through the inertia regressors, which use the
