@@ -27,7 +27,7 @@
 use crate::momentum::MomentumResidual;
 use crate::Diagnoser;
 use arm::ArmParams;
-use ipc_types::{FdiSample, Header, StateSample, TorqueSample, DT, NO_TICK};
+use ipc_types::{FdiSample, StateSample, TorqueSample, DT};
 use serde::{Deserialize, Serialize};
 
 pub const METHOD_ID: u32 = 3;
@@ -339,13 +339,7 @@ fn dot(a: &[f64; FEATURES], b: &[f64; FEATURES]) -> f64 {
 impl Diagnoser for CusumDiagnoser {
     fn step(&mut self, s: &StateSample, prev_torque: &TorqueSample) -> FdiSample {
         let k = s.header.tick;
-        let mut out = FdiSample {
-            header: Header::new(k, self.instance),
-            state_stamp_ns: s.header.stamp_ns,
-            detection_tick: NO_TICK,
-            method: METHOD_ID,
-            ..Default::default()
-        };
+        let mut out = crate::diagnoser::blank_output(s, self.instance, METHOD_ID);
         let Some((r, x_f, tau_f)) = self.step_signals(s, prev_torque) else {
             return out;
         };
@@ -427,6 +421,7 @@ impl Diagnoser for CusumDiagnoser {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ipc_types::{Header, NO_TICK};
     use nalgebra::Vector2;
 
     const Q: [f64; 2] = [0.4, -0.7];

@@ -1,7 +1,7 @@
 //! The one interface every diagnosis method implements, and that both the fdi process and the
 //! in-process closed loop drive.
 
-use ipc_types::{FdiSample, StateSample, TorqueSample, NO_TICK};
+use ipc_types::{FdiSample, Header, StateSample, TorqueSample, NO_TICK};
 
 /// A fault diagnosis as a step function: state k and the torque commanded at k − 1 in, the fdi
 /// sample for tick k out.
@@ -13,6 +13,18 @@ pub trait Diagnoser {
 pub fn no_torque() -> TorqueSample {
     TorqueSample {
         header: ipc_types::Header::new(NO_TICK, 0),
+        ..Default::default()
+    }
+}
+
+/// A method's output for state `s` before it has decided anything: not valid, no alarm, no
+/// detection tick. Every method starts its tick from this.
+pub fn blank_output(s: &StateSample, instance: u32, method: u32) -> FdiSample {
+    FdiSample {
+        header: Header::new(s.header.tick, instance),
+        state_stamp_ns: s.header.stamp_ns,
+        detection_tick: NO_TICK,
+        method,
         ..Default::default()
     }
 }

@@ -28,7 +28,7 @@
 use crate::anfis::Anfis;
 use crate::detect::{Continuity, Detector, Residuals, Thresholds};
 use crate::Diagnoser;
-use ipc_types::{FdiSample, Header, StateSample, TorqueSample, DT, NO_TICK};
+use ipc_types::{FdiSample, StateSample, TorqueSample, DT};
 use serde::{Deserialize, Serialize};
 
 /// `FdiSample.method` of both M-ANFIS variants.
@@ -382,13 +382,7 @@ impl Diagnoser for ManfisDiagnoser {
     // each stage gated by the one before.
     fn step(&mut self, s: &StateSample, prev_torque: &TorqueSample) -> FdiSample {
         let k = s.header.tick;
-        let mut out = FdiSample {
-            header: Header::new(k, self.instance),
-            state_stamp_ns: s.header.stamp_ns,
-            detection_tick: NO_TICK,
-            method: METHOD_ID,
-            ..Default::default()
-        };
+        let mut out = crate::diagnoser::blank_output(s, self.instance, METHOD_ID);
         let prev = match self.prev.replace(*s) {
             Some(p)
                 if p.header.tick.wrapping_add(1) == k

@@ -13,7 +13,7 @@ use crate::detect::{crosses, Calibrator, Detector, Residuals, Thresholds, ARM_AF
 use crate::momentum::MomentumResidual;
 use crate::Diagnoser;
 use arm::ArmParams;
-use ipc_types::{FdiSample, Header, StateSample, TorqueSample, DT, NO_TICK};
+use ipc_types::{FdiSample, StateSample, TorqueSample, DT, NO_TICK};
 use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
@@ -167,13 +167,7 @@ impl Diagnoser for Observer {
     // the order that the lockstep equivalence depends on would be spread over five functions.
     fn step(&mut self, s: &StateSample, prev_torque: &TorqueSample) -> FdiSample {
         let k = s.header.tick;
-        let mut out = FdiSample {
-            header: Header::new(k, self.instance),
-            state_stamp_ns: s.header.stamp_ns,
-            detection_tick: NO_TICK,
-            method: METHOD_ID,
-            ..Default::default()
-        };
+        let mut out = crate::diagnoser::blank_output(s, self.instance, METHOD_ID);
         let prev = match self.prev.replace(*s) {
             Some(prev) if prev.header.tick + 1 == k && prev_torque.header.tick + 1 == k => prev,
             _ => {
