@@ -100,7 +100,7 @@ pub struct CusumModel {
     pub h: [f64; BANK],
     /// Threshold of the clearing test.
     pub h_clear: f64,
-    /// Tests start this long after the first tick (s): the observer's own start transient.
+    /// Tests start this long after the first tick (s).
     pub arm_after_s: f64,
 }
 
@@ -134,7 +134,11 @@ impl CusumModel {
             bank: [0.05, 0.1, 0.2, 0.4],
             h: [f64::INFINITY; BANK],
             h_clear: 10.0,
-            arm_after_s: 1.0,
+            // As M-ANFIS: a run that starts off its reference (the paper's q(0) = (0.1, 0))
+            // saturates the drive and tracks far from q̈_d for its first seconds, when neither
+            // "command applied" nor the inertia regressors hold; armed at 1 s, the paper's
+            // scenario on the realistic plant raised an alarm at 1.02 s.
+            arm_after_s: 3.0,
         }
     }
 
@@ -431,6 +435,7 @@ mod tests {
             sigma: [[0.1, 0.0]; 2],
             h: [10.0; BANK],
             h_clear: 10.0,
+            arm_after_s: 1.0,
             ..CusumModel::uncalibrated(20.0)
         }
     }
