@@ -417,7 +417,15 @@ impl Diagnoser for CusumDiagnoser {
             out.alarm = 1;
             out.detection_tick = t;
         }
-        out.valid = 1;
+        // A model the file accepted can still overflow on an input far outside its data
+        // (coefficients are only checked finite): such an output is marked invalid, never
+        // published as a finite-looking number.
+        let finite = out
+            .f_hat
+            .iter()
+            .chain(&out.alpha_hat)
+            .all(|v| v.is_finite());
+        out.valid = u32::from(finite);
         out
     }
 }

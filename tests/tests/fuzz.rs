@@ -824,6 +824,7 @@ fn exercise(m: &ModelFile) -> Result<Reached, TestCaseError> {
         ManfisDiagnoser::new(&m.manfis, Variant::Paper, 0),
     ];
     let mut observer = Observer::new(m.observer, 0);
+    let mut cusum = fdi::cusum::CusumDiagnoser::new(m.cusum, 0);
     let mut torque = TorqueSample::default();
     let mut reached = Reached::default();
     let stages = m.manfis.arm_after_s + m.manfis.activation_delay_s + 1.0;
@@ -849,6 +850,13 @@ fn exercise(m: &ModelFile) -> Result<Reached, TestCaseError> {
             reached.approximators |= d.raw_f.iter().any(|f| *f != 0.0);
         }
         reached.observer_alarm |= observer.step(&s, &torque).alarm == 1;
+        let out = cusum.step(&s, &torque);
+        let finite = out
+            .f_hat
+            .iter()
+            .chain(&out.alpha_hat)
+            .all(|v| v.is_finite());
+        prop_assert!(out.valid == 0 || finite, "valid cusum output {:?}", out);
         torque = TorqueSample {
             header: Header::new(k, 0),
             tau: [2.0 * t.sin(), 0.5 + t.cos()],
