@@ -392,7 +392,17 @@ fn lockstep_with_a_scheduled_swap_equals_the_in_process_loop() {
     // from tick 1001.
     let start_tick = 1001;
     let warmup = cfg.fdi.warmup_ticks;
-    let hypotheses = [start_tick - 1, start_tick].map(|first| {
+    // The candidate's first state: the tick it was spawned in or the next, or (its
+    // subscription attaching late on a loaded machine: seen once, switching at 1023) up to three
+    // ticks later; the replay of each hypothesis must still equal the recording exactly.
+    let hypotheses = [
+        start_tick - 1,
+        start_tick,
+        start_tick + 1,
+        start_tick + 2,
+        start_tick + 3,
+    ]
+    .map(|first| {
         let fdis = [
             FdiRun {
                 method: method_of(&cfg, "manfis"),
@@ -418,7 +428,7 @@ fn lockstep_with_a_scheduled_swap_equals_the_in_process_loop() {
     }
     let switched = r["fdi_swaps"][0]["tick"].as_u64().unwrap();
     assert!(
-        (start_tick + warmup as u64..=start_tick + warmup as u64 + 1).contains(&switched),
+        (start_tick + warmup as u64..=start_tick + warmup as u64 + 4).contains(&switched),
         "switched at tick {switched}"
     );
     assert_one_replay_equals(&out, hypotheses);
