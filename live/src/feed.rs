@@ -3,9 +3,9 @@
 //! mapped to wall time once at start, as in recording.mcap.
 
 use crate::server::Hub;
-use ipc_types::services::Topic;
+use ipc_types::services::{Inbox, Topic};
 use ipc_types::{FaultCommand, FdiSample, GainsSample, StateSample, TorqueSample};
-use node::bus::Bus;
+use node::bus::{self, Bus};
 use report::channels::{self, Bands, EventTracker};
 use std::time::Duration;
 
@@ -22,13 +22,19 @@ const EVENTS: u32 = 8;
 /// Ticks without output after which the fdi instance followed for events is taken as retired.
 const FDI_SILENT_TICKS: u64 = 5;
 
+/// Wakes on the supervisor's inbox, which the plant rings once torque k is in (state k and
+/// torque k are then both published), as the Zenoh bridge does: one more listener of an event
+/// the stack sends anyway, so the view costs the stack nothing and takes no look at an empty
+/// subscription. `max_wait` bounds the sleep when no ring comes (a stack that stopped, or the
+/// gains and fault commands, which ring no one the view listens to).
 pub fn run(
     namespace: &str,
     hub: &Hub,
     thresholds: Option<fdi::detect::Thresholds>,
-    poll_ms: u64,
+    max_wait: Duration,
 ) -> anyhow::Result<()> {
     let bus = Bus::new(namespace, "live")?;
+    let wake = bus.listener(Inbox::Supervisor)?;
     let state = bus.subscriber::<StateSample>(Topic::State)?;
     let torque = bus.subscriber::<TorqueSample>(Topic::Torque)?;
     let fdi = bus.subscriber::<FdiSample>(Topic::Fdi)?;
@@ -47,7 +53,7 @@ pub fn run(
     let mut last_tick = 0u64;
     let mut events = vec![];
     while !node::signals::termination_requested() {
-        std::thread::sleep(Duration::from_millis(poll_ms));
+        bus::wait(&wake, max_wait).map_err(anyhow::Error::msg)?;
         while let Ok(Some(s)) = state.receive() {
             let s = *s;
             let at = to_wall(s.header.stamp_ns);

@@ -1,8 +1,8 @@
 //! `live`: watches a running stack and serves it over the Foxglove WebSocket protocol.
 //!
 //! A passive viewer: it subscribes to the stack's services over iceoryx2 like any other
-//! subscriber, wakes nobody and is woken by nobody (it polls every few milliseconds), so the
-//! plant and the controller never wait on it. It serves the channels of `report::channels`, the
+//! subscriber and wakes on the supervisor's inbox like one more listener of it (as the Zenoh
+//! bridge does); it wakes nobody, so the plant and the controller never wait on it. It serves the channels of `report::channels`, the
 //! same topics and schemas as recording.mcap, so a Foxglove layout works on both.
 
 mod feed;
@@ -32,8 +32,9 @@ struct Args {
     /// thresholds.json of the run, for the residual bands channel.
     #[arg(long)]
     thresholds: Option<std::path::PathBuf>,
-    /// Milliseconds between two looks at the subscriptions.
-    #[arg(long, default_value_t = 5)]
+    /// Longest wait (ms) for the stack's tick event before the view looks at its subscriptions
+    /// anyway (gains and fault commands ring no one it listens to).
+    #[arg(long, default_value_t = 20)]
     poll_ms: u64,
 }
 
@@ -82,7 +83,12 @@ fn real_main() -> anyhow::Result<()> {
         "live: serving namespace '{}' on ws://{} (foxglove.websocket.v1)",
         a.namespace, a.addr
     );
-    let result = feed::run(&a.namespace, &hub, thresholds, a.poll_ms);
+    let result = feed::run(
+        &a.namespace,
+        &hub,
+        thresholds,
+        std::time::Duration::from_millis(a.poll_ms),
+    );
     stop.store(true, Ordering::Relaxed);
     let _ = acceptor.join();
     eprintln!(
