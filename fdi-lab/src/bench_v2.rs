@@ -168,8 +168,8 @@ impl TrueRms {
         for j in 0..2 {
             let e = r.torque.q_ref[j] - r.state.q_true[j];
             self.sum += e * e;
-            // NaN (a diverged arm) must win, as it does in the RMS.
-            self.peak = if e.is_nan() {
+            // NaN (a diverged arm) must win, as it does in the RMS; f64::max drops a NaN.
+            self.peak = if e.is_nan() || self.peak.is_nan() {
                 f64::NAN
             } else {
                 self.peak.max(e.abs())
@@ -178,18 +178,13 @@ impl TrueRms {
         self.n += 2;
     }
 
-    fn rms(&self) -> f64 {
+    fn tracked(&self) -> Tracked {
         if self.n == 0 {
-            f64::NAN
-        } else {
-            (self.sum / self.n as f64).sqrt()
+            return Tracked::default();
         }
-    }
-
-    fn both(&self) -> Tracked {
         Tracked {
-            rms: self.rms(),
-            peak: if self.n == 0 { f64::NAN } else { self.peak },
+            rms: (self.sum / self.n as f64).sqrt(),
+            peak: self.peak,
         }
     }
 }
@@ -239,7 +234,7 @@ fn ride_along(
         rms.add(r);
         prev = r.torque;
     });
-    (traces, rms.both())
+    (traces, rms.tracked())
 }
 
 /// Runs `cfg` with `diag` in the loop (its output drives the FTC rule).
@@ -255,7 +250,7 @@ fn in_loop(cfg: &LoopConfig, diag: &mut dyn Diagnoser, t0: f64) -> (Trace, Track
         }
         rms.add(r);
     });
-    (trace, rms.both())
+    (trace, rms.tracked())
 }
 
 #[derive(Debug, Clone)]
@@ -270,8 +265,8 @@ pub struct EvalV2Config {
     pub rules: Vec<FtcRule>,
     pub threads: usize,
     pub progress: bool,
-    /// FTC ramp and period (None: FtcConfig's defaults).
-    pub ftc_ramp_s: Option<f64>,
+    /// The FTC rule's compensation ramp and update period (FtcConfig's `ramp_s`, `period_s`).
+    pub ftc_ramp_s: f64,
     pub ftc_period_s: Option<f64>,
 }
 
@@ -286,7 +281,7 @@ impl EvalV2Config {
             rules: vec![FtcRule::Comp, FtcRule::Gs],
             threads: 2,
             progress: false,
-            ftc_ramp_s: None,
+            ftc_ramp_s: ftc::FtcConfig::DEFAULT_RAMP_S,
             ftc_period_s: None,
         }
     }
@@ -556,10 +551,8 @@ pub fn evaluate_v2(
         return Err("no method to evaluate".into());
     }
     let mut protocol = ProtocolV2::new(cfg.seed, &cfg.profile).map_err(|e| e.to_string())?;
-    if let Some(r) = cfg.ftc_ramp_s {
-        protocol.ftc_ramp_s = r;
-    }
-    protocol.ftc_period_s = cfg.ftc_period_s.or(protocol.ftc_period_s);
+    protocol.ftc_ramp_s = cfg.ftc_ramp_s;
+    protocol.ftc_period_s = cfg.ftc_period_s;
     let mut cases = protocol.healthy(cfg.split, &cfg.plan);
     cases.extend(protocol.faulty(cfg.split, &cfg.plan));
     let rules: Vec<FtcRule> = cfg
@@ -1005,7 +998,7 @@ pub fn render_v2(r: &EvalV2Report) -> String {
 mod tests {
     use super::*;
     use crate::protocol_v2::DEFAULT_SEED;
-    use ipc_types::Header;
+    use ipc_types::{Header, StateSample, TorqueSample};
 
     /// A valid output of `method` at tick k.
     fn out(method: u32, k: u64, alarm: bool, iso: u32, f_hat: [f64; 2]) -> FdiSample {
@@ -1158,6 +1151,96 @@ mod tests {
             isolated_joint: isolated as u32,
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn an_incipient_fault_counts_as_early_only_if_detected_below_alpha_0_2() {
+        // α at a delay: the ramp's fraction for incipient, the full α otherwise.
+        let inc = FaultSpec::incipient(10.0, 1, 0.4, 4.0);
+        assert!((alpha_at(&inc, 1.0) - 0.1).abs() < 1e-12);
+        assert!((alpha_at(&inc, 6.0) - 0.4).abs() < 1e-12);
+        assert_eq!(alpha_at(&FaultSpec::abrupt(10.0, 1, 0.3), 0.0), 0.3);
+        let c = |alpha: f64| CaseV2 {
+            family: Some(Family::Incipient),
+            faults: vec![FaultSpec::incipient(10.0, 1, alpha, 4.0)],
+            ..case(Family::Incipient, 1)
+        };
+        let det = |d: Option<f64>| Outcome {
+            detected: d.is_some(),
+            detection_delay_s: d,
+            ..Default::default()
+        };
+        let cases = [c(0.4), c(0.4), c(0.15), c(0.4)];
+        // α = 0.1 at 1 s (early), 0.3 at 3 s (late), 0.15 ramped fully at 10 s (early: it
+        // never reaches 0.2), never detected (not early).
+        let outs = [det(Some(1.0)), det(Some(3.0)), det(Some(10.0)), det(None)];
+        let rs: Vec<(&CaseV2, &Outcome)> = cases.iter().zip(&outs).collect();
+        let early = family_summary(Family::Incipient, &rs)
+            .detected_before_alpha_0_2
+            .unwrap();
+        assert_eq!((early.k, early.n), (2, 4));
+        let abrupt: Vec<(&CaseV2, &Outcome)> = vec![(&cases[0], &outs[0])];
+        assert!(family_summary(Family::Abrupt, &abrupt)
+            .detected_before_alpha_0_2
+            .is_none());
+    }
+
+    #[test]
+    fn tracking_takes_the_peak_and_lets_a_diverged_arm_win() {
+        let rec = |t: f64, e: f64| TickRecord {
+            state: StateSample {
+                t,
+                q_true: [e, 0.0],
+                ..Default::default()
+            },
+            torque: TorqueSample::default(),
+            fdi: None,
+            gains: Default::default(),
+        };
+        let mut a = TrueRms {
+            t0: 1.0,
+            ..Default::default()
+        };
+        for (t, e) in [(0.5, 9.0), (1.0, -0.3), (1.5, 0.4)] {
+            a.add(&rec(t, e));
+        }
+        let got = a.tracked();
+        // Before t0 nothing counts; 4 values (both joints), 0.09 + 0.16 over 4.
+        assert_eq!(got.peak, 0.4);
+        assert!((got.rms - (0.25f64 / 4.0).sqrt()).abs() < 1e-15);
+        a.add(&rec(2.0, f64::NAN));
+        a.add(&rec(2.5, 0.1));
+        let got = a.tracked();
+        assert!(got.rms.is_nan() && got.peak.is_nan(), "{got:?}");
+        assert!(TrueRms::default().tracked().rms.is_nan());
+    }
+
+    #[test]
+    fn ftc_ratios_are_per_case_and_held_cases_leave_out_what_none_lost() {
+        let rec = |rms_none: f64, rms: f64, peak_none: f64, peak: f64| {
+            let c = case(Family::Abrupt, 2);
+            CaseRecord {
+                outcomes: [("m", Outcome::default())].into(),
+                traces: [("m", Trace::default())].into(),
+                rms_none,
+                rms_ftc: [("m", [("comp", rms)].into())].into(),
+                peak_none,
+                peak_ftc: [("m", [("comp", peak)].into())].into(),
+                case: c,
+            }
+        };
+        // A held case halved, and a case none lost (0.5 rad) made worse.
+        let records = [rec(0.02, 0.01, 0.1, 0.08), rec(0.5, 0.6, 2.0, 3.0)];
+        let m = summarize_method("m", &records, &[FtcRule::Comp], 1.0);
+        let comp = &m.tracking_rms_after_fault_rad["comp"];
+        assert_eq!((comp.cases, comp.beats_none, comp.held_cases), (2, 1, 1));
+        assert!((comp.rms_ratio_mean - (0.5 + 1.2) / 2.0).abs() < 1e-12);
+        assert!((comp.peak_ratio_mean - (0.8 + 1.5) / 2.0).abs() < 1e-12);
+        assert!((comp.rms_ratio_mean_held - 0.5).abs() < 1e-12);
+        assert!((comp.peak_ratio_mean_held - 0.8).abs() < 1e-12);
+        assert!((comp.peak_mean - 1.54).abs() < 1e-12);
+        let none = &m.tracking_rms_after_fault_rad["none"];
+        assert_eq!((none.rms_ratio_mean, none.held_cases), (1.0, 1));
     }
 
     #[test]

@@ -4,19 +4,22 @@
 //!    the momentum residual on the lagged regressors (normal equations, a ridge of 1e-9 of their
 //!    mean diagonal against collinear regressors, e.g. the friction terms on a joint that barely
 //!    moves).
-//! 2. **σ** per joint: the RMS of the corrected residual on the same runs.
+//! 2. **σ** per joint on the same runs: e² ≈ σ₀² + σ₁²·τ_f² by least squares (sensor noise, and
+//!    the eq. (8) uncertainty, which scales with the torque).
 //! 3. **Threshold** on the *calibrate* split's healthy runs, for a target false-alarm rate: the
 //!    CUSUM statistic's maximum over each run (alarms off), and a peaks-over-threshold fit of
 //!    their upper tail. A CUSUM's run length grows exponentially with its threshold (Siegmund's
 //!    approximation), so the tail of the run maxima is exponential: with the k largest of n
 //!    maxima above u and mean excess s, P(max > h) = (k/n)·e^(−(h − u)/s), and the rate per hour
-//!    over H hours is (k/H)·e^(−(h − u)/s). `h` solves that for the target. An extrapolation, so
-//!    the validate split checks it.
+//!    over H hours is (k/H)·e^(−(h − u)/s). Each test of the bank gets its own h, solving that
+//!    for a quarter of the target (an alarm is any test crossing). An extrapolation, so the
+//!    validate split checks it.
 //!    Where the tail is heavier than exponential the fit is too low: on the ideal plant the
 //!    residual is almost all the slowly varying eq. (8) uncertainty, and the largest healthy
 //!    maximum lay above the fitted threshold for two of the four tests. So the threshold is at
 //!    least [`HEADROOM`] × the largest healthy maximum of the calibrate split.
-//! 4. **Clearing threshold**: the same h (a cleared fault is a decision as strong as an alarm).
+//! 4. **Clearing threshold**: the largest-α₁ test's h (a cleared fault is a decision as strong as
+//!    an alarm).
 //!
 //! The test split is never touched.
 
@@ -166,7 +169,13 @@ fn run_max(proto: &ProtocolV2, case: &CaseV2, model: CusumModel) -> [f64; BANK] 
     signals(proto, case, model, |r, x, tf, tau| {
         for (j, b) in banks.iter_mut().enumerate() {
             // The diagnoser's own bank, with h = ∞: it never alarms, so it runs the whole run.
-            b.step(&model, j, corrected(&model, j, r, x), tau[j], tf[j]);
+            b.step(
+                &model,
+                j,
+                CusumDiagnoser::corrected(&model, j, r, x),
+                tau[j],
+                tf[j],
+            );
             for (m, v) in max.iter_mut().zip(b.g.iter()) {
                 *m = m.max(*v);
             }
@@ -175,16 +184,12 @@ fn run_max(proto: &ProtocolV2, case: &CaseV2, model: CusumModel) -> [f64; BANK] 
     max
 }
 
-fn corrected(model: &CusumModel, j: usize, r: [f64; 2], x: &[f64; FEATURES]) -> f64 {
-    CusumDiagnoser::corrected(model, j, r, x)
-}
-
 /// Per joint: the sums of the variance model's least squares, e² ≈ σ₀² + σ₁²·τ_f², over a run.
 fn run_variance_sums(proto: &ProtocolV2, case: &CaseV2, model: CusumModel) -> [[f64; 5]; 2] {
     let mut s = [[0.0; 5]; 2];
     signals(proto, case, model, |r, x, tf, _| {
         for (j, sj) in s.iter_mut().enumerate() {
-            let e2 = corrected(&model, j, r, x).powi(2);
+            let e2 = CusumDiagnoser::corrected(&model, j, r, x).powi(2);
             let t2 = tf[j] * tf[j];
             // n, Σt², Σt⁴, Σe², Σe²t²
             sj[0] += 1.0;

@@ -534,7 +534,7 @@ fn cmd_eval_v2(a: EvalArgs) -> Result<()> {
             }
         }
     }
-    cfg.ftc_ramp_s = a.ftc_ramp;
+    cfg.ftc_ramp_s = a.ftc_ramp.unwrap_or(cfg.ftc_ramp_s);
     cfg.ftc_period_s = a.ftc_period;
     if a.split.as_deref() == Some("validate") {
         cfg.split = protocol_v2::Split::Validate;

@@ -234,7 +234,7 @@ impl ProtocolV2 {
             profile_name: profile_name.to_string(),
             profile: PlantProfile::named(profile_name)?,
             gains: Gains::damped(),
-            ftc_ramp_s: FtcConfig::new(FtcRule::None, Gains::damped()).ramp_s,
+            ftc_ramp_s: FtcConfig::DEFAULT_RAMP_S,
             ftc_period_s: None,
         })
     }

@@ -213,11 +213,16 @@ impl JointBank {
     }
 
     pub fn alpha_mle(&self) -> f64 {
-        if self.den > 1e-9 {
-            (self.num / self.den).clamp(0.0, 0.95)
-        } else {
-            0.0
-        }
+        ls_alpha(self.num, self.den)
+    }
+}
+
+/// The least-squares α of Σ(−e·y) over Σ y², within what the FTC rule can act on.
+fn ls_alpha(num: f64, den: f64) -> f64 {
+    if den > 1e-9 {
+        (num / den).clamp(0.0, 0.95)
+    } else {
+        0.0
     }
 }
 
@@ -229,7 +234,7 @@ pub const ALPHA_TAU_S: f64 = 1.0;
 #[derive(Debug, Clone, Copy, Default)]
 struct JointTests {
     bank: JointBank,
-    /// Isolated: α̂'s forgetting sums Σ(−e·τ_f), Σ τ_f² and the clearing statistic.
+    /// Isolated: α̂'s forgetting sums Σ(−e·y), Σ y² and the clearing statistic.
     isolated: Option<Isolated>,
     /// After a clear: what is left of the cleared fault's residual, decaying through the
     /// observer's lag. A fresh bank judges the residual without it: otherwise the tail of the
@@ -248,11 +253,7 @@ struct Isolated {
 
 impl Isolated {
     fn alpha(&self) -> f64 {
-        if self.den > 1e-9 {
-            (self.num / self.den).clamp(0.0, 0.95)
-        } else {
-            0.0
-        }
+        ls_alpha(self.num, self.den)
     }
 }
 

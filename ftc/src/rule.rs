@@ -61,11 +61,14 @@ pub struct FtcConfig {
 }
 
 impl FtcConfig {
+    /// The compensation ramp's time constant unless set (s): made for M-ANFIS's 4 s isolation.
+    pub const DEFAULT_RAMP_S: f64 = 1.0;
+
     pub fn new(rule: FtcRule, base: Gains) -> Self {
         Self {
             rule,
             base,
-            ramp_s: 1.0,
+            ramp_s: Self::DEFAULT_RAMP_S,
             period_s: None,
             alpha_max: 0.9,
         }
