@@ -118,3 +118,54 @@ fn v2_realistic_plant_with_the_retrained_model() {
     let two = &c["two-joint"].isolation;
     assert!((two.k as i64 - 76).abs() <= 2, "{two:?}");
 }
+
+/// `fdi eval --protocol v2 --profile realistic --model fdi/models/realistic.fdim --method cusum
+/// --hours 30 --ftc comp,gs --ftc-ramp 0.05 --ftc-period 0.1` (docs/FDI.md, "The CUSUM method on
+/// protocol v2", and docs/FTC.md's fast rows; docs/results/eval-v2-realistic-cusum-30h.txt):
+/// 1 false alarm in 30 h (0.03/h, upper bound 0.158/h), and with fast compensation 155 of 160
+/// abrupt cases better than without FTC, RMS 0.77 × none per case and 0.72 × on the 140 cases
+/// none holds, peak 0.94 × on those. Counts are exact in lockstep simulation (±2 cases for
+/// another libm), ratios ±0.02.
+#[test]
+#[ignore = "slow: 30 simulated healthy hours and the FTC runs of the cusum (47 s on 2 cores)"]
+fn v2_realistic_cusum_over_30_hours_and_with_fast_compensation() {
+    let mut cfg = EvalV2Config::standard(DEFAULT_SEED, "realistic");
+    cfg.methods = vec![fdi_lab::eval::Method::Cusum];
+    cfg.plan = fdi_lab::protocol_v2::SplitPlan::test(32, 30.0);
+    cfg.rules = vec![ftc::FtcRule::Comp, ftc::FtcRule::Gs];
+    cfg.ftc_ramp_s = 0.05;
+    cfg.ftc_period_s = Some(0.1);
+    let model = fdi::model_file::ModelFile::from_bytes(
+        include_bytes!("../../fdi/models/realistic.fdim"),
+        "realistic.fdim",
+    )
+    .unwrap();
+    let r = evaluate_v2(&cfg, &model, "fdi/models/realistic.fdim").unwrap();
+    let s = &r.methods["cusum"];
+    assert!(
+        (s.healthy_hours - 30.0).abs() < 0.01,
+        "{} h",
+        s.healthy_hours
+    );
+    assert_eq!(s.false_alarms, 1);
+    assert!(
+        (s.far_per_hour_upper95 - 0.158).abs() < 0.005,
+        "{}",
+        s.far_per_hour_upper95
+    );
+    let comp = &s.tracking_rms_after_fault_rad["comp"];
+    assert_eq!(comp.cases, 160);
+    assert!(
+        (comp.beats_none as i64 - 155).abs() <= 2,
+        "{}",
+        comp.beats_none
+    );
+    assert_eq!(comp.held_cases, 140);
+    for (v, want) in [
+        (comp.rms_ratio_mean, 0.77),
+        (comp.rms_ratio_mean_held, 0.72),
+        (comp.peak_ratio_mean_held, 0.94),
+    ] {
+        assert!((v - want).abs() < 0.02, "{v} vs documented {want}");
+    }
+}

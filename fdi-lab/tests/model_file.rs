@@ -155,6 +155,14 @@ fn the_committed_realistic_model_decodes_and_says_how_it_was_trained() {
     assert_eq!(m.meta.data_rows["estimator.q1"], 75_200);
     assert_eq!(m.meta.data_rows["on_threshold_runs"], 33);
     assert_eq!(m.meta.data_rows["on_threshold_runs_lost"], 15);
+    // The cusum method's residual model (docs/FDI.md, "The CUSUM method"): the momentum
+    // residual's RMS on the train split before and after it, 3.74 → 1.71 N·m on joint 1 and
+    // 1.21 → 0.689 N·m on joint 2, within the same 0.2 %.
+    close("cusum.j1.raw_rms", 3.742);
+    close("cusum.j1.corrected_rms", 1.707);
+    close("cusum.j2.raw_rms", 1.211);
+    close("cusum.j2.corrected_rms", 0.689);
+    assert_eq!(m.meta.data_rows["cusum.calibrate_runs"], 375);
 }
 
 /// `fdi train --profile realistic` from the default v2 seed reproduces the committed

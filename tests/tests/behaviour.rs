@@ -1,7 +1,8 @@
 //! Documented behaviour that no other test pins: restart backoff and policy exhaustion, plant
 //! resume, an fdi restart under the FTC rule, the swap refusals, the retirement of an fdi that
 //! ignores SIGTERM, a swap to an external command, `supervisor report` (also of a torn
-//! recording), `supervisor config`, and the sample validation of torques and fdi outputs.
+//! recording), `supervisor config`, the sample validation of torques and fdi outputs, and the
+//! cusum method on the realistic plant in the stack.
 
 use ipc_types::validate::{self, SampleError};
 use ipc_types::{FdiSample, Header, TorqueSample};
@@ -664,4 +665,31 @@ fn fdi_validation_names_the_field_and_refuses_joint_3() {
         validate::fdi(&s),
         Err(SampleError::LayoutVersion { got: 0 })
     );
+}
+
+// ---------------------------------------------------------------- the cusum method in the stack
+
+/// docs/FDI.md, "The CUSUM method": the stack on the realistic plant with the cusum and the
+/// realistic model, from the paper's off-reference start. Armed at 3 s it raises no alarm in the
+/// saturating start-up (armed at 1 s it alarmed at 1.02 s) and isolates the scenario's fault
+/// (joint 1, α = 0.5 at 24 s) at 24.04 s with α̂ 0.452. Lockstep, so exact up to another libm:
+/// the bounds are one tick and ±0.01.
+#[test]
+fn the_cusum_on_the_realistic_plant_isolates_only_the_scenarios_fault() {
+    let model = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fdi/models/realistic.fdim");
+    let text = format!(
+        "[run]\nclock = \"lockstep\"\n[plant]\nprofile = \"realistic\"\n[fdi]\nactive = \"cusum\"\n\
+         [fdi.variants.cusum]\nmethod = \"cusum\"\nmodel = \"{}\"\n",
+        model.display()
+    );
+    let (r, _) = run_ok("cusumreal", &text);
+    let d = r["detections"].as_array().unwrap();
+    assert_eq!(d.len(), 1, "{d:?}");
+    let tick = d[0]["tick"].as_u64().unwrap();
+    assert!((2404..=2405).contains(&tick), "{d:?}");
+    assert_eq!(d[0]["isolation_tick"], d[0]["tick"]);
+    assert_eq!(d[0]["joint"], 1);
+    assert_eq!(d[0]["fdi"], "cusum");
+    let a = d[0]["alpha_hat"].as_f64().unwrap();
+    assert!((a - 0.452).abs() < 0.01, "α̂ {a}");
 }
