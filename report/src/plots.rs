@@ -40,6 +40,17 @@ pub fn render(rec: &Recording, report: Option<&Report>, out_dir: &Path) -> Resul
     render_with(rec, report, None, out_dir)
 }
 
+/// The files [`render`] writes, in this order (`fig5_residuals.png` only for a run with an fdi).
+pub const FILES: [&str; 7] = [
+    "fig3_trajectories.png",
+    "fig4_torques.png",
+    "fig5_residuals.png",
+    "fig6_fault_approximation.png",
+    "gains.png",
+    "latency_jitter.png",
+    "timing.png",
+];
+
 /// [`render`], with the fdi's residual thresholds drawn into the residual plot when given.
 pub fn render_with(
     rec: &Recording,
@@ -57,16 +68,16 @@ pub fn render_with(
     let mut set = PlotSet::default();
 
     type Fig = fn(&Area, &Data, Option<&Report>, Option<&Thresholds>, &str) -> Result<()>;
-    let figs: [(&str, Fig, bool); 7] = [
-        ("fig3_trajectories.png", fig3_trajectories, true),
-        ("fig4_torques.png", fig4_torques, true),
-        ("fig5_residuals.png", fig5_residuals, d.has_fdi),
-        ("fig6_fault_approximation.png", fig6_fault_approx, true),
-        ("gains.png", gains, true),
-        ("latency_jitter.png", latency_jitter, true),
-        ("timing.png", timing, true),
+    let figs: [(Fig, bool); 7] = [
+        (fig3_trajectories, true),
+        (fig4_torques, true),
+        (fig5_residuals, d.has_fdi),
+        (fig6_fault_approx, true),
+        (gains, true),
+        (latency_jitter, true),
+        (timing, true),
     ];
-    for (name, fig, wanted) in figs {
+    for (name, (fig, wanted)) in FILES.into_iter().zip(figs) {
         if !wanted {
             continue;
         }
@@ -1752,15 +1763,7 @@ mod tests {
         (be(16), be(20))
     }
 
-    const ALL: [&str; 7] = [
-        "fig3_trajectories.png",
-        "fig4_torques.png",
-        "fig5_residuals.png",
-        "fig6_fault_approximation.png",
-        "gains.png",
-        "latency_jitter.png",
-        "timing.png",
-    ];
+    const ALL: [&str; 7] = FILES;
 
     fn check_pngs(dir: &Path, set: &PlotSet, names: &[&str], min_bytes: u64) {
         assert_eq!(set.files.len(), names.len(), "files: {:?}", set.files);

@@ -400,15 +400,7 @@ fn recorded_run(test: &str) -> PathBuf {
     out
 }
 
-const PLOTS: [&str; 7] = [
-    "fig3_trajectories.png",
-    "fig4_torques.png",
-    "fig5_residuals.png",
-    "fig6_fault_approximation.png",
-    "gains.png",
-    "latency_jitter.png",
-    "timing.png",
-];
+const PLOTS: [&str; 7] = report::plots::FILES;
 
 fn assert_report_renders(out: &Path, ticks: u64) {
     let o = supervisor(&["report", out.to_str().unwrap()]);
