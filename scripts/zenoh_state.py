@@ -33,6 +33,18 @@ def decode_state(b: bytes) -> dict:
             "alpha": alpha, "misses": misses}
 
 
+def open_session(conf: "zenoh.Config", deadline: float):
+    """A client's open fails at once when nothing listens yet; the client may well be started
+    before the robot (or its bridge), so keep trying until the deadline."""
+    while True:
+        try:
+            return zenoh.open(conf)
+        except zenoh.ZError:
+            if time.monotonic() + 0.2 >= deadline:
+                return None
+            time.sleep(0.2)
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--connect", default="tcp/127.0.0.1:7447", help="zenoh endpoint")
@@ -49,9 +61,14 @@ def main() -> int:
     conf.insert_json5("scouting/multicast/enabled", "false")
     key = f"ftc/{args.robot}/{args.namespace}/state"
     samples: "queue.Queue[bytes]" = queue.Queue()
-    with zenoh.open(conf) as session:
+    deadline = time.monotonic() + args.timeout
+    session = open_session(conf, deadline)
+    if session is None:
+        print(f"no Zenoh router or bridge answered on {args.connect} within {args.timeout} s",
+              file=sys.stderr)
+        return 4
+    with session:
         sub = session.declare_subscriber(key, lambda s: samples.put(bytes(s.payload.to_bytes())))
-        deadline = time.monotonic() + args.timeout
         printed = 0
         while printed < args.count:
             left = deadline - time.monotonic()
