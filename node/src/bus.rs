@@ -308,10 +308,42 @@ pub fn publish<T: Debug + ZeroCopySend + Copy + Stamped>(
 
 /// Waits on an inbox for at most `timeout`, returning how many notifications arrived. Only
 /// reports readiness: the caller drains its subscribers after.
+///
+/// Not `Listener::timed_wait`: on `ipc::Service` that is a blocking `recvfrom` under
+/// `SO_RCVTIMEO`, which the kernel rounds up to whole jiffies — a 1 ms wait measured 7.7–7.9 ms
+/// here (strace of the plant with a stopped controller), so every torque budget overran the tick
+/// and the plant fell 6 ms further behind with each tick of a controller outage. `ppoll` on the
+/// listener's socket sleeps on a high-resolution timer; the notifications are then collected
+/// without blocking.
 #[inline]
 pub fn wait(listener: &Inboxes, timeout: Duration) -> Result<u64, String> {
+    // SAFETY: the descriptor belongs to `listener`, which outlives this call; ppoll only reads it.
+    let fd = unsafe { listener.file_descriptor().native_handle() };
+    let mut pfd = libc::pollfd {
+        fd,
+        events: libc::POLLIN,
+        revents: 0,
+    };
+    let ts = libc::timespec {
+        tv_sec: timeout.as_secs() as libc::time_t,
+        tv_nsec: timeout.subsec_nanos() as libc::c_long,
+    };
+    // SAFETY: one valid pollfd, a valid timespec, no signal mask change.
+    let r = unsafe { libc::ppoll(&mut pfd, 1, &ts, std::ptr::null()) };
+    if r < 0 {
+        let e = std::io::Error::last_os_error();
+        // A signal (SIGTERM, SIGCHLD) ends the wait early; the caller's loop looks at the clock
+        // and at the termination flag again.
+        if e.kind() == std::io::ErrorKind::Interrupted {
+            return Ok(0);
+        }
+        return Err(format!("wait failed: ppoll on the inbox: {e}"));
+    }
+    if r == 0 {
+        return Ok(0);
+    }
     listener
-        .timed_wait(|_| {}, timeout)
+        .try_wait(|_| {})
         .map_err(|e| format!("wait failed: {e:?}"))
 }
 

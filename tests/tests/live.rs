@@ -203,9 +203,21 @@ fn rt_run(test: &str, duration_s: u32, extra: &[&str]) -> (Cost, std::path::Path
 /// docs/PERFORMANCE.md ("The live view and the MCAP recording"): one 60 s `--rt` run each with
 /// the live view and a client subscribed to every channel, without it, and without the MCAP.
 #[test]
-#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests (3 minutes)"]
+#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests (1 minute)"]
 fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
-    let secs = 60;
+    // 20 s runs in the suite (2 000 ticks each: a p99 from 20 samples above it); the documented
+    // figures are from LIVE_COST_SECS=60. The bounds below hold for either.
+    let secs: u32 = std::env::var("LIVE_COST_SECS")
+        .ok()
+        .map(|v| {
+            v.parse()
+                .expect("LIVE_COST_SECS: a whole number of seconds")
+        })
+        .unwrap_or(20);
+    assert!(
+        secs >= 15,
+        "LIVE_COST_SECS={secs}: the client check needs more than 10 s"
+    );
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let (plain, _) = rt_run("cost-plain", secs, &[]);
     let addr = format!("127.0.0.1:{}", free_port());

@@ -60,6 +60,28 @@ fn a_hung_controller_is_killed_the_plant_brakes_and_control_resumes_without_a_ju
     let tau = rec.col("tau1").unwrap();
     let qd = rec.col("qd1").unwrap();
     assert!(mode.contains(&2.0), "the plant never braked");
+    // The plant keeps its own schedule through the outage: every tick recorded, none lost,
+    // and no tick of the outage starts late. Each tick without a torque costs the plant its
+    // torque budget (half a tick), never more: when the budget's wait overran (1 ms asked,
+    // 7.8 ms slept, see node::bus::wait) the plant fell 6 ms further behind with every tick,
+    // 300 ms by the end of the outage, then burst the backlog and lost ticks. Bound: two ticks
+    // (20 ms), room for a loaded host under the default scheduler; measured 0.09 ms.
+    let ticks = rec.col("tick").unwrap();
+    assert!(
+        ticks.windows(2).all(|w| w[1] == w[0] + 1.0),
+        "ticks missing from the recording"
+    );
+    assert_eq!(r["lost_samples"], 0, "{}", host_context(&out));
+    let (deadline, wake) = (rec.col("deadline_ns").unwrap(), rec.col("wake_ns").unwrap());
+    let late_ms = (0..rec.len())
+        .filter(|&i| present[i] == 0.0 && i > 100)
+        .map(|i| (wake[i] - deadline[i]) / 1e6)
+        .fold(0.0, f64::max);
+    assert!(
+        late_ms < 20.0,
+        "the plant started an outage tick {late_ms:.1} ms late; {}",
+        host_context(&out)
+    );
     // First torque after the outage and the brake torque before it: no jump.
     let back = (301..rec.len())
         .find(|&i| present[i] == 1.0 && present[i - 1] == 0.0)
