@@ -45,8 +45,38 @@ pub(super) struct Ticks {
     pub state_order: validate::TickOrder,
     /// The newest state received, from which a restarted plant resumes.
     pub last_state: Option<StateSample>,
-    /// (instance, tick) of the newest output of the selected fdi.
-    pub active_fdi_last: Option<(u32, u64)>,
+    /// Which ticks the selected fdi instance has answered so far.
+    pub active_fdi_seen: Option<FdiSeen>,
+}
+
+/// The first and newest tick an fdi instance answered: a tick between them that has no answer
+/// was sent and lost, one before the first predates the instance (a restart or a swap).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct FdiSeen {
+    pub instance: u32,
+    pub first: u64,
+    pub last: u64,
+}
+
+impl FdiSeen {
+    /// Records an answer to tick k of `instance`.
+    pub fn answered(seen: &mut Option<FdiSeen>, instance: u32, k: u64) {
+        match seen {
+            Some(s) if s.instance == instance => s.last = s.last.max(k),
+            _ => {
+                *seen = Some(FdiSeen {
+                    instance,
+                    first: k,
+                    last: k,
+                })
+            }
+        }
+    }
+
+    /// Whether `instance`'s answer to tick k was lost: it answered a tick before k and one after.
+    pub fn lost(seen: Option<FdiSeen>, instance: Option<u32>, k: u64) -> bool {
+        seen.is_some_and(|s| Some(s.instance) == instance && s.first < k && s.last > k)
+    }
 }
 
 impl Ticks {
@@ -57,7 +87,7 @@ impl Ticks {
             newest: None,
             state_order: validate::TickOrder::default(),
             last_state: None,
-            active_fdi_last: None,
+            active_fdi_seen: None,
         }
     }
 
@@ -146,7 +176,11 @@ impl Session<'_> {
                 }
             } else {
                 self.heard_from(Role::Fdi);
-                self.ticks.active_fdi_last = Some((f.header.instance, f.header.tick));
+                FdiSeen::answered(
+                    &mut self.ticks.active_fdi_seen,
+                    f.header.instance,
+                    f.header.tick,
+                );
             }
             if let Some(slot) = self.ticks.slot_of(f.header.tick) {
                 if is_candidate {
@@ -293,15 +327,12 @@ impl Session<'_> {
     /// The selected fdi gave nothing for tick k.
     fn fdi_missing(&mut self, next: u64) {
         self.m.fdi_missing += 1;
-        // Lost only if the selected fdi published a later tick: it answers in order, so this
-        // one was sent and never arrived. A hung or dead fdi's silence is counted in
-        // fdi_missing_ticks, not here.
+        // Lost only if the selected fdi answered an earlier and a later tick: it answers in
+        // order, so this one was sent and never arrived. A hung or dead fdi's silence, and the
+        // ticks before a restarted one's first answer (its first state is the newest, from the
+        // service's history), are counted in fdi_missing_ticks, not here.
         let active = self.children.fdi.as_ref().map(|f| f.instance);
-        if self
-            .ticks
-            .active_fdi_last
-            .is_some_and(|(i, t)| Some(i) == active && t > next)
-        {
+        if FdiSeen::lost(self.ticks.active_fdi_seen, active, next) {
             self.m.lost += 1;
         }
         if let Some(sw) = &mut self.swap {
@@ -384,4 +415,34 @@ fn track_detection(dets: &mut Vec<Detection>, last_alarm: &mut bool, f: &FdiSamp
         }
     }
     *last_alarm = alarm;
+}
+
+#[cfg(test)]
+mod fdi_seen_tests {
+    use super::FdiSeen;
+
+    #[test]
+    fn a_gap_inside_an_instances_answers_is_lost_one_before_its_first_is_not() {
+        let mut seen = None;
+        for k in [100, 101, 103] {
+            FdiSeen::answered(&mut seen, 7, k);
+        }
+        assert!(FdiSeen::lost(seen, Some(7), 102));
+        assert!(
+            !FdiSeen::lost(seen, Some(7), 104),
+            "not answered yet: not lost"
+        );
+        assert!(
+            !FdiSeen::lost(seen, Some(8), 102),
+            "another instance is selected"
+        );
+        // A restarted instance answers first the newest state: the ticks of the outage before
+        // it were never sent to it.
+        FdiSeen::answered(&mut seen, 9, 140);
+        FdiSeen::answered(&mut seen, 9, 141);
+        assert!(!FdiSeen::lost(seen, Some(9), 120));
+        assert!(!FdiSeen::lost(seen, Some(9), 140));
+        FdiSeen::answered(&mut seen, 9, 143);
+        assert!(FdiSeen::lost(seen, Some(9), 142));
+    }
 }
