@@ -158,12 +158,20 @@ struct TrueRms {
     n: u64,
     /// Largest |q_ref − q_true| of either joint from `t0` on.
     peak: f64,
+    /// The drive's limit on |τ_cmd| per joint (0: none).
+    limit: [f64; 2],
+    /// Ticks from `t0` on whose command exceeds the limit on either joint.
+    saturated: u64,
 }
 
 impl TrueRms {
     fn add(&mut self, r: &TickRecord) {
         if r.state.t + 1e-9 < self.t0 {
             return;
+        }
+        let over = |j: usize| self.limit[j] > 0.0 && r.torque.tau[j].abs() > self.limit[j];
+        if over(0) || over(1) {
+            self.saturated += 1;
         }
         for j in 0..2 {
             let e = r.torque.q_ref[j] - r.state.q_true[j];
@@ -185,6 +193,15 @@ impl TrueRms {
         Tracked {
             rms: (self.sum / self.n as f64).sqrt(),
             peak: self.peak,
+            saturated: self.saturated as f64 / (self.n / 2) as f64,
+        }
+    }
+
+    fn new(t0: f64, cfg: &LoopConfig) -> Self {
+        Self {
+            t0,
+            limit: cfg.plant.profile.actuator.torque_limit,
+            ..Default::default()
         }
     }
 }
@@ -194,6 +211,9 @@ impl TrueRms {
 pub struct Tracked {
     pub rms: f64,
     pub peak: f64,
+    /// Fraction of the ticks after the fault whose torque command exceeds the drive's limit
+    /// on either joint (0 on a plant without a limit).
+    pub saturated: f64,
 }
 
 impl Default for Tracked {
@@ -201,6 +221,7 @@ impl Default for Tracked {
         Self {
             rms: f64::NAN,
             peak: f64::NAN,
+            saturated: f64::NAN,
         }
     }
 }
@@ -222,10 +243,7 @@ fn ride_along(
 ) -> (Vec<Trace>, Tracked) {
     debug_assert_eq!(cfg.ftc.rule, FtcRule::None);
     let mut traces = vec![Trace::default(); diags.len()];
-    let mut rms = TrueRms {
-        t0,
-        ..Default::default()
-    };
+    let mut rms = TrueRms::new(t0, cfg);
     let mut prev = fdi::no_torque();
     run(cfg, None, |r| {
         for (d, tr) in diags.iter_mut().zip(traces.iter_mut()) {
@@ -240,10 +258,7 @@ fn ride_along(
 /// Runs `cfg` with `diag` in the loop (its output drives the FTC rule).
 fn in_loop(cfg: &LoopConfig, diag: &mut dyn Diagnoser, t0: f64) -> (Trace, Tracked) {
     let mut trace = Trace::default();
-    let mut rms = TrueRms {
-        t0,
-        ..Default::default()
-    };
+    let mut rms = TrueRms::new(t0, cfg);
     run(cfg, Some(diag), |r| {
         if let Some(f) = &r.fdi {
             trace.add(f, r.state.t);
@@ -268,6 +283,9 @@ pub struct EvalV2Config {
     /// The FTC rule's compensation ramp and update period (FtcConfig's `ramp_s`, `period_s`).
     pub ftc_ramp_s: f64,
     pub ftc_period_s: Option<f64>,
+    /// Controller gains of every run (the FTC rules' base gains too) and their preset's name.
+    pub gains: controller::Gains,
+    pub gains_name: &'static str,
 }
 
 impl EvalV2Config {
@@ -283,6 +301,8 @@ impl EvalV2Config {
             progress: false,
             ftc_ramp_s: ftc::FtcConfig::DEFAULT_RAMP_S,
             ftc_period_s: None,
+            gains: controller::Gains::damped(),
+            gains_name: "damped",
         }
     }
 }
@@ -415,6 +435,12 @@ pub struct RuleV2 {
     pub rms_ratio_mean_held: f64,
     pub peak_ratio_mean_held: f64,
     pub held_cases: usize,
+    /// Of the cases none held, how many this rule loses (RMS above [`LOST_TRACKING_RAD`]).
+    pub lost_of_held: usize,
+    /// Mean over the cases of the fraction of post-fault ticks with a torque command beyond
+    /// the drive's limit ([`Tracked::saturated`]), over all cases and over those none held.
+    pub saturated_mean: f64,
+    pub saturated_mean_held: f64,
 }
 
 /// Everything protocol v2 reports about one method.
@@ -454,6 +480,10 @@ pub struct CaseRecord {
     /// The peak true error after the fault, without FTC and per method and rule.
     pub peak_none: f64,
     pub peak_ftc: BTreeMap<&'static str, BTreeMap<&'static str, f64>>,
+    /// The fraction of post-fault ticks at the torque limit ([`Tracked::saturated`]), the same
+    /// way.
+    pub saturated_none: f64,
+    pub saturated_ftc: BTreeMap<&'static str, BTreeMap<&'static str, f64>>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -466,6 +496,8 @@ pub struct EvalV2Report {
     pub model_seed: u64,
     /// How the model was trained (its `meta.protocol`).
     pub model_protocol: String,
+    /// The controller gains' preset.
+    pub gains: &'static str,
     pub healthy_runs: usize,
     pub healthy_hours: f64,
     pub run_s: f64,
@@ -553,6 +585,7 @@ pub fn evaluate_v2(
     let mut protocol = ProtocolV2::new(cfg.seed, &cfg.profile).map_err(|e| e.to_string())?;
     protocol.ftc_ramp_s = cfg.ftc_ramp_s;
     protocol.ftc_period_s = cfg.ftc_period_s;
+    protocol.gains = cfg.gains;
     let mut cases = protocol.healthy(cfg.split, &cfg.plan);
     cases.extend(protocol.faulty(cfg.split, &cfg.plan));
     let rules: Vec<FtcRule> = cfg
@@ -620,6 +653,8 @@ pub fn evaluate_v2(
             rms_ftc: BTreeMap::new(),
             peak_none: f64::NAN,
             peak_ftc: BTreeMap::new(),
+            saturated_none: f64::NAN,
+            saturated_ftc: BTreeMap::new(),
         })
         .collect();
     for (job, d) in jobs.iter().zip(done) {
@@ -628,6 +663,7 @@ pub fn evaluate_v2(
                 let rec = &mut records[i];
                 rec.rms_none = rms.rms;
                 rec.peak_none = rms.peak;
+                rec.saturated_none = rms.saturated;
                 for (name, t) in names.iter().zip(traces) {
                     rec.outcomes.insert(*name, judge(&rec.case.faults, &t));
                     rec.traces.insert(*name, t);
@@ -644,6 +680,11 @@ pub fn evaluate_v2(
                     .entry(names[m])
                     .or_default()
                     .insert(r.name(), rms.peak);
+                records[i]
+                    .saturated_ftc
+                    .entry(names[m])
+                    .or_default()
+                    .insert(r.name(), rms.saturated);
             }
             _ => unreachable!("each job returns its own kind"),
         }
@@ -678,6 +719,7 @@ pub fn evaluate_v2(
         model: model_name.to_string(),
         model_seed: model.meta.seed,
         model_protocol: model.meta.protocol.clone(),
+        gains: cfg.gains_name,
         healthy_runs: cfg.plan.healthy_runs,
         healthy_hours: cfg.plan.healthy_hours(),
         run_s: crate::protocol_v2::DURATION,
@@ -735,10 +777,14 @@ fn summarize_method(
     };
     let none: Vec<f64> = abrupt.iter().map(|r| r.rms_none).collect();
     let none_peak: Vec<f64> = abrupt.iter().map(|r| r.peak_none).collect();
-    let held_none = abrupt
+    let held = |r: &&&CaseRecord| r.rms_none <= LOST_TRACKING_RAD;
+    let held_none = abrupt.iter().filter(held).count();
+    let none_sat: Vec<f64> = abrupt.iter().map(|r| r.saturated_none).collect();
+    let none_sat_held: Vec<f64> = abrupt
         .iter()
-        .filter(|r| r.rms_none <= LOST_TRACKING_RAD)
-        .count();
+        .filter(held)
+        .map(|r| r.saturated_none)
+        .collect();
     tracking.insert(
         FtcRule::None.name(),
         RuleV2 {
@@ -753,18 +799,29 @@ fn summarize_method(
             rms_ratio_mean_held: 1.0,
             peak_ratio_mean_held: 1.0,
             held_cases: held_none,
+            lost_of_held: 0,
+            saturated_mean: mean(&none_sat),
+            saturated_mean_held: mean(&none_sat_held),
         },
     );
     for r in rules {
-        // (rms, rms none, peak, peak none)
-        let v: Vec<[f64; 4]> = abrupt
+        // (rms, rms none, peak, peak none, saturated)
+        let v: Vec<[f64; 5]> = abrupt
             .iter()
             .filter_map(|c| {
                 let rms = c.rms_ftc.get(name).and_then(|m| m.get(r.name()))?;
                 let peak = c.peak_ftc.get(name).and_then(|m| m.get(r.name()))?;
-                Some([*rms, c.rms_none, *peak, c.peak_none])
+                let sat = c
+                    .saturated_ftc
+                    .get(name)
+                    .and_then(|m| m.get(r.name()))
+                    .copied()
+                    .unwrap_or(f64::NAN);
+                Some([*rms, c.rms_none, *peak, c.peak_none, sat])
             })
             .collect();
+        let is_held = |x: &&[f64; 5]| x[1] <= LOST_TRACKING_RAD;
+        let is_lost = |rms: f64| rms.is_nan() || rms > LOST_TRACKING_RAD;
         let rms: Vec<f64> = v.iter().map(|x| x[0]).collect();
         let peaks: Vec<f64> = v.iter().map(|x| x[2]).collect();
         let ratio = |a: usize, b: usize, held: bool| {
@@ -788,7 +845,12 @@ fn summarize_method(
                 peak_ratio_mean: ratio(2, 3, false),
                 rms_ratio_mean_held: ratio(0, 1, true),
                 peak_ratio_mean_held: ratio(2, 3, true),
-                held_cases: v.iter().filter(|x| x[1] <= LOST_TRACKING_RAD).count(),
+                held_cases: v.iter().filter(is_held).count(),
+                lost_of_held: v.iter().filter(is_held).filter(|x| is_lost(x[0])).count(),
+                saturated_mean: mean(&v.iter().map(|x| x[4]).collect::<Vec<_>>()),
+                saturated_mean_held: mean(
+                    &v.iter().filter(is_held).map(|x| x[4]).collect::<Vec<_>>(),
+                ),
             },
         );
     }
@@ -865,6 +927,7 @@ pub fn render_v2(r: &EvalV2Report) -> String {
         .iter()
         .map(|(k, v)| format!("{v} {k}"))
         .collect();
+    let _ = writeln!(s, "controller gains {}", r.gains);
     let _ = writeln!(
         s,
         "healthy: {} runs of {} s = {:.2} h; fault cases: {}; alpha bins {:?}",
@@ -980,9 +1043,10 @@ pub fn render_v2(r: &EvalV2Report) -> String {
         for (rule, t) in &m.tracking_rms_after_fault_rad {
             let _ = writeln!(
                 s,
-                "    {:<6} {:>4} cases: mean {:.3e}, p50 {:.3e}, p95 {:.3e}, max {:.3e}, lost (> {} rad) {}, beats none {}; vs none: RMS x{:.2}, peak x{:.2} (held by none, {} cases: RMS x{:.2}, peak x{:.2})",
+                "    {:<9} {:>4} cases: mean {:.3e}, p50 {:.3e}, p95 {:.3e}, max {:.3e}, lost (> {} rad) {}, beats none {}; vs none: RMS x{:.2}, peak x{:.2} (held by none, {} cases: RMS x{:.2}, peak x{:.2}, lost {}); at the torque limit {:.1} % of the ticks after the fault ({:.1} % on the cases none held)",
                 rule, t.cases, t.rms_mean, t.rms.p50, t.rms.p95, t.rms.max, LOST_TRACKING_RAD, t.lost_tracking, t.beats_none,
-                t.rms_ratio_mean, t.peak_ratio_mean, t.held_cases, t.rms_ratio_mean_held, t.peak_ratio_mean_held
+                t.rms_ratio_mean, t.peak_ratio_mean, t.held_cases, t.rms_ratio_mean_held, t.peak_ratio_mean_held,
+                t.lost_of_held, 100.0 * t.saturated_mean, 100.0 * t.saturated_mean_held
             );
         }
     }
@@ -1186,6 +1250,92 @@ mod tests {
     }
 
     #[test]
+    fn saturation_counts_the_ticks_after_t0_with_a_command_beyond_the_limit() {
+        let rec = |t: f64, tau: [f64; 2]| TickRecord {
+            state: StateSample {
+                t,
+                ..Default::default()
+            },
+            torque: TorqueSample {
+                tau,
+                ..Default::default()
+            },
+            fdi: None,
+            gains: Default::default(),
+        };
+        let mut a = TrueRms {
+            t0: 1.0,
+            limit: [87.0, 40.0],
+            ..Default::default()
+        };
+        // Before t0 (not counted), at the limit (not beyond it), joint 2 beyond its own limit,
+        // joint 1 beyond on the negative side.
+        for (t, tau) in [
+            (0.5, [100.0, 0.0]),
+            (1.0, [87.0, 40.0]),
+            (1.5, [0.0, 41.0]),
+            (2.0, [-90.0, 0.0]),
+        ] {
+            a.add(&rec(t, tau));
+        }
+        assert!((a.tracked().saturated - 2.0 / 3.0).abs() < 1e-15);
+        // Without a limit nothing saturates.
+        let mut b = TrueRms {
+            t0: 0.0,
+            ..Default::default()
+        };
+        b.add(&rec(0.0, [1e6, 1e6]));
+        assert_eq!(b.tracked().saturated, 0.0);
+    }
+
+    #[test]
+    fn the_gains_option_reaches_the_controller_of_every_run() {
+        // The paper's printed gains track worse: measured on this healthy run 1.43e-3 against
+        // 5.98e-4 rad (x2.4; not docs/CONTROL.md's x600, because protocol v2 starts the arm on
+        // its reference and so never excites their lightly damped pair of poles much). Bound
+        // x1.5: with the gains not passed on, the two runs would be identical (x1).
+        let model = ModelFile::from_bytes(fdi::methods::DEFAULT_MODEL, "default").unwrap();
+        let run = |gains: controller::Gains, name: &'static str| {
+            let mut cfg = EvalV2Config::standard(DEFAULT_SEED, "ideal");
+            cfg.plan = SplitPlan {
+                healthy_runs: 1,
+                cases_per_bin: [1, 0, 0, 0],
+            };
+            cfg.methods = vec![Method::Observer];
+            cfg.rules = vec![FtcRule::GsSudden];
+            (cfg.gains, cfg.gains_name) = (gains, name);
+            evaluate_v2(&cfg, &model, "default").unwrap()
+        };
+        let damped = run(controller::Gains::damped(), "damped");
+        let literal = run(controller::Gains::paper_literal(), "paper-literal");
+        assert_eq!(literal.gains, "paper-literal");
+        assert!(render_v2(&literal).contains("controller gains paper-literal"));
+        assert!(
+            literal.healthy_tracking_rms_rad > 1.5 * damped.healthy_tracking_rms_rad,
+            "healthy RMS {} (paper-literal) vs {} (damped)",
+            literal.healthy_tracking_rms_rad,
+            damped.healthy_tracking_rms_rad
+        );
+        // The FTC runs too: the same rule gives other errors under the other base gains.
+        let rms = |r: &EvalV2Report| -> Vec<f64> {
+            r.cases
+                .iter()
+                .filter_map(|c| c.rms_ftc.get("observer").map(|m| m["gs-sudden"]))
+                .collect()
+        };
+        assert_eq!(rms(&literal).len(), 5);
+        assert!(
+            rms(&literal)
+                .iter()
+                .zip(rms(&damped))
+                .all(|(a, b)| a.to_bits() != b.to_bits()),
+            "{:?} vs {:?}",
+            rms(&literal),
+            rms(&damped)
+        );
+    }
+
+    #[test]
     fn tracking_takes_the_peak_and_lets_a_diverged_arm_win() {
         let rec = |t: f64, e: f64| TickRecord {
             state: StateSample {
@@ -1226,6 +1376,8 @@ mod tests {
                 rms_ftc: [("m", [("comp", rms)].into())].into(),
                 peak_none,
                 peak_ftc: [("m", [("comp", peak)].into())].into(),
+                saturated_none: 0.1,
+                saturated_ftc: [("m", [("comp", if rms > 0.1 { 0.5 } else { 0.0 })].into())].into(),
                 case: c,
             }
         };
@@ -1239,8 +1391,17 @@ mod tests {
         assert!((comp.rms_ratio_mean_held - 0.5).abs() < 1e-12);
         assert!((comp.peak_ratio_mean_held - 0.8).abs() < 1e-12);
         assert!((comp.peak_mean - 1.54).abs() < 1e-12);
+        // Saturated 0 % of the held case's ticks and 50 % of the lost one's.
+        assert!((comp.saturated_mean - 0.25).abs() < 1e-12);
+        assert_eq!(comp.saturated_mean_held, 0.0);
+        assert_eq!(comp.lost_of_held, 0);
         let none = &m.tracking_rms_after_fault_rad["none"];
         assert_eq!((none.rms_ratio_mean, none.held_cases), (1.0, 1));
+        assert!((none.saturated_mean - 0.1).abs() < 1e-12);
+        // A case none held and the rule lost counts in lost_of_held.
+        let records = [rec(0.02, 0.3, 0.1, 1.0)];
+        let m = summarize_method("m", &records, &[FtcRule::Comp], 1.0);
+        assert_eq!(m.tracking_rms_after_fault_rad["comp"].lost_of_held, 1);
     }
 
     #[test]

@@ -139,8 +139,9 @@ struct EvalArgs {
     /// order; default 0.7,0.5,0.3).
     #[arg(long)]
     alphas: Option<String>,
-    /// paper only: controller gains, damped (default) or paper-literal (use a model trained
-    /// with the same gains).
+    /// Controller gains of every run, damped (default) or paper-literal (the paper's printed
+    /// Kp 20, Kv 100, Ki 500). paper: use a model trained with the same gains; v2: the fdi models
+    /// stay the ones fitted under the damped gains (docs/FTC.md).
     #[arg(long)]
     gains: Option<String>,
     /// v2 only: plant profile, ideal or realistic (docs/PLANT-PROFILES.md).
@@ -171,7 +172,7 @@ struct EvalArgs {
     #[arg(long)]
     model: Option<PathBuf>,
     /// FTC rules to run with the fdi in the loop besides none: a comma-separated list of
-    /// gs-sudden, gs, comp, or all (paper default: all; v2 default: comp,gs); `--ftc none`
+    /// gs-sudden, gs, gs-iso, comp, or all (paper default: all; v2 default: comp,gs); `--ftc none`
     /// skips the FTC runs.
     #[arg(long, num_args = 0..=1, default_missing_value = "all")]
     ftc: Option<String>,
@@ -511,9 +512,6 @@ fn cmd_eval_v2(a: EvalArgs) -> Result<()> {
     if a.alphas.is_some() {
         bail!("--alphas belongs to --protocol paper (v2 draws α continuously in bins)");
     }
-    if a.gains.is_some() {
-        bail!("--gains belongs to --protocol paper (v2 runs the damped gains)");
-    }
     let profile = a.profile.clone().unwrap_or_else(|| "ideal".into());
     let mut cfg = EvalV2Config::standard(a.seed.unwrap_or(protocol_v2::DEFAULT_SEED), &profile);
     // Refuse an unknown profile before any simulation runs.
@@ -534,6 +532,7 @@ fn cmd_eval_v2(a: EvalArgs) -> Result<()> {
             }
         }
     }
+    (cfg.gains, cfg.gains_name) = gains_preset(a.gains.as_deref().unwrap_or("damped"))?;
     cfg.ftc_ramp_s = a.ftc_ramp.unwrap_or(cfg.ftc_ramp_s);
     cfg.ftc_period_s = a.ftc_period;
     if a.split.as_deref() == Some("validate") {

@@ -399,10 +399,8 @@ fn bad_input_is_one_clear_line() {
         &v2(&["--alphas", "0.5"]),
         "--alphas belongs to --protocol paper",
     );
-    assert_one_line_error(
-        &v2(&["--gains", "paper-literal"]),
-        "--gains belongs to --protocol paper",
-    );
+    // v2 takes --gains too (docs/FTC.md runs the paper's printed gains), and names a bad one.
+    assert_one_line_error(&v2(&["--gains", "fast"]), "unknown gain preset 'fast'");
     let out = fdi(&["eval", "--out", d.to_str().unwrap(), "--gains", "fast"]);
     assert_one_line_error(&out, "unknown gain preset 'fast'");
     assert_one_line_error(&v2(&["--profile", "lab"]), "plant profile 'lab' is unknown");
@@ -440,6 +438,46 @@ fn bad_input_is_one_clear_line() {
         data_s,
     ]);
     assert_one_line_error(&out, "cannot read");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn eval_v2_runs_the_gains_and_rules_it_is_given() {
+    // One healthy run and one case per family and bin: the flags must reach the report.
+    let d = tmp("eval-v2-gains");
+    let out = fdi(&[
+        "eval",
+        "--protocol",
+        "v2",
+        "--out",
+        d.to_str().unwrap(),
+        "--gains",
+        "paper-literal",
+        "--hours",
+        "0.01",
+        "--per-bin",
+        "1",
+        "--method",
+        "observer",
+        "--ftc",
+        "none,gs-iso",
+        "--quiet",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let text = std::fs::read_to_string(d.join("eval.txt")).unwrap();
+    assert!(text.contains("controller gains paper-literal"), "{text}");
+    assert!(
+        text.lines()
+            .any(|l| l.trim_start().starts_with("gs-iso") && l.contains("5 cases")),
+        "{text}"
+    );
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(json["gains"], "paper-literal");
     std::fs::remove_dir_all(&d).ok();
 }
 

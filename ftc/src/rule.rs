@@ -5,6 +5,9 @@
 //!   joint, applied to that joint's Kp, Ki and Kv at once when it is isolated.
 //! - `gs`: eq. (5) reached by eq. (9)'s exponential from the detection time,
 //!   K(t) = K + K·ratio·(1 − e^{−(t − t_det)}), capped at K_update.
+//! - `gs-iso`: the same ramp started from the isolation time t_iso instead. With M-ANFIS,
+//!   isolation comes 4 s after detection, when 98 % of a ramp from detection has passed, so `gs`
+//!   is `gs-sudden` in practice; from isolation the ramp is what eq. (9) describes.
 //! - `comp`: compensates the estimated torque loss, τ_j ← τ_j / (1 − α̂_j), ramped in with a
 //!   first-order ramp (time constant `ramp_s`) from the isolation time so the switch adds no peak.
 //!
@@ -24,18 +27,26 @@ pub enum FtcRule {
     None,
     GsSudden,
     Gs,
+    GsIso,
     #[default]
     Comp,
 }
 
 impl FtcRule {
-    pub const ALL: [FtcRule; 4] = [FtcRule::None, FtcRule::GsSudden, FtcRule::Gs, FtcRule::Comp];
+    pub const ALL: [FtcRule; 5] = [
+        FtcRule::None,
+        FtcRule::GsSudden,
+        FtcRule::Gs,
+        FtcRule::GsIso,
+        FtcRule::Comp,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             FtcRule::None => "none",
             FtcRule::GsSudden => "gs-sudden",
             FtcRule::Gs => "gs",
+            FtcRule::GsIso => "gs-iso",
             FtcRule::Comp => "comp",
         }
     }
@@ -44,7 +55,7 @@ impl FtcRule {
         Self::ALL
             .into_iter()
             .find(|r| r.name() == s)
-            .ok_or_else(|| format!("unknown FTC rule '{s}' (none, gs-sudden, gs, comp)"))
+            .ok_or_else(|| format!("unknown FTC rule '{s}' (none, gs-sudden, gs, gs-iso, comp)"))
     }
 }
 
@@ -176,7 +187,7 @@ impl FtcSupervisor {
         for j in 0..2 {
             match self.cfg.rule {
                 // eq. (9) sets the gain factor itself; only the way back is a ramp.
-                FtcRule::Gs | FtcRule::GsSudden if k_target[j] > 1.0 => {
+                FtcRule::Gs | FtcRule::GsIso | FtcRule::GsSudden if k_target[j] > 1.0 => {
                     self.k_factor[j] = k_target[j]
                 }
                 _ => self.k_factor[j] += (k_target[j] - self.k_factor[j]) * a,
@@ -302,14 +313,20 @@ impl FtcSupervisor {
             joint,
             alpha,
             t_det,
+            t_iso,
             ..
         } = self.phase
         {
             match self.cfg.rule {
                 FtcRule::None => {}
                 FtcRule::GsSudden => k[joint] = 1.0 + alpha,
-                FtcRule::Gs => {
-                    let ramp = 1.0 + alpha * (1.0 - (-(t - t_det)).exp());
+                FtcRule::Gs | FtcRule::GsIso => {
+                    let t0 = if self.cfg.rule == FtcRule::Gs {
+                        t_det
+                    } else {
+                        t_iso
+                    };
+                    let ramp = 1.0 + alpha * (1.0 - (-(t - t0)).exp());
                     k[joint] = ramp.min(1.0 + alpha);
                 }
                 FtcRule::Comp => comp[joint] = 1.0 / (1.0 - alpha),
@@ -389,6 +406,30 @@ mod tests {
         assert!((g[600].kp[0] - expect).abs() < 1e-9);
         assert!(g[1199].kp[0] <= 150.0 && g[1199].kp[0] > 149.0);
         assert_eq!(g[1199].kp[1], 100.0);
+    }
+
+    #[test]
+    fn gs_iso_follows_eq9_from_the_isolation_time() {
+        // Detection at tick 100 (1 s), isolation at tick 500 (5 s): at tick 500 the ramp from
+        // detection is at 1 − e^−4 = 98 % of its way, the ramp from isolation at 0.
+        let g = run(FtcRule::GsIso);
+        let gs = run(FtcRule::Gs);
+        assert_eq!(g[499].kp, [100.0; 2]);
+        assert_eq!(
+            g[500].kp[0], 100.0,
+            "a ramp from isolation starts at the base gain"
+        );
+        assert!(gs[500].kp[0] > 149.0);
+        for k in [550u64, 600, 900] {
+            let t = k as f64 * DT;
+            let ramp = 1.0 + 0.5 * (1.0 - (-(t - 5.0f64)).exp());
+            for (got, base) in [(g[k as usize].kp[0], 100.0), (g[k as usize].ki[0], 500.0)] {
+                assert!((got - base * ramp).abs() < 1e-9, "tick {k}: {got}");
+            }
+            assert!((g[k as usize].kv[0] - 20.0 * ramp).abs() < 1e-9);
+        }
+        assert_eq!(g[1199].kp[1], 100.0);
+        assert!(g[1199].kp[0] <= 150.0 && g[1199].kp[0] > 149.0);
     }
 
     #[test]

@@ -38,7 +38,8 @@ struct RunArgs {
     /// Seed of the plant's uncertainty (overrides run.seed).
     #[arg(long)]
     seed: Option<u64>,
-    /// FTC rule: none, gs-sudden, gs (eq. 5 with the eq. 9 ramp), comp (overrides run.ftc).
+    /// FTC rule: none, gs-sudden, gs (eq. 5 with the eq. 9 ramp from detection), gs-iso (the
+    /// same ramp from isolation), comp (overrides run.ftc).
     #[arg(long, value_parser = FtcRule::parse)]
     ftc: Option<FtcRule>,
     /// Plant profile: ideal (the paper's plant) or realistic (overrides plant.profile).
