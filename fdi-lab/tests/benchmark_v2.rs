@@ -169,3 +169,104 @@ fn v2_realistic_cusum_over_30_hours_and_with_fast_compensation() {
         assert!((v - want).abs() < 0.02, "{v} vs documented {want}");
     }
 }
+
+/// The gain schedule with the cusum in the loop on the realistic plant, with both readings of
+/// the paper's gains (docs/FTC.md, "The paper's gain schedule on protocol v2";
+/// docs/results/eval-v2-realistic-cusum-damped-gs.txt and …-paper-literal-gs.txt, `fdi eval
+/// --protocol v2 --profile realistic --model fdi/models/realistic.fdim --method cusum --ftc
+/// none,comp,gs,gs-sudden,gs-iso --gains damped|paper-literal`). Only the abrupt family runs
+/// (the FTC table's cases: the same draws as in the full evaluation, whose other families and
+/// healthy hours do not enter it). gs-iso is left out: with the cusum, isolation comes at the
+/// detecting tick, so it equals gs (the rule's unit test; the documented rows are identical).
+/// Counts are exact in lockstep simulation; the bounds (±2 cases, ±1 for the small "held
+/// cases lost" counts, ±0.03 on ratios) are for another libm moving a marginal case.
+#[test]
+#[ignore = "slow: 1 120 closed-loop runs of the realistic plant (30 s of CPU; 55 s measured on 2 shared cores)"]
+fn v2_realistic_gain_schedule_with_either_gain_set() {
+    use fdi_lab::protocol_v2::SplitPlan;
+    use ftc::FtcRule;
+    let model = fdi::model_file::ModelFile::from_bytes(
+        include_bytes!("../../fdi/models/realistic.fdim"),
+        "realistic.fdim",
+    )
+    .unwrap();
+    let run = |gains, name, rules: Vec<FtcRule>| {
+        let mut cfg = EvalV2Config::standard(DEFAULT_SEED, "realistic");
+        cfg.methods = vec![fdi_lab::eval::Method::Cusum];
+        cfg.plan = SplitPlan {
+            healthy_runs: 1,
+            cases_per_bin: [32, 0, 0, 0],
+        };
+        cfg.rules = rules;
+        (cfg.gains, cfg.gains_name) = (gains, name);
+        evaluate_v2(&cfg, &model, "fdi/models/realistic.fdim").unwrap()
+    };
+    let near = |got: i64, want: i64, tol: i64, what: &str| {
+        assert!(
+            (got - want).abs() <= tol,
+            "{what}: {got}, documented {want}"
+        );
+    };
+
+    let r = run(
+        controller::Gains::damped(),
+        "damped",
+        vec![FtcRule::Gs, FtcRule::GsSudden],
+    );
+    let t = &r.methods["cusum"].tracking_rms_after_fault_rad;
+    assert_eq!((t["none"].cases, t["none"].held_cases), (160, 140));
+    // (rule, beats none, lost, held cases lost): gs 147 / 21 / 2, gs-sudden 144 / 22 / 3.
+    for (rule, beats, lost, lost_held) in [("gs", 147, 21, 2), ("gs-sudden", 144, 22, 3)] {
+        let s = &t[rule];
+        near(s.beats_none as i64, beats, 2, rule);
+        near(s.lost_tracking as i64, lost, 2, rule);
+        near(s.lost_of_held as i64, lost_held, 1, rule);
+        // At the torque limit: documented 0.9 % / 1.0 % of the post-fault ticks of the cases
+        // none holds, against none's 0.0 %: bound 2 % (twice the measured share) and 0.1 %.
+        assert!(
+            s.saturated_mean_held < 0.02,
+            "{rule}: {}",
+            s.saturated_mean_held
+        );
+    }
+    assert!(
+        t["none"].saturated_mean_held < 0.001,
+        "{}",
+        t["none"].saturated_mean_held
+    );
+
+    let r = run(
+        controller::Gains::paper_literal(),
+        "paper-literal",
+        vec![FtcRule::Comp, FtcRule::Gs, FtcRule::GsSudden],
+    );
+    let t = &r.methods["cusum"].tracking_rms_after_fault_rad;
+    // Documented: none loses 28 of 160 (holds 132), mean RMS 0.497 rad (±5 %).
+    assert_eq!(t["none"].cases, 160);
+    near(t["none"].held_cases as i64, 132, 2, "none held");
+    assert!(
+        (t["none"].rms_mean - 0.4965).abs() < 0.025,
+        "{}",
+        t["none"].rms_mean
+    );
+    // (rule, beats none, lost, held cases lost, RMS ratio on the held cases):
+    // comp 144 / 20 / 0 / 0.78, gs 125 / 28 / 5 / 1.44, gs-sudden 120 / 27 / 4 / 1.38.
+    for (rule, beats, lost, lost_held, ratio) in [
+        ("comp", 144, 20, 0, 0.78),
+        ("gs", 125, 28, 5, 1.44),
+        ("gs-sudden", 120, 27, 4, 1.38),
+    ] {
+        let s = &t[rule];
+        near(s.beats_none as i64, beats, 2, rule);
+        near(s.lost_tracking as i64, lost, 2, rule);
+        near(s.lost_of_held as i64, lost_held, 1, rule);
+        // A held case lost under gs weighs ~20 in the ratio's mean: ±0.03 for comp, ±15 %
+        // for the gain schedule.
+        let tol = if rule == "comp" { 0.03 } else { 0.15 * ratio };
+        assert!(
+            (s.rms_ratio_mean_held - ratio).abs() < tol,
+            "{rule}: {} vs documented {ratio}",
+            s.rms_ratio_mean_held
+        );
+    }
+}

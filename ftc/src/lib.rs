@@ -1,10 +1,12 @@
 //! The supervisor's fault-tolerant control, as a pure state machine: the paper's gain schedule
 //! (eq. 5, reached suddenly or by the eq. 9 exponential ramp) and torque-loss compensation
-//! ([`rule`]), driven by the fdi's output tick by tick; and the [`scenario`] a run follows (the
-//! reference trajectory and the fault schedule).
+//! ([`rule`]), driven by the fdi's output tick by tick; the [`scenario`] a run follows (the
+//! reference trajectory and the fault schedule); and the linearized tracking-error dynamics
+//! under each rule, for the analysis of why a rule helps or hurts ([`error_dynamics`]).
 //!
 //! The supervisor process and the in-process closed loop (`sim`) call the same code.
 
+pub mod error_dynamics;
 pub mod rule;
 pub mod scenario;
 

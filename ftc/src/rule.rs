@@ -433,6 +433,27 @@ mod tests {
     }
 
     #[test]
+    fn gs_iso_is_gs_when_isolation_comes_with_detection() {
+        // The cusum names the joint at the detecting tick: both ramps start there.
+        let rule = |rule| {
+            let mut s = FtcSupervisor::new(FtcConfig::new(rule, Gains::damped()), vec![]);
+            (0..1200u64)
+                .map(|k| {
+                    let f = if k < 300 {
+                        fdi(k, false, 0, 0.0, 0)
+                    } else {
+                        fdi(k, true, 2, 0.4, 300)
+                    };
+                    s.on_tick(&state(k), Some(&f))
+                })
+                .collect::<Vec<_>>()
+        };
+        let (iso, det) = (rule(FtcRule::GsIso), rule(FtcRule::Gs));
+        assert_eq!(iso, det);
+        assert!(iso[1199].kp[1] > 139.0, "{}", iso[1199].kp[1]);
+    }
+
+    #[test]
     fn comp_ramps_in_without_a_step() {
         let g = run(FtcRule::Comp);
         assert_eq!(g[499].comp, [1.0; 2]);
