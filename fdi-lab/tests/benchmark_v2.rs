@@ -234,6 +234,45 @@ fn v2_realistic_gain_schedule_with_either_gain_set() {
         "{}",
         t["none"].saturated_mean_held
     );
+    // Where gs fails (docs/FTC.md, "Why the gain schedule fails"): below α = 0.54 it is never
+    // worse than none (documented 0 of 135 cases, bound 1); the held cases it loses have
+    // α ≥ 0.54 (0.575 and 0.58), near the linearized limit of 0.505–0.515, and are at the
+    // torque limit 37 % and 83 % of their post-fault ticks under gs, 0 % without FTC (bounds:
+    // > 25 % and < 1 %).
+    let cusum = |c: &&fdi_lab::bench_v2::CaseRecord, key: &str| -> f64 {
+        let m = if key == "rms" {
+            &c.rms_ftc
+        } else {
+            &c.saturated_ftc
+        };
+        m["cusum"]["gs"]
+    };
+    let below: Vec<_> = r
+        .cases
+        .iter()
+        .filter(|c| c.case.family.is_some() && c.case.faults[0].alpha < 0.54)
+        .collect();
+    assert_eq!(below.len(), 135);
+    let worse = below
+        .iter()
+        .filter(|c| !(cusum(c, "rms") <= c.rms_none))
+        .count();
+    assert!(
+        worse <= 1,
+        "gs worse than none in {worse} cases with α < 0.54"
+    );
+    let held_lost: Vec<_> = r
+        .cases
+        .iter()
+        .filter(|c| c.case.family.is_some() && c.rms_none <= fdi_lab::bench_v2::LOST_TRACKING_RAD)
+        .filter(|c| !(cusum(c, "rms") <= fdi_lab::bench_v2::LOST_TRACKING_RAD))
+        .collect();
+    assert_eq!(held_lost.len(), t["gs"].lost_of_held);
+    for c in &held_lost {
+        let a = c.case.faults[0].alpha;
+        assert!(a >= 0.54, "gs lost a held case at α = {a}");
+        assert!(cusum(c, "sat") > 0.25 && c.saturated_none < 0.01, "α = {a}");
+    }
 
     let r = run(
         controller::Gains::paper_literal(),
