@@ -181,7 +181,7 @@ fn v2_realistic_cusum_over_30_hours_and_with_fast_compensation() {
 /// Counts are exact in lockstep simulation; the bounds (±2 cases, ±1 for the small "held
 /// cases lost" counts, ±0.03 on ratios) are for another libm moving a marginal case.
 #[test]
-#[ignore = "slow: 1 120 closed-loop runs of the realistic plant (30 s of CPU; 55 s measured on 2 shared cores)"]
+#[ignore = "slow: 1 120 closed-loop runs of the realistic plant (31 s of CPU: 21 s on 2 cores, 55 s when shared)"]
 fn v2_realistic_gain_schedule_with_either_gain_set() {
     use fdi_lab::protocol_v2::SplitPlan;
     use ftc::FtcRule;
@@ -235,7 +235,8 @@ fn v2_realistic_gain_schedule_with_either_gain_set() {
         t["none"].saturated_mean_held
     );
     // Where gs fails (docs/FTC.md, "Why the gain schedule fails"): below α = 0.54 it is never
-    // worse than none (documented 0 of 135 cases, bound 1); the held cases it loses have
+    // worse than none and never beyond the torque limit (documented 0 of 135 cases each, bound
+    // 1); the held cases it loses have
     // α ≥ 0.54 (0.575 and 0.58), near the linearized limit of 0.505–0.515, and are at the
     // torque limit 37 % and 83 % of their post-fault ticks under gs, 0 % without FTC (bounds:
     // > 25 % and < 1 %).
@@ -255,17 +256,26 @@ fn v2_realistic_gain_schedule_with_either_gain_set() {
     assert_eq!(below.len(), 135);
     let worse = below
         .iter()
-        .filter(|c| !(cusum(c, "rms") <= c.rms_none))
+        // A diverged (NaN) run counts as worse.
+        .filter(|c| cusum(c, "rms").is_nan() || cusum(c, "rms") > c.rms_none)
         .count();
     assert!(
         worse <= 1,
         "gs worse than none in {worse} cases with α < 0.54"
     );
+    let saturated = below.iter().filter(|c| cusum(c, "sat") > 0.0).count();
+    assert!(
+        saturated <= 1,
+        "{saturated} cases with α < 0.54 saturate under gs"
+    );
     let held_lost: Vec<_> = r
         .cases
         .iter()
         .filter(|c| c.case.family.is_some() && c.rms_none <= fdi_lab::bench_v2::LOST_TRACKING_RAD)
-        .filter(|c| !(cusum(c, "rms") <= fdi_lab::bench_v2::LOST_TRACKING_RAD))
+        .filter(|c| {
+            let rms = cusum(c, "rms");
+            rms.is_nan() || rms > fdi_lab::bench_v2::LOST_TRACKING_RAD
+        })
         .collect();
     assert_eq!(held_lost.len(), t["gs"].lost_of_held);
     for c in &held_lost {

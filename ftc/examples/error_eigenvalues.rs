@@ -116,6 +116,37 @@ fn main() -> Result<(), LinearizeError> {
             }
         }
     }
+    println!("\nThe same per pose (sampled view):\n");
+    println!("| gains | arm | pose | faulty joint | none | gs (eq. 5) | comp |");
+    println!("|---|---|---|---|---|---|---|");
+    for (gname, gains) in gain_sets() {
+        for (pname, plant) in plants(&nominal) {
+            for p in &poses {
+                for joint in 0..2 {
+                    let mut row = format!("| {gname} | {pname} | {} | {} |", p.name, joint + 1);
+                    for remedy in Remedy::ALL {
+                        let a = alpha_limit(
+                            &nominal,
+                            &plant,
+                            &gains,
+                            joint,
+                            remedy,
+                            std::slice::from_ref(p),
+                            DT,
+                            View::Sampled,
+                            0.005,
+                            0.99,
+                        )?;
+                        row.push_str(&match a {
+                            Some(a) => format!(" {a:.3} |"),
+                            None => " stable to 0.99 |".into(),
+                        });
+                    }
+                    println!("{row}");
+                }
+            }
+        }
+    }
     println!(
         "\nLoop-gain eigenvalues mu (M_t^-1 Lambda C M^ D; the same for both gain sets) at \
          alpha = 0.7:\n"
