@@ -50,6 +50,9 @@ pub struct Reference {
     pub qdd: [f64; 2],
 }
 
+/// The smallest |A| of [`Trajectory::family`] (rad): every trajectory moves the arm.
+pub const FAMILY_MIN_AMPLITUDE: f64 = 0.3;
+
 impl Trajectory {
     /// Eq. (10): q_d1 = 0.8·cos(t/2), q_d2 = 0.8·sin(t/2).
     pub fn eq10() -> Self {
@@ -84,6 +87,13 @@ impl Trajectory {
     /// The protocol's seeded family (docs/FDI.md): |A| ≤ 1 rad (drawn in [0.3, 1] with a random sign,
     /// so that every trajectory moves the arm), ω in [0.2, 1.0] rad/s, φ in [0, 2π), sin or cos.
     pub fn family(seed: u64, count: usize) -> Vec<Trajectory> {
+        Self::family_with_min_amplitude(seed, count, FAMILY_MIN_AMPLITUDE)
+    }
+
+    /// [`Trajectory::family`] with |A| drawn in [`min_amp`, 1] instead (0: the paper's text,
+    /// "amplitudes between ±1"). The draws are the same in number and order, so the shapes,
+    /// signs, ω and φ of trajectory i are those of `family`'s; only |A| is rescaled.
+    pub fn family_with_min_amplitude(seed: u64, count: usize, min_amp: f64) -> Vec<Trajectory> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         (0..count)
             .map(|_| Trajectory {
@@ -95,7 +105,7 @@ impl Trajectory {
                         } else {
                             Shape::Cos
                         },
-                        amp: sign * rng.random_range(0.3..=1.0),
+                        amp: sign * rng.random_range(min_amp..=1.0),
                         omega: rng.random_range(0.2..=1.0),
                         phase: rng.random_range(0.0..std::f64::consts::TAU),
                     }
@@ -191,6 +201,25 @@ mod tests {
                 assert!((0.0..std::f64::consts::TAU).contains(&j.phase));
             }
         }
+    }
+
+    #[test]
+    fn the_literal_family_differs_from_ours_in_the_amplitudes_only() {
+        let ours = Trajectory::family(2024, 146);
+        let lit = Trajectory::family_with_min_amplitude(2024, 146, 0.0);
+        let mut below = 0;
+        for (a, b) in ours.iter().zip(&lit) {
+            for (x, y) in a.joints.iter().zip(&b.joints) {
+                assert_eq!((x.shape, x.omega, x.phase), (y.shape, y.omega, y.phase));
+                assert_eq!(x.amp.signum(), y.amp.signum());
+                // The same uniform draw, mapped from [0.3, 1] onto [0, 1].
+                let u = (x.amp.abs() - FAMILY_MIN_AMPLITUDE) / (1.0 - FAMILY_MIN_AMPLITUDE);
+                assert!((y.amp.abs() - u).abs() < 1e-12, "{} vs {u}", y.amp);
+                below += usize::from(y.amp.abs() < FAMILY_MIN_AMPLITUDE);
+            }
+        }
+        // About 30 % of the 292 amplitudes fall below ours' floor.
+        assert!((60..120).contains(&below), "{below}");
     }
 
     #[test]

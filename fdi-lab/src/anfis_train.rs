@@ -42,6 +42,15 @@ pub struct TrainOptions {
     /// Placement of the initial MFs; ignored by `train_from`.
     #[serde(default)]
     pub init: Init,
+    /// z-score the inputs inside the model (ours), or work on the raw inputs as MATLAB's
+    /// `anfis` does (the initial MFs then sit on the raw ranges, the least squares runs on the
+    /// raw regressors and the premise step is taken in raw units); ignored by `train_from`.
+    #[serde(default = "yes")]
+    pub normalize: bool,
+}
+
+fn yes() -> bool {
+    true
 }
 
 impl Default for TrainOptions {
@@ -55,6 +64,7 @@ impl Default for TrainOptions {
             ridge: 1e-6,
             error_goal: 0.0,
             init: Init::Grid,
+            normalize: true,
         }
     }
 }
@@ -448,8 +458,40 @@ pub fn train(
     progress: &mut dyn FnMut(usize, f64),
 ) -> Result<(Anfis, TrainReport), AnfisError> {
     check_options(opts)?;
-    let model = initial_model_with(data, opts.mfs, opts.init)?;
+    let mut model = initial_model_with(data, opts.mfs, opts.init)?;
+    if !opts.normalize {
+        model = without_normalizer(model)?;
+    }
     train_from(model, data, check, opts, progress)
+}
+
+/// The same function of the raw inputs with an identity normalizer: every MF's centre and
+/// width mapped from z back to x (μ((x − c)/a) is unchanged, b too). Only for an untrained
+/// model (all consequents 0), whose output does not depend on the normalizer; a trained one's
+/// consequents act on z and would need mapping too.
+pub fn without_normalizer(model: Anfis) -> Result<Anfis, AnfisError> {
+    if model.consequents.iter().any(|c| *c != 0.0) {
+        return Err(AnfisError::InvalidModel(
+            "only an untrained model can drop its normalizer".into(),
+        ));
+    }
+    let norm = &model.normalizer;
+    let mfs = model
+        .mfs
+        .iter()
+        .enumerate()
+        .map(|(j, mfs)| {
+            let (m, sd) = (norm.mean[j], norm.std[j]);
+            mfs.iter()
+                .map(|mf| Bell::new(mf.a * sd, mf.b, mf.c * sd + m))
+                .collect()
+        })
+        .collect();
+    Anfis::new(
+        Normalizer::identity(model.n_inputs()),
+        mfs,
+        model.consequents,
+    )
 }
 
 /// Hybrid learning starting from `model` (MATLAB `anfis(data, initfis)`).
@@ -1011,6 +1053,77 @@ mod tests {
         let cs: Vec<f64> = m.mfs[1].iter().map(|mf| mf.c).collect();
         assert_eq!(cs, vec![-1.0, 0.0, 1.0]);
         assert!(m.mfs[1].iter().all(|mf| mf.a == 0.5));
+    }
+
+    #[test]
+    fn without_normalization_the_initial_mfs_sit_on_the_raw_ranges_as_in_genfis1() {
+        // Column 0 spans [10, 50], column 1 [−0.5, 0.5]: genfis1 on the raw data puts the two
+        // bells at the ends of each range with a = half the range.
+        let rows: Vec<[f64; 2]> = (0..=4)
+            .map(|i| [10.0 + 10.0 * i as f64, -0.5 + 0.25 * i as f64])
+            .collect();
+        let data = Dataset::from_rows(&rows, &[0.0; 5]).unwrap();
+        let z = initial_model(&data, 2).unwrap();
+        let raw = without_normalizer(z.clone()).unwrap();
+        assert_eq!(raw.normalizer, Normalizer::identity(2));
+        for (j, (lo, hi)) in [(10.0, 50.0), (-0.5, 0.5)].into_iter().enumerate() {
+            let (c0, c1) = (raw.mfs[j][0].c, raw.mfs[j][1].c);
+            assert!(
+                (c0 - lo).abs() < 1e-12 && (c1 - hi).abs() < 1e-12,
+                "{j}: {c0} {c1}"
+            );
+            assert!(raw.mfs[j]
+                .iter()
+                .all(|m| (m.a - (hi - lo) / 2.0).abs() < 1e-12));
+            assert!(raw.mfs[j].iter().all(|m| m.b == 2.0));
+        }
+        // The same memberships at any input.
+        for x in [[12.0, 0.1], [49.0, -0.4], [30.0, 0.0]] {
+            for j in 0..2 {
+                let zj = z.normalizer.apply_one(j, x[j]);
+                for (mz, mr) in z.mfs[j].iter().zip(&raw.mfs[j]) {
+                    let (a, b) = (mz.eval(zj), mr.eval(x[j]));
+                    assert!((a - b).abs() < 1e-12, "{x:?} input {j}: {a} vs {b}");
+                }
+            }
+        }
+        // A trained model's consequents act on z: it cannot drop its normalizer.
+        let mut trained = z;
+        trained.consequents[0] = 1.0;
+        assert!(without_normalizer(trained).is_err());
+    }
+
+    #[test]
+    fn training_without_normalization_keeps_the_raw_inputs_and_still_fits() {
+        // A target with very different input scales, as the estimators' τ (tens of N·m) and
+        // q̇ (rad/s).
+        let rows: Vec<[f64; 2]> = (0..200)
+            .map(|i| {
+                let t = i as f64 / 200.0;
+                [40.0 * (7.0 * t).sin(), 0.8 * (3.0 * t).cos()]
+            })
+            .collect();
+        let y: Vec<f64> = rows.iter().map(|r| 0.01 * r[0] + r[1] * r[1]).collect();
+        let data = Dataset::from_rows(&rows, &y).unwrap();
+        let run = |normalize| {
+            let opts = TrainOptions {
+                epochs: 5,
+                normalize,
+                ..TrainOptions::default()
+            };
+            train(&data, None, &opts, &mut |_, _| {}).unwrap()
+        };
+        let (raw, raw_report) = run(false);
+        let (z, _) = run(true);
+        assert_eq!(raw.normalizer, Normalizer::identity(2));
+        assert_ne!(z.normalizer, Normalizer::identity(2));
+        // 4 rules of first order reproduce this smooth target closely either way.
+        assert!(
+            raw_report.epoch_rmse[0] < 0.05,
+            "{:?}",
+            raw_report.epoch_rmse
+        );
+        assert!(rmse(&raw, &data).unwrap() < 0.05);
     }
 
     #[test]

@@ -66,6 +66,8 @@ pub struct EvalConfig {
     /// Controller gains of every run, the default scenario's too (damped unless a like-for-like
     /// reproduction asks for the paper's printed gains).
     pub gains: controller::Gains,
+    /// The smallest |A| of the trajectory draw (ours 0.3; the paper's text: 0).
+    pub min_amplitude: f64,
     pub threads: usize,
     pub progress: bool,
 }
@@ -79,6 +81,7 @@ impl EvalConfig {
             rules: FtcRule::ALL.to_vec(),
             test: TEST,
             gains: controller::Gains::damped(),
+            min_amplitude: controller::trajectory::FAMILY_MIN_AMPLITUDE,
             threads: 2,
             progress: false,
         }
@@ -409,6 +412,8 @@ pub struct EvalReport {
     pub model: String,
     pub model_seed: u64,
     pub test_trajectories: String,
+    /// The smallest |A| of the trajectory draw (rad).
+    pub min_amplitude: f64,
     /// The first method's figures, at the top level (the keys docs/FDI.md lists).
     pub method: &'static str,
     pub cases: usize,
@@ -639,10 +644,24 @@ fn estimator_rmse(
         .collect()
 }
 
+/// `fdi eval --paper-literal` runs the paper's printed gains; a model trained under other gains
+/// (the built-in one: damped) would be judged on a loop it never saw.
+pub fn check_paper_literal_model(model: &ModelFile) -> Result<(), String> {
+    if model.meta.protocol.contains("; gains paper-literal") {
+        Ok(())
+    } else {
+        Err(format!(
+            "--paper-literal needs a model trained with the paper's gains (`fdi train \
+             --paper-literal --out M.fdim`, then --model M.fdim); this one was trained on: {}",
+            model.meta.protocol
+        ))
+    }
+}
+
 /// Runs the whole evaluation.
 pub fn evaluate(cfg: &EvalConfig, model: &ModelFile, model_name: &str) -> EvalReport {
     let start = std::time::Instant::now();
-    let mut protocol = Protocol::new(cfg.seed, &cfg.alphas);
+    let mut protocol = Protocol::with_min_amplitude(cfg.seed, &cfg.alphas, cfg.min_amplitude);
     protocol.gains = cfg.gains;
     let faulty = protocol.faulty_cases(cfg.test.clone());
     let healthy = protocol.healthy_cases(cfg.test.clone());
@@ -760,6 +779,7 @@ pub fn evaluate(cfg: &EvalConfig, model: &ModelFile, model_name: &str) -> EvalRe
         model: model_name.to_string(),
         model_seed: model.meta.seed,
         test_trajectories: format!("{}-{}", cfg.test.start, cfg.test.end - 1),
+        min_amplitude: cfg.min_amplitude,
         method: first.method,
         cases: first.cases,
         isolation_pct: first.isolation_pct,
@@ -794,6 +814,13 @@ pub fn render(r: &EvalReport) -> String {
         "fdi eval: seed {}, alphas {:?}, test trajectories {}, model {} (trained on seed {})",
         r.seed, r.alphas, r.test_trajectories, r.model, r.model_seed
     );
+    if r.min_amplitude != controller::trajectory::FAMILY_MIN_AMPLITUDE {
+        let _ = writeln!(
+            s,
+            "trajectory amplitudes |A| in [{}, 1] rad",
+            r.min_amplitude
+        );
+    }
     let _ = writeln!(s, "\nestimators (healthy test runs, t >= 1 s): RMSE");
     let _ = writeln!(
         s,
@@ -1056,6 +1083,18 @@ mod tests {
         assert!(literal.healthy_tracking_rms_rad > 10.0 * damped.healthy_tracking_rms_rad);
         let rms = |r: &EvalReport| r.methods[0].default_scenario[0].rms_after_fault_rad;
         assert!(rms(&literal) > 1.5 * rms(&damped));
+    }
+
+    #[test]
+    fn paper_literal_evaluation_needs_a_model_trained_on_the_paper_gains() {
+        let mut model = ModelFile::from_bytes(fdi::methods::DEFAULT_MODEL, "default").unwrap();
+        let e = check_paper_literal_model(&model).unwrap_err();
+        assert!(e.contains("fdi train --paper-literal"), "{e}");
+        model
+            .meta
+            .protocol
+            .push_str("; gains paper-literal; estimator target raw");
+        check_paper_literal_model(&model).unwrap();
     }
 
     #[test]

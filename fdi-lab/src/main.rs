@@ -95,17 +95,39 @@ struct TrainArgs {
     #[arg(long)]
     epochs: Option<usize>,
     /// Widening of the healthy residual extremes into the M-ANFIS bands, as a fraction of
-    /// each band's half-width (default: the value the shipped model uses; with --profile, a
-    /// floor under the margin chosen on the validate split, default 0).
-    #[arg(long)]
+    /// each band's half-width (default: the value the shipped model uses, 0 with
+    /// --paper-literal; with --profile, a floor under the margin chosen on the validate split,
+    /// default 0).
+    #[arg(long, visible_alias = "band-margin")]
     detect_margin: Option<f64>,
     /// The same for the observer's bands.
     #[arg(long)]
     observer_margin: Option<f64>,
     /// Controller gains of every run: damped (the shipped model) or paper-literal (the paper's
-    /// printed Kp 20, Kv 100, Ki 500, for a like-for-like reproduction).
-    #[arg(long, default_value = "damped")]
-    gains: String,
+    /// printed Kp 20, Kv 100, Ki 500, for a like-for-like reproduction; the default with
+    /// --paper-literal).
+    #[arg(long)]
+    gains: Option<String>,
+    /// The paper's text read literally (docs/FDI.md, "The like-for-like paper row"): gains
+    /// paper-literal, --estimator-target raw, --normalize no, --band-margin 0, --arm-at 0. Each
+    /// can still be overridden by its own option.
+    #[arg(long)]
+    paper_literal: bool,
+    /// What the four state estimators are fitted to: residual (over the Euler predictor; the
+    /// shipped model) or raw (q(t), q̇(t) themselves, as the paper's text has it).
+    #[arg(long, value_parser = ["raw", "residual"])]
+    estimator_target: Option<String>,
+    /// z-score every ANFIS's inputs (yes: the shipped model) or not (no: MATLAB's anfis).
+    #[arg(long, value_parser = ["yes", "no"])]
+    normalize: Option<String>,
+    /// M-ANFIS residuals are checked from this time on (s; the shipped model: 3, --paper-literal:
+    /// 0). The estimators' training rows then start at the earlier of this and 1 s.
+    #[arg(long)]
+    arm_at: Option<f64>,
+    /// The smallest |A| of the 146 trajectories (rad; ours 0.3, --paper-literal 0: the text's
+    /// "amplitudes between ±1"). Shapes, signs, ω and φ stay those of the default draw.
+    #[arg(long)]
+    min_amplitude: Option<f64>,
     /// Train on protocol v2's splits on this plant profile (ideal or realistic) instead of the
     /// paper's protocol: train split for the ANFIS, validate split for their epochs (checking
     /// data), the band margin and the on-thresholds, calibrate split for the bands (docs/FDI.md,
@@ -143,6 +165,15 @@ struct EvalArgs {
     /// with the same gains).
     #[arg(long)]
     gains: Option<String>,
+    /// paper only: the like-for-like reproduction of the paper's row: the paper's printed
+    /// gains, method manfis-paper by default, and a model trained with `fdi train
+    /// --paper-literal` (or at least with the paper's gains) is required.
+    #[arg(long)]
+    paper_literal: bool,
+    /// paper only: the smallest |A| of the trajectory draw (rad; default 0.3, with
+    /// --paper-literal 0; use the model's own).
+    #[arg(long)]
+    min_amplitude: Option<f64>,
     /// v2 only: plant profile, ideal or realistic (docs/PLANT-PROFILES.md).
     #[arg(long)]
     profile: Option<String>,
@@ -262,20 +293,43 @@ fn dispatch(cmd: Cmd) -> Result<()> {
 fn cmd_train(a: TrainArgs) -> Result<()> {
     let alphas = a.protocol.alphas()?;
     let mut cfg = match &a.profile {
+        None if a.paper_literal => TrainConfig::paper_literal(a.protocol.seed(), &alphas),
         None => TrainConfig::standard(a.protocol.seed(), &alphas),
         Some(p) => {
             plant::PlantProfile::named(p).map_err(anyhow::Error::msg)?;
             if a.protocol.alphas.is_some() {
                 bail!("--alphas belongs to the paper's protocol (protocol v2 draws α in bins)");
             }
-            if a.gains != "damped" {
+            if a.gains.as_deref().is_some_and(|g| g != "damped") {
                 bail!(
                     "--gains belongs to the paper's protocol (protocol v2 runs the damped gains)"
                 );
             }
+            if a.paper_literal {
+                bail!("--paper-literal belongs to the paper's protocol, not to --profile");
+            }
             TrainConfig::v2(a.protocol.seed.unwrap_or(protocol_v2::DEFAULT_SEED), p)
         }
     };
+    if let Some(t) = &a.estimator_target {
+        cfg.estimator_target =
+            fdi::manfis::EstimatorTarget::parse(t).map_err(anyhow::Error::msg)?;
+    }
+    if let Some(n) = &a.normalize {
+        cfg.normalize_inputs = n == "yes";
+    }
+    if let Some(t) = a.arm_at {
+        if !(t.is_finite() && t >= 0.0) {
+            bail!("--arm-at must be a number of seconds >= 0, got {t}");
+        }
+        cfg.arm_after_s = t;
+    }
+    if let Some(m) = a.min_amplitude {
+        if a.profile.is_some() {
+            bail!("--min-amplitude belongs to the paper's protocol, not to --profile");
+        }
+        cfg.min_amplitude = check_min_amplitude(m)?;
+    }
     if let Some(e) = a.epochs {
         if e == 0 {
             bail!("--epochs must be at least 1");
@@ -298,7 +352,9 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
             *field = v;
         }
     }
-    (cfg.gains, cfg.gains_name) = gains_preset(&a.gains)?;
+    if let Some(g) = &a.gains {
+        (cfg.gains, cfg.gains_name) = gains_preset(g)?;
+    }
     cfg.threads = a.threads.max(1);
     cfg.progress = !a.quiet;
     let start = Instant::now();
@@ -422,6 +478,13 @@ fn cmd_train(a: TrainArgs) -> Result<()> {
     Ok(())
 }
 
+fn check_min_amplitude(m: f64) -> Result<f64> {
+    if !(0.0..1.0).contains(&m) {
+        bail!("--min-amplitude must be in [0, 1) rad, got {m}");
+    }
+    Ok(m)
+}
+
 fn gains_preset(name: &str) -> Result<(controller::Gains, &'static str)> {
     match name {
         "damped" => Ok((controller::Gains::damped(), "damped")),
@@ -458,14 +521,34 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
             bail!("{name} belongs to --protocol v2 (the paper's protocol runs the ideal plant)");
         }
     }
+    let gains = match (a.paper_literal, a.gains.as_deref()) {
+        (true, Some(g)) if g != "paper-literal" => {
+            bail!("--paper-literal runs the paper's printed gains, not --gains {g}")
+        }
+        (true, _) => "paper-literal",
+        (false, g) => g.unwrap_or("damped"),
+    };
     let alphas = parse_alphas(a.alphas.as_deref().unwrap_or("0.7,0.5,0.3"))?;
     let seed = a.seed.unwrap_or(DEFAULT_SEED);
+    let default_method = if a.paper_literal {
+        "manfis-paper"
+    } else {
+        "manfis"
+    };
     let methods =
-        parse_methods(a.method.as_deref().unwrap_or("manfis")).map_err(anyhow::Error::msg)?;
+        parse_methods(a.method.as_deref().unwrap_or(default_method)).map_err(anyhow::Error::msg)?;
     let rules = parse_rules(a.ftc.as_deref().unwrap_or("all"))?;
     let (model, model_name) = eval_inputs(&a)?;
+    if a.paper_literal {
+        fdi_lab::eval::check_paper_literal_model(&model).map_err(anyhow::Error::msg)?;
+    }
     let mut cfg = EvalConfig::standard(seed, &alphas);
-    cfg.gains = gains_preset(a.gains.as_deref().unwrap_or("damped"))?.0;
+    cfg.gains = gains_preset(gains)?.0;
+    cfg.min_amplitude = match a.min_amplitude {
+        Some(m) => check_min_amplitude(m)?,
+        None if a.paper_literal => 0.0,
+        None => cfg.min_amplitude,
+    };
     cfg.methods = methods;
     cfg.rules = rules;
     cfg.threads = a.threads.max(1);
@@ -511,8 +594,11 @@ fn cmd_eval_v2(a: EvalArgs) -> Result<()> {
     if a.alphas.is_some() {
         bail!("--alphas belongs to --protocol paper (v2 draws α continuously in bins)");
     }
-    if a.gains.is_some() {
-        bail!("--gains belongs to --protocol paper (v2 runs the damped gains)");
+    if a.gains.is_some() || a.paper_literal || a.min_amplitude.is_some() {
+        bail!(
+            "--gains, --paper-literal and --min-amplitude belong to --protocol paper (v2 runs the \
+             damped gains on its own draw)"
+        );
     }
     let profile = a.profile.clone().unwrap_or_else(|| "ideal".into());
     let mut cfg = EvalV2Config::standard(a.seed.unwrap_or(protocol_v2::DEFAULT_SEED), &profile);

@@ -36,10 +36,16 @@ pub struct Case {
 
 impl Protocol {
     pub fn new(seed: u64, alphas: &[f64]) -> Self {
+        Self::with_min_amplitude(seed, alphas, controller::trajectory::FAMILY_MIN_AMPLITUDE)
+    }
+
+    /// The same draw with |A| in [`min_amp`, 1] (0: the paper's "amplitudes between ±1"; see
+    /// [`Trajectory::family_with_min_amplitude`]).
+    pub fn with_min_amplitude(seed: u64, alphas: &[f64], min_amp: f64) -> Self {
         Self {
             seed,
             alphas: alphas.to_vec(),
-            trajectories: Trajectory::family(seed, TRAJECTORIES),
+            trajectories: Trajectory::family_with_min_amplitude(seed, TRAJECTORIES, min_amp),
             gains: Gains::damped(),
         }
     }

@@ -14,7 +14,7 @@ use controller::Gains;
 use fdi::anfis::{Anfis, AnfisError};
 use fdi::detect::{Calibrator, Residuals};
 use fdi::manfis::{
-    approximator_inputs, open_thresholds, Approximators, Estimator, EstimatorOutput,
+    approximator_inputs, open_thresholds, Approximators, Estimator, EstimatorTarget,
     ManfisDiagnoser, ManfisModel, TickSignals, Variant, ACTIVATION_DELAY_S, CONTINUITY_S, N_INPUTS,
 };
 use fdi::model_file::{ModelFile, TrainingMeta};
@@ -46,8 +46,15 @@ pub struct TrainConfig {
     pub approximator_stride: u64,
     /// Start-up time left out of the estimators' training rows (s).
     pub skip_s: f64,
-    /// Residual checking starts here (s); see [`ManfisModel::arm_after_s`].
+    /// Residual checking starts here (s); see [`ManfisModel::arm_after_s`]. The estimators'
+    /// rows start at the earlier of this and `skip_s`: they must cover every checked tick.
     pub arm_after_s: f64,
+    /// The smallest |A| of the paper protocol's trajectory draw (ours 0.3, the text's 0).
+    pub min_amplitude: f64,
+    /// What the state estimators are fitted to (ours: residuals over the Euler predictor).
+    pub estimator_target: EstimatorTarget,
+    /// z-score every ANFIS's inputs (ours) or not (MATLAB's `anfis`).
+    pub normalize_inputs: bool,
     /// Widening of the healthy residual extremes, as a fraction of the band's half-width.
     pub detect_margin: f64,
     /// The same for the observer's bands.
@@ -89,6 +96,9 @@ impl TrainConfig {
             // tracking level (~1e-3 rad) only after ~3 s, and until then the estimators
             // extrapolate (residuals up to 30× the steady-state extremes at 1–2 s).
             arm_after_s: 3.0,
+            min_amplitude: controller::trajectory::FAMILY_MIN_AMPLITUDE,
+            estimator_target: EstimatorTarget::Residual,
+            normalize_inputs: true,
             // Band = healthy extreme ± 3 half-widths (4× a symmetric extreme). Extremes of one
             // half of the calibration runs differ from the other half's by up to 1.9×, and the
             // derivative residual of a fresh draw of trajectories reached 3.5× the calibrated
@@ -134,6 +144,28 @@ impl TrainConfig {
         }
     }
 
+    /// The paper's text read as literally as it allows (docs/FDI.md, "The like-for-like paper
+    /// row"): its printed gains; trajectory amplitudes anywhere in [−1, 1]; estimators that output q̂(t), q̂̇(t) themselves; no input
+    /// normalization (MATLAB's `anfis`); bands = the healthy extremes of the 80 calibration
+    /// runs with no margin, checked "at any time", i.e. from the first tick on.
+    pub fn paper_literal(seed: u64, alphas: &[f64]) -> Self {
+        Self {
+            gains: Gains::paper_literal(),
+            gains_name: "paper-literal",
+            min_amplitude: 0.0,
+            estimator_target: EstimatorTarget::Raw,
+            normalize_inputs: false,
+            detect_margin: 0.0,
+            arm_after_s: 0.0,
+            ..Self::standard(seed, alphas)
+        }
+    }
+
+    /// Where the estimators' training rows start (s).
+    pub fn rows_from_s(&self) -> f64 {
+        self.skip_s.min(self.arm_after_s)
+    }
+
     pub fn protocol_text(&self) -> String {
         let text = format!(
             "{} trajectories (seed {}), alphas {:?}; train {}-{}, calibrate {}-{}, test {}-{}",
@@ -151,12 +183,31 @@ impl TrainConfig {
             "{text}; cusum on protocol v2 {} (seed {}): {} train + {} calibrate healthy runs",
             self.cusum.profile, self.seed, self.cusum.train_runs, self.cusum.calibrate_runs
         );
-        // The damped gains say nothing.
-        if self.gains == Gains::damped() {
-            text
-        } else {
-            format!("{text}; gains {}", self.gains_name)
+        // The shipped model's choices say nothing (its file must not change).
+        let mut text = text;
+        if self.gains != Gains::damped() {
+            text.push_str(&format!("; gains {}", self.gains_name));
         }
+        if self.estimator_target != EstimatorTarget::Residual {
+            text.push_str(&format!(
+                "; estimator target {}",
+                self.estimator_target.name()
+            ));
+        }
+        if !self.normalize_inputs {
+            text.push_str("; inputs not normalized");
+        }
+        let std = Self::standard(self.seed, &self.alphas);
+        if self.min_amplitude != std.min_amplitude {
+            text.push_str(&format!("; |A| in [{}, 1]", self.min_amplitude));
+        }
+        if self.arm_after_s != std.arm_after_s {
+            text.push_str(&format!("; armed at {} s", self.arm_after_s));
+        }
+        if self.detect_margin != std.detect_margin {
+            text.push_str(&format!("; band margin {}", self.detect_margin));
+        }
+        text
     }
 }
 
@@ -307,6 +358,7 @@ fn train_one(
     y: Vec<f64>,
     check: Option<(Vec<f64>, Vec<f64>)>,
     epochs: usize,
+    normalize: bool,
     bar: &ProgressBar,
 ) -> Result<Fitted, TrainError> {
     let wrap = |source| TrainError::Anfis {
@@ -320,6 +372,7 @@ fn train_one(
         .map_err(wrap)?;
     let opts = TrainOptions {
         epochs,
+        normalize,
         ..TrainOptions::default()
     };
     let (model, report) = anfis::train(&data, check.as_ref(), &opts, &mut |_, e| {
@@ -415,7 +468,7 @@ pub const V2_LOST_RAD: f64 = 0.5;
 impl RunPlan {
     /// The paper's protocol (what built `models/default.fdim`).
     pub fn paper(cfg: &TrainConfig) -> Self {
-        let mut protocol = Protocol::new(cfg.seed, &cfg.alphas);
+        let mut protocol = Protocol::with_min_amplitude(cfg.seed, &cfg.alphas, cfg.min_amplitude);
         protocol.gains = cfg.gains;
         let runs = |cases: Vec<Case>| -> Vec<TrainRun> {
             cases
@@ -648,6 +701,12 @@ pub fn train(cfg: &TrainConfig) -> Result<Trained, TrainError> {
                     "empty training or calibration range, or no alphas".into(),
                 ));
             }
+            if !(0.0..1.0).contains(&cfg.min_amplitude) {
+                return Err(TrainError::Config(format!(
+                    "the smallest trajectory amplitude must be in [0, 1), got {}",
+                    cfg.min_amplitude
+                )));
+            }
             RunPlan::paper(cfg)
         }
         Some(p) => RunPlan::v2(cfg, p)?,
@@ -706,14 +765,14 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
     );
     let rows = run_rows(
         &plan.estimator,
-        cfg.skip_s,
+        cfg.rows_from_s(),
         cfg.estimator_stride,
         threads,
         &pb,
     );
     let held = run_rows(
         &plan.estimator_check,
-        cfg.skip_s,
+        cfg.rows_from_s(),
         cfg.estimator_stride,
         threads,
         &pb,
@@ -726,7 +785,8 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
     let held_sig: Vec<TickSignals> = held.iter().map(TickSignals::from).collect();
     let x: Vec<f64> = sig.iter().flat_map(|s| s.estimator_inputs()).collect();
     let held_x: Vec<f64> = held_sig.iter().flat_map(|s| s.estimator_inputs()).collect();
-    let est_bars: Vec<ProgressBar> = EstimatorOutput::ALL
+    let outputs = cfg.estimator_target.outputs();
+    let est_bars: Vec<ProgressBar> = outputs
         .iter()
         .map(|o| {
             bars.bar(
@@ -736,7 +796,7 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
         })
         .collect();
     let trained = par_map(
-        &EstimatorOutput::ALL,
+        &outputs,
         threads,
         |i, o| {
             let y = sig.iter().map(|s| o.target(s)).collect();
@@ -752,13 +812,14 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
                 y,
                 check,
                 cfg.estimator_epochs,
+                cfg.normalize_inputs,
                 &est_bars[i],
             )
         },
         || {},
     );
     let mut estimators = Vec::new();
-    for (o, r) in EstimatorOutput::ALL.iter().zip(trained) {
+    for (o, r) in outputs.iter().zip(trained) {
         let fitted = r?;
         let e = Estimator {
             output: *o,
@@ -771,7 +832,7 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
             .insert(format!("estimator.{n}.train_rmse"), fitted.train_rmse);
         meta.metrics.insert(
             format!("estimator.{n}.train_euler_rmse"),
-            rmse_of(sig.iter().map(|s| o.target(s))),
+            rmse_of(sig.iter().map(|s| o.euler_error(s))),
         );
         meta.metrics.insert(
             format!("estimator.{n}.heldout_rmse"),
@@ -779,7 +840,7 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
         );
         meta.metrics.insert(
             format!("estimator.{n}.heldout_euler_rmse"),
-            rmse_of(held_sig.iter().map(|s| o.target(s))),
+            rmse_of(held_sig.iter().map(|s| o.euler_error(s))),
         );
         if plan.check_epochs {
             meta.metrics
@@ -939,6 +1000,7 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
                 y,
                 check,
                 cfg.approximator_epochs,
+                cfg.normalize_inputs,
                 &ap_bars[i],
             )
             .map(|f| (f, domain))
@@ -1139,6 +1201,100 @@ mod tests {
     }
 
     #[test]
+    fn the_paper_literal_switches_reach_the_trainer() {
+        let lit = TrainConfig {
+            threads: 2,
+            ..TrainConfig::paper_literal(crate::protocol::DEFAULT_SEED, &[0.5])
+        };
+        let lit = TrainConfig {
+            gains: lit.gains,
+            gains_name: lit.gains_name,
+            min_amplitude: lit.min_amplitude,
+            estimator_target: lit.estimator_target,
+            normalize_inputs: lit.normalize_inputs,
+            detect_margin: lit.detect_margin,
+            arm_after_s: lit.arm_after_s,
+            ..tiny(2)
+        };
+        assert_eq!(lit.rows_from_s(), 0.0);
+        let f = train(&lit).unwrap().file;
+        assert!(
+            f.meta.protocol.ends_with(
+                "; gains paper-literal; estimator target raw; inputs not normalized; \
+                 |A| in [0, 1]; armed at 0 s; band margin 0"
+            ),
+            "{}",
+            f.meta.protocol
+        );
+        let m = &f.manfis;
+        assert_eq!(m.arm_after_s, 0.0);
+        let identity = fdi::anfis::Normalizer::identity(N_INPUTS);
+        let anfis = m
+            .estimators
+            .iter()
+            .map(|e| &e.anfis)
+            .chain(m.approximators.iter().flat_map(|a| a.anfis.iter()));
+        assert!(anfis.into_iter().all(|a| a.normalizer == identity));
+        // Raw estimators: the ANFIS alone gives q̂(t), q̂̇(t) (a residual one gives a number of
+        // order 1e-4 that only the Euler base turns into the state).
+        let plan = RunPlan::paper(&lit);
+        let (mut err2, mut truth2) = (0.0f64, 0.0f64);
+        let mut bands = Calibrator::default();
+        for r in &plan.calibrate {
+            let mut d = ManfisDiagnoser::new(
+                &ManfisModel {
+                    thresholds: open_thresholds(),
+                    ..m.clone()
+                },
+                Variant::Paper,
+                0,
+            );
+            let mut prev = no_torque();
+            let mut last: Option<ipc_types::StateSample> = None;
+            run(&r.cfg, None, |rec| {
+                let out = d.step(&rec.state, &prev);
+                if let Some(p) = last {
+                    let s = TickSignals {
+                        tau: prev.tau,
+                        q_prev: p.q,
+                        qd_prev: p.qd,
+                        q: rec.state.q,
+                        qd: rec.state.qd,
+                    };
+                    for (e, truth) in m.estimators.iter().zip([s.q[0], s.q[1], s.qd[0], s.qd[1]]) {
+                        assert_eq!(e.output.target_kind(), EstimatorTarget::Raw);
+                        let own = e.anfis.predict(&s.estimator_inputs());
+                        err2 += (own - truth).powi(2);
+                        truth2 += truth * truth;
+                    }
+                }
+                // Every valid residual from the first tick on enters the bands.
+                if out.valid == 1 {
+                    bands.add(&Residuals {
+                        r_q: out.r_q,
+                        r_qd: out.r_qd,
+                        r_q_dot: out.r_q_dot,
+                    });
+                }
+                last = Some(rec.state);
+                prev = rec.torque;
+            });
+        }
+        // Fitted on 3 runs for 3 epochs the estimate is rough (measured: off by 5.3 % of the
+        // state's RMS over these runs, start transient included; bound 4×), while a residual
+        // model's ANFIS alone would miss by the whole state (a ratio of 1).
+        let ratio = (err2 / truth2).sqrt();
+        assert!(
+            ratio < 0.2,
+            "raw estimate off the state by {ratio} of its RMS"
+        );
+        // No margin: the bands are the healthy extremes themselves.
+        assert_eq!(m.thresholds, bands.thresholds(0.0));
+        let t = &m.thresholds;
+        assert!(t.r_q[0].0 < 0.0 && t.r_q[0].1 > 0.0);
+    }
+
+    #[test]
     fn only_other_gains_enter_the_protocol_text() {
         let d = TrainConfig::standard(crate::protocol::DEFAULT_SEED, &[0.5]);
         assert!(!d.protocol_text().contains("gains"));
@@ -1160,7 +1316,7 @@ mod tests {
         f.validate().unwrap();
         assert_eq!(f.meta.data_rows["calibration_runs"], 3);
         // The estimators are trained and scored: every metric is finite.
-        for o in EstimatorOutput::ALL {
+        for o in fdi::manfis::EstimatorOutput::ALL {
             let k = format!("estimator.{}.heldout_rmse", o.name());
             assert!(
                 f.meta.metrics[&k].is_finite() && f.meta.metrics[&k] > 0.0,

@@ -374,7 +374,31 @@ fn bad_input_is_one_clear_line() {
         &train(&["--profile", "realistic", "--gains", "paper-literal"]),
         "--gains belongs to the paper's protocol",
     );
+    assert_one_line_error(
+        &train(&["--profile", "realistic", "--paper-literal"]),
+        "--paper-literal belongs to the paper's protocol",
+    );
+    assert_one_line_error(
+        &train(&["--paper-literal", "--arm-at", "-1"]),
+        "--arm-at must be a number of seconds >= 0",
+    );
     assert!(!model.exists());
+    // The like-for-like row runs the paper's gains on a model trained with them: not the
+    // built-in (damped) one, and not under other gains.
+    let out = fdi(&["eval", "--out", d.to_str().unwrap(), "--paper-literal"]);
+    assert_one_line_error(
+        &out,
+        "--paper-literal needs a model trained with the paper's gains",
+    );
+    let out = fdi(&[
+        "eval",
+        "--out",
+        d.to_str().unwrap(),
+        "--paper-literal",
+        "--gains",
+        "damped",
+    ]);
+    assert_one_line_error(&out, "--paper-literal runs the paper's printed gains");
     let out = fdi(&["eval", "--out", d.to_str().unwrap(), "--method", "magic"]);
     assert_one_line_error(&out, "unknown fdi method 'magic'");
     let out = fdi(&["eval", "--out", d.to_str().unwrap(), "--ftc", "sometimes"]);
@@ -401,8 +425,20 @@ fn bad_input_is_one_clear_line() {
     );
     assert_one_line_error(
         &v2(&["--gains", "paper-literal"]),
-        "--gains belongs to --protocol paper",
+        "--gains, --paper-literal and --min-amplitude belong to --protocol paper",
     );
+    assert_one_line_error(
+        &v2(&["--paper-literal"]),
+        "--gains, --paper-literal and --min-amplitude belong to --protocol paper",
+    );
+    let out = fdi(&[
+        "eval",
+        "--out",
+        d.to_str().unwrap(),
+        "--min-amplitude",
+        "1.5",
+    ]);
+    assert_one_line_error(&out, "--min-amplitude must be in [0, 1) rad");
     let out = fdi(&["eval", "--out", d.to_str().unwrap(), "--gains", "fast"]);
     assert_one_line_error(&out, "unknown gain preset 'fast'");
     assert_one_line_error(&v2(&["--profile", "lab"]), "plant profile 'lab' is unknown");

@@ -100,7 +100,20 @@ impl Detector {
     /// Any residual outside its band at or after [`ARM_AFTER_S`] raises the alarm, which stays
     /// raised (a partial joint fault is persistent). Returns whether the alarm is up.
     pub fn check(&mut self, tick: u64, t: f64, r: &Residuals, thr: &Thresholds) -> bool {
-        if self.alarm_tick.is_none() && t + 1e-9 >= ARM_AFTER_S && crosses(r, thr) {
+        self.check_from(tick, t, ARM_AFTER_S, r, thr)
+    }
+
+    /// [`Detector::check`] armed from `arm_s` instead (M-ANFIS: its model's arming time, 0 for
+    /// the paper's literal "at any time").
+    pub fn check_from(
+        &mut self,
+        tick: u64,
+        t: f64,
+        arm_s: f64,
+        r: &Residuals,
+        thr: &Thresholds,
+    ) -> bool {
+        if self.alarm_tick.is_none() && t + 1e-9 >= arm_s && crosses(r, thr) {
             self.alarm_tick = Some(tick);
         }
         self.alarm_tick.is_some()
@@ -287,6 +300,29 @@ mod tests {
         assert!(d.check(100, ARM_AFTER_S - 1e-12, &big, &thr));
         assert!(d.check(150, 1.5, &big, &thr));
         assert_eq!(d.alarm_tick, Some(100));
+    }
+
+    #[test]
+    fn check_from_arms_at_the_given_time_and_check_at_arm_after_s() {
+        let thr = Thresholds {
+            r_q: [(-1.0, 1.0); 2],
+            r_qd: [(-1.0, 1.0); 2],
+            r_q_dot: [(-1.0, 1.0); 2],
+        };
+        let big = Residuals {
+            r_qd: [3.0, 0.0],
+            ..Default::default()
+        };
+        let mut d = Detector::default();
+        assert!(d.check_from(1, 0.01, 0.0, &big, &thr), "armed from 0 s");
+        assert_eq!(d.alarm_tick, Some(1));
+        let mut d = Detector::default();
+        assert!(!d.check_from(250, 2.5, 3.0, &big, &thr));
+        assert!(d.check_from(300, 3.0, 3.0, &big, &thr));
+        // `check` is `check_from` at ARM_AFTER_S.
+        let mut d = Detector::default();
+        assert!(!d.check(99, ARM_AFTER_S - 0.01, &big, &thr));
+        assert!(d.check(100, ARM_AFTER_S, &big, &thr));
     }
 
     #[test]

@@ -11,7 +11,8 @@
 //!   q̇1(t−1), q̇2(t−1) and predicts the residual over a physics-free base, q(t−1) + dt·q̇(t−1)
 //!   (Euler) for positions and q̇(t−1) for velocities: a 64-rule model fitted on the raw
 //!   q(t) overfits by orders of magnitude (its error on held-out runs is far above Euler's, docs/FDI.md);
-//!   the residual generalizes.
+//!   the residual generalizes. The paper's literal target, q(t) and q̇(t) themselves
+//!   ([`EstimatorTarget::Raw`]), is there for the like-for-like reproduction.
 //! - Fault-function approximators ([`Variant`]): f_j = α_j·τ_j, the torque the fault takes away
 //!   from joint j (0 on a healthy joint).
 //!   * `Paper` (`manfis-paper`): the paper's inputs, instantaneous τ(t), q(t), q̇(t).
@@ -100,16 +101,59 @@ impl TickSignals {
     }
 }
 
-/// The quantity an estimator predicts.
+/// What the four state estimators are fitted to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum EstimatorTarget {
+    /// The residual over a physics-free base (ours, the shipped models): q(t) − q(t−1) −
+    /// dt·q̇(t−1) and q̇(t) − q̇(t−1).
+    #[default]
+    Residual,
+    /// q(t) and q̇(t) themselves, as the paper's text has its estimators output them.
+    Raw,
+}
+
+impl EstimatorTarget {
+    pub const ALL: [EstimatorTarget; 2] = [EstimatorTarget::Residual, EstimatorTarget::Raw];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            EstimatorTarget::Residual => "residual",
+            EstimatorTarget::Raw => "raw",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|t| t.name() == s)
+            .ok_or_else(|| format!("unknown estimator target '{s}' (raw, residual)"))
+    }
+
+    /// The four estimators' outputs for this target, in the order of [`ManfisModel::estimators`].
+    pub fn outputs(self) -> [EstimatorOutput; 4] {
+        match self {
+            EstimatorTarget::Residual => EstimatorOutput::ALL,
+            EstimatorTarget::Raw => EstimatorOutput::ALL.map(EstimatorOutput::raw),
+        }
+    }
+}
+
+/// The quantity an estimator predicts. The raw variants come last so that a model of the
+/// residual ones encodes as it did before they existed (the committed model files).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum EstimatorOutput {
     /// q_j(t) for joint index 0 or 1, as a residual over q_j(t−1) + dt·q̇_j(t−1).
     Position(usize),
     /// q̇_j(t), as a residual over q̇_j(t−1).
     Velocity(usize),
+    /// q_j(t) itself (no base).
+    RawPosition(usize),
+    /// q̇_j(t) itself (no base).
+    RawVelocity(usize),
 }
 
 impl EstimatorOutput {
+    /// The residual estimators q1, q2, q̇1, q̇2 (the shipped models').
     pub const ALL: [EstimatorOutput; 4] = [
         EstimatorOutput::Position(0),
         EstimatorOutput::Position(1),
@@ -118,33 +162,70 @@ impl EstimatorOutput {
     ];
 
     pub fn name(self) -> &'static str {
-        match self {
+        match self.residual() {
             EstimatorOutput::Position(0) => "q1",
             EstimatorOutput::Position(_) => "q2",
             EstimatorOutput::Velocity(0) => "qd1",
-            EstimatorOutput::Velocity(_) => "qd2",
+            _ => "qd2",
         }
     }
 
-    /// The physics-free base prediction the ANFIS corrects.
+    pub fn target_kind(self) -> EstimatorTarget {
+        match self {
+            EstimatorOutput::Position(_) | EstimatorOutput::Velocity(_) => {
+                EstimatorTarget::Residual
+            }
+            EstimatorOutput::RawPosition(_) | EstimatorOutput::RawVelocity(_) => {
+                EstimatorTarget::Raw
+            }
+        }
+    }
+
+    /// The same quantity as a residual over the base.
+    pub fn residual(self) -> Self {
+        match self {
+            EstimatorOutput::RawPosition(j) => EstimatorOutput::Position(j),
+            EstimatorOutput::RawVelocity(j) => EstimatorOutput::Velocity(j),
+            o => o,
+        }
+    }
+
+    /// The same quantity fitted raw.
+    pub fn raw(self) -> Self {
+        match self {
+            EstimatorOutput::Position(j) => EstimatorOutput::RawPosition(j),
+            EstimatorOutput::Velocity(j) => EstimatorOutput::RawVelocity(j),
+            o => o,
+        }
+    }
+
+    /// The prediction the ANFIS corrects: the physics-free base of a residual estimator, 0 for
+    /// a raw one.
     pub fn base(self, s: &TickSignals) -> f64 {
         match self {
             EstimatorOutput::Position(j) => s.q_prev[j] + DT * s.qd_prev[j],
             EstimatorOutput::Velocity(j) => s.qd_prev[j],
+            EstimatorOutput::RawPosition(_) | EstimatorOutput::RawVelocity(_) => 0.0,
         }
     }
 
     /// The measured value at t.
     pub fn truth(self, s: &TickSignals) -> f64 {
         match self {
-            EstimatorOutput::Position(j) => s.q[j],
-            EstimatorOutput::Velocity(j) => s.qd[j],
+            EstimatorOutput::Position(j) | EstimatorOutput::RawPosition(j) => s.q[j],
+            EstimatorOutput::Velocity(j) | EstimatorOutput::RawVelocity(j) => s.qd[j],
         }
     }
 
     /// The training target: truth − base.
     pub fn target(self, s: &TickSignals) -> f64 {
         self.truth(s) - self.base(s)
+    }
+
+    /// The error of the Euler predictor (q(t−1) + dt·q̇(t−1), q̇(t−1)) on this quantity: the
+    /// yardstick of every estimator, whatever its target.
+    pub fn euler_error(self, s: &TickSignals) -> f64 {
+        self.residual().target(s)
     }
 }
 
@@ -214,7 +295,7 @@ impl Approximators {
 /// Everything `fdi train` produces for M-ANFIS.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ManfisModel {
-    /// q1, q2, q̇1, q̇2 (the order of [`EstimatorOutput::ALL`]).
+    /// q1, q2, q̇1, q̇2 (the order of [`EstimatorTarget::outputs`]), all of one target.
     pub estimators: Vec<Estimator>,
     /// Bands of r_q, r_q̇ and (r_q)'.
     pub thresholds: Thresholds,
@@ -253,7 +334,8 @@ impl ManfisModel {
                 self.estimators.len()
             ));
         }
-        for (e, want) in self.estimators.iter().zip(EstimatorOutput::ALL) {
+        let kind = self.estimators[0].output.target_kind();
+        for (e, want) in self.estimators.iter().zip(kind.outputs()) {
             if e.output != want {
                 return Err(format!(
                     "estimator for {} where {} was expected",
@@ -420,8 +502,9 @@ impl Diagnoser for ManfisDiagnoser {
         out.r_qd = res.r_qd;
         out.r_q_dot = res.r_q_dot;
         if self.detector.alarm_tick.is_none()
-            && s.t + 1e-9 >= m.arm_after_s
-            && self.detector.check(k, s.t, &res, &m.thresholds)
+            && self
+                .detector
+                .check_from(k, s.t, m.arm_after_s, &res, &m.thresholds)
         {
             self.alarm_t = s.t;
         }
@@ -487,5 +570,140 @@ impl ManfisDiagnoser {
                 out.alpha_hat[j] = (self.alpha_num[j] / self.alpha_den[j]).clamp(0.0, 0.95);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::anfis::{Bell, Normalizer};
+
+    /// A 6-input, 2-MF ANFIS whose every rule outputs the constant `c`.
+    fn constant(c: f64) -> Anfis {
+        let mfs = vec![vec![Bell::new(1.0, 2.0, -1.0), Bell::new(1.0, 2.0, 1.0)]; N_INPUTS];
+        let rules = 1 << N_INPUTS;
+        let mut theta = vec![0.0; rules * (N_INPUTS + 1)];
+        for r in 0..rules {
+            theta[r * (N_INPUTS + 1) + N_INPUTS] = c;
+        }
+        Anfis::new(Normalizer::identity(N_INPUTS), mfs, theta).unwrap()
+    }
+
+    fn signals() -> TickSignals {
+        TickSignals {
+            tau: [3.0, -1.0],
+            q_prev: [0.5, -0.25],
+            qd_prev: [2.0, 4.0],
+            q: [0.52, -0.21],
+            qd: [2.1, 3.9],
+        }
+    }
+
+    #[test]
+    fn a_raw_estimator_outputs_the_estimate_itself_a_residual_one_adds_the_euler_base() {
+        let s = signals();
+        for (o, base) in
+            EstimatorOutput::ALL
+                .into_iter()
+                .zip([0.5 + DT * 2.0, -0.25 + DT * 4.0, 2.0, 4.0])
+        {
+            let raw = Estimator {
+                output: o.raw(),
+                anfis: constant(0.7),
+            };
+            let res = Estimator {
+                output: o,
+                anfis: constant(0.7),
+            };
+            assert!((raw.predict(&s) - 0.7).abs() < 1e-12, "{}", o.name());
+            assert!(
+                (res.predict(&s) - (base + 0.7)).abs() < 1e-12,
+                "{}",
+                o.name()
+            );
+            // The raw target is the measurement, the residual one the Euler predictor's error,
+            // which is also every estimator's yardstick.
+            assert_eq!(o.raw().target(&s), o.truth(&s));
+            assert!((o.target(&s) - (o.truth(&s) - base)).abs() < 1e-15);
+            assert_eq!(o.raw().euler_error(&s), o.target(&s));
+            assert_eq!(o.raw().name(), o.name());
+            assert_eq!(o.raw().residual(), o);
+        }
+        assert_eq!(EstimatorTarget::parse("raw"), Ok(EstimatorTarget::Raw));
+        assert!(EstimatorTarget::parse("q").is_err());
+        assert_eq!(EstimatorTarget::Residual.outputs(), EstimatorOutput::ALL);
+        assert!(EstimatorTarget::Raw
+            .outputs()
+            .iter()
+            .all(|o| o.target_kind() == EstimatorTarget::Raw));
+    }
+
+    #[test]
+    fn the_raw_outputs_encode_after_the_residual_ones() {
+        // The committed model files hold residual estimators as variants 0 and 1; the raw ones
+        // are appended so that those files keep their bytes.
+        let enc = |o: EstimatorOutput| {
+            bincode::serde::encode_to_vec(o, bincode::config::standard()).unwrap()
+        };
+        assert_eq!(enc(EstimatorOutput::Position(1)), vec![0, 1]);
+        assert_eq!(enc(EstimatorOutput::Velocity(0)), vec![1, 0]);
+        assert_eq!(enc(EstimatorOutput::RawPosition(1)), vec![2, 1]);
+        assert_eq!(enc(EstimatorOutput::RawVelocity(0)), vec![3, 0]);
+    }
+
+    #[test]
+    fn a_model_of_raw_estimators_validates_and_a_mixed_one_does_not() {
+        let file =
+            crate::model_file::ModelFile::from_bytes(crate::methods::DEFAULT_MODEL, "default")
+                .unwrap();
+        let mut m = file.manfis;
+        for e in &mut m.estimators {
+            e.output = e.output.raw();
+        }
+        m.validate().unwrap();
+        m.estimators[2].output = m.estimators[2].output.residual();
+        let e = m.validate().unwrap_err();
+        assert!(
+            e.contains("estimator for qd1 where qd1 was expected"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn armed_from_zero_the_first_residual_outside_its_band_raises_the_alarm() {
+        let file =
+            crate::model_file::ModelFile::from_bytes(crate::methods::DEFAULT_MODEL, "default")
+                .unwrap();
+        let mut m = file.manfis;
+        // Raw estimators that say q̂ = 0, q̂̇ = 0: a state at q = (0.3, −0.2) is 0.3 rad off.
+        for e in &mut m.estimators {
+            e.output = e.output.raw();
+            e.anfis = constant(0.0);
+        }
+        m.thresholds = Thresholds {
+            r_q: [(-1e-9, 1e-9); 2],
+            r_qd: [(-1e-9, 1e-9); 2],
+            r_q_dot: [(-1e9, 1e9); 2],
+        };
+        let mut alarm_tick = |arm: f64| {
+            m.arm_after_s = arm;
+            let mut d = ManfisDiagnoser::new(&m, Variant::Paper, 0);
+            let mut torque = TorqueSample::default();
+            for k in 0..400u64 {
+                let mut s = StateSample::default();
+                s.header.tick = k;
+                s.t = k as f64 * DT;
+                s.q = [0.3, -0.2];
+                let out = d.step(&s, &torque);
+                torque.header.tick = k;
+                if out.alarm == 1 {
+                    return Some(out.detection_tick);
+                }
+            }
+            None
+        };
+        // Tick 0 has no previous sample, so tick 1 is the first with residuals.
+        assert_eq!(alarm_tick(0.0), Some(1));
+        assert_eq!(alarm_tick(3.0), Some(300));
     }
 }
