@@ -99,6 +99,67 @@ fn retraining_from_the_default_seed_reproduces_the_committed_file() {
     );
 }
 
+/// The like-for-like paper row (docs/FDI.md, "The like-for-like paper row"; README): `fdi train
+/// --paper-literal`, then `fdi eval --paper-literal --method manfis-paper --ftc none`. Measured:
+/// 37 of 240 isolated (15.42 %), 1 wrong joint, 43 detected, no false alarm in the 40 healthy
+/// runs and none before the fault, mean detection delay 9.90 s. Training and evaluation are
+/// deterministic, so this platform reproduces every figure exactly; the margins (±2 cases, the
+/// delay ±0.5 s) are for another libm moving a marginal case. The cusum method is not part of
+/// the row: its fit is cut to a few runs, which leaves M-ANFIS untouched and keeps this check at
+/// about 80 s on two cores.
+#[test]
+#[ignore]
+fn the_paper_literal_row_holds() {
+    use fdi_lab::eval::{check_paper_literal_model, evaluate, EvalConfig, Method};
+    use fdi_lab::training::{train, TrainConfig};
+    let mut cfg = TrainConfig::paper_literal(DEFAULT_SEED, &fdi_lab::protocol::DEFAULT_ALPHAS);
+    cfg.cusum = fdi_lab::cusum_fit::CusumFitConfig {
+        train_runs: 3,
+        calibrate_runs: 12,
+        ..cfg.cusum
+    };
+    let model = train(&cfg).unwrap().file;
+    check_paper_literal_model(&model).unwrap();
+    // The raw-target estimators without normalization are not degenerate: on the 30 held-out
+    // calibration runs they beat the Euler predictor 2.6–2.9× (documented held-out RMSE q1
+    // 8.789e-6, q2 1.103e-5, q̇1 1.736e-3, q̇2 2.202e-3; within 1 %, the file is deterministic).
+    for (name, want) in [
+        ("q1", 8.789e-6),
+        ("q2", 1.103e-5),
+        ("qd1", 1.736e-3),
+        ("qd2", 2.202e-3),
+    ] {
+        let k = |key: &str| model.meta.metrics[&format!("estimator.{name}.{key}")];
+        let got = k("heldout_rmse");
+        assert!((got - want).abs() <= 0.01 * want, "{name}: {got} vs {want}");
+        assert!(got < k("heldout_euler_rmse") / 2.0, "{name}");
+    }
+    let mut e = EvalConfig::standard(DEFAULT_SEED, &fdi_lab::protocol::DEFAULT_ALPHAS);
+    e.methods = vec![Method::ManfisPaper];
+    e.rules = vec![];
+    e.gains = controller::Gains::paper_literal();
+    e.min_amplitude = 0.0;
+    let r = evaluate(&e, &model, "paper-literal");
+    eprintln!("{}", fdi_lab::eval::render(&r));
+    let m = &r.methods[0];
+    assert_eq!((m.cases, m.healthy_runs), (240, 40));
+    let near = |what: &str, got: usize, want: usize| {
+        assert!(got.abs_diff(want) <= 2, "{what}: {got}, documented {want}");
+    };
+    near("isolated", m.isolated_cases, 37);
+    near("detected", m.detected_cases, 43);
+    near("wrong joint", m.wrong_joint_cases, 1);
+    near("false alarms", m.false_alarms, 0);
+    near("alarms before the fault", m.early_alarms, 0);
+    assert!(
+        (m.detection_delay_s.mean - 9.90).abs() <= 0.5,
+        "detection delay {:?}",
+        m.detection_delay_s
+    );
+    // Far below the paper's 87.083 %: the literal reading is not the paper's result.
+    assert!(m.isolation_pct < 87.083);
+}
+
 /// `fdi/models/realistic.fdim`, written by `fdi train --profile realistic`.
 const REALISTIC: &[u8] = include_bytes!("../../fdi/models/realistic.fdim");
 
