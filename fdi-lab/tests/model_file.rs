@@ -99,20 +99,15 @@ fn retraining_from_the_default_seed_reproduces_the_committed_file() {
     );
 }
 
-/// The like-for-like paper row (docs/FDI.md, "The like-for-like paper row"; README): `fdi train
-/// --paper-literal`, then `fdi eval --paper-literal --method manfis-paper --ftc none`. Measured:
-/// 37 of 240 isolated (15.42 %), 1 wrong joint, 43 detected, no false alarm in the 40 healthy
-/// runs and none before the fault, mean detection delay 9.90 s. Training and evaluation are
-/// deterministic, so this platform reproduces every figure exactly; the margins (±2 cases, the
-/// delay ±0.5 s) are for another libm moving a marginal case. The cusum method is not part of
-/// the row: its fit is cut to a few runs, which leaves M-ANFIS untouched and keeps this check at
-/// about 80 s on two cores.
-#[test]
-#[ignore]
-fn the_paper_literal_row_holds() {
+/// `fdi train --paper-literal` with `arm_at` (s), then `fdi eval --paper-literal --method
+/// manfis-paper --ftc none`: the model and the method's summary. The cusum method is not part of
+/// the row: its fit is cut to a few runs, which leaves M-ANFIS untouched and keeps each check at
+/// about 30 s on two cores.
+fn paper_literal_row(arm_at: f64) -> (ModelFile, fdi_lab::eval::MethodSummary) {
     use fdi_lab::eval::{check_paper_literal_model, evaluate, EvalConfig, Method};
     use fdi_lab::training::{train, TrainConfig};
     let mut cfg = TrainConfig::paper_literal(DEFAULT_SEED, &fdi_lab::protocol::DEFAULT_ALPHAS);
+    cfg.arm_after_s = arm_at;
     cfg.cusum = fdi_lab::cusum_fit::CusumFitConfig {
         train_runs: 3,
         calibrate_runs: 12,
@@ -120,6 +115,32 @@ fn the_paper_literal_row_holds() {
     };
     let model = train(&cfg).unwrap().file;
     check_paper_literal_model(&model).unwrap();
+    let mut e = EvalConfig::standard(DEFAULT_SEED, &fdi_lab::protocol::DEFAULT_ALPHAS);
+    e.methods = vec![Method::ManfisPaper];
+    e.rules = vec![];
+    e.gains = controller::Gains::paper_literal();
+    e.min_amplitude = 0.0;
+    let r = evaluate(&e, &model, "paper-literal");
+    eprintln!("{}", fdi_lab::eval::render(&r));
+    let m = r.methods[0].clone();
+    assert_eq!((m.cases, m.healthy_runs), (240, 40));
+    (model, m)
+}
+
+/// Training and evaluation are deterministic, so this platform reproduces every figure exactly;
+/// the margin of ±2 cases is for another libm moving a marginal case.
+fn near(what: &str, got: usize, want: usize) {
+    assert!(got.abs_diff(want) <= 2, "{what}: {got}, documented {want}");
+}
+
+/// The like-for-like paper row (docs/FDI.md, "The like-for-like paper row"; README), armed
+/// from the first tick as the text reads. Documented: 37 of 240 isolated (15.42 %), 1 wrong
+/// joint, 43 detected, no false alarm in the 40 healthy runs and none before the fault, mean
+/// detection delay 9.90 s (bound ±0.5 s).
+#[test]
+#[ignore]
+fn the_paper_literal_row_holds() {
+    let (model, m) = paper_literal_row(0.0);
     // The raw-target estimators without normalization are not degenerate: on the 30 held-out
     // calibration runs they beat the Euler predictor 2.6–2.9× (documented held-out RMSE q1
     // 8.789e-6, q2 1.103e-5, q̇1 1.736e-3, q̇2 2.202e-3; within 1 %, the file is deterministic).
@@ -134,18 +155,6 @@ fn the_paper_literal_row_holds() {
         assert!((got - want).abs() <= 0.01 * want, "{name}: {got} vs {want}");
         assert!(got < k("heldout_euler_rmse") / 2.0, "{name}");
     }
-    let mut e = EvalConfig::standard(DEFAULT_SEED, &fdi_lab::protocol::DEFAULT_ALPHAS);
-    e.methods = vec![Method::ManfisPaper];
-    e.rules = vec![];
-    e.gains = controller::Gains::paper_literal();
-    e.min_amplitude = 0.0;
-    let r = evaluate(&e, &model, "paper-literal");
-    eprintln!("{}", fdi_lab::eval::render(&r));
-    let m = &r.methods[0];
-    assert_eq!((m.cases, m.healthy_runs), (240, 40));
-    let near = |what: &str, got: usize, want: usize| {
-        assert!(got.abs_diff(want) <= 2, "{what}: {got}, documented {want}");
-    };
     near("isolated", m.isolated_cases, 37);
     near("detected", m.detected_cases, 43);
     near("wrong joint", m.wrong_joint_cases, 1);
@@ -158,6 +167,24 @@ fn the_paper_literal_row_holds() {
     );
     // Far below the paper's 87.083 %: the literal reading is not the paper's result.
     assert!(m.isolation_pct < 87.083);
+}
+
+/// The nearest sensible alternative (docs/FDI.md): everything literal but the start transient,
+/// which neither calibrates the bands nor is checked (armed at 3 s, as the shipped model).
+/// Documented: 173 of 240 isolated (72.08 %), 8 wrong joint, 174 detected, each in one tick but
+/// one (mean 0.012 s, bound 0.02 s), 11 of 40 healthy runs alarming, 66 faulty runs alarming
+/// before the fault.
+#[test]
+#[ignore]
+fn the_paper_literal_row_armed_at_3_s_holds() {
+    let (_, m) = paper_literal_row(3.0);
+    near("isolated", m.isolated_cases, 173);
+    near("detected", m.detected_cases, 174);
+    near("wrong joint", m.wrong_joint_cases, 8);
+    near("false alarms", m.false_alarms, 11);
+    // Each false-alarming trajectory alarms early in its 6 faulty runs: ±2 trajectories.
+    assert!(m.early_alarms.abs_diff(66) <= 12, "{}", m.early_alarms);
+    assert!(m.detection_delay_s.mean <= 0.02, "{:?}", m.detection_delay_s);
 }
 
 /// `fdi/models/realistic.fdim`, written by `fdi train --profile realistic`.
