@@ -184,7 +184,11 @@ fn the_paper_literal_row_armed_at_3_s_holds() {
     near("false alarms", m.false_alarms, 11);
     // Each false-alarming trajectory alarms early in its 6 faulty runs: ±2 trajectories.
     assert!(m.early_alarms.abs_diff(66) <= 12, "{}", m.early_alarms);
-    assert!(m.detection_delay_s.mean <= 0.02, "{:?}", m.detection_delay_s);
+    assert!(
+        m.detection_delay_s.mean <= 0.02,
+        "{:?}",
+        m.detection_delay_s
+    );
 }
 
 /// `fdi/models/realistic.fdim`, written by `fdi train --profile realistic`.

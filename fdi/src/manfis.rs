@@ -9,10 +9,9 @@
 //!
 //! - Estimators: each ANFIS has the paper's six inputs τ1(t), τ2(t), q1(t−1), q2(t−1),
 //!   q̇1(t−1), q̇2(t−1) and predicts the residual over a physics-free base, q(t−1) + dt·q̇(t−1)
-//!   (Euler) for positions and q̇(t−1) for velocities: a 64-rule model fitted on the raw
-//!   q(t) overfits by orders of magnitude (its error on held-out runs is far above Euler's, docs/FDI.md);
-//!   the residual generalizes. The paper's literal target, q(t) and q̇(t) themselves
-//!   ([`EstimatorTarget::Raw`]), is there for the like-for-like reproduction.
+//!   (Euler) for positions and q̇(t−1) for velocities. The paper's literal target, q(t) and
+//!   q̇(t) themselves ([`EstimatorTarget::Raw`]), serves the like-for-like reproduction; fitted
+//!   so, the estimators are as far below Euler's error as the residual ones (docs/FDI.md).
 //! - Fault-function approximators ([`Variant`]): f_j = α_j·τ_j, the torque the fault takes away
 //!   from joint j (0 on a healthy joint).
 //!   * `Paper` (`manfis-paper`): the paper's inputs, instantaneous τ(t), q(t), q̇(t).
