@@ -379,7 +379,7 @@ fn bad_input_is_one_clear_line() {
         "--paper-literal belongs to the paper's protocol",
     );
     assert_one_line_error(
-        &train(&["--paper-literal", "--arm-at", "-1"]),
+        &train(&["--paper-literal", "--arm-at=-1"]),
         "--arm-at must be a number of seconds >= 0",
     );
     assert!(!model.exists());
