@@ -3,7 +3,7 @@
 //! busy-wait.
 
 use crate::cli::ChildArgs;
-use crate::meter::{ChildResult, Meter, RtInfo};
+use crate::meter::{Meter, RtInfo};
 use crate::BUDGET_NS;
 use anyhow::{bail, Context, Result};
 use ipc_types::services::{Inbox, Topic};
@@ -18,7 +18,7 @@ use std::time::Duration;
 /// The socket of a Unix-socket child is always this descriptor.
 pub(crate) const UDS_FD: i32 = 3;
 
-fn child_setup(a: &ChildArgs) -> RtInfo {
+pub(crate) fn child_setup(a: &ChildArgs) -> RtInfo {
     signals::install_termination_handler();
     signals::die_with_parent();
     let o = node::rt::apply(a.core, a.rt, a.rt_priority);
@@ -33,7 +33,7 @@ fn child_setup(a: &ChildArgs) -> RtInfo {
     }
 }
 
-fn write_result(a: &ChildArgs, r: &ChildResult) -> Result<()> {
+pub(crate) fn write_result<R: serde::Serialize>(a: &ChildArgs, r: &R) -> Result<()> {
     let text = serde_json::to_string_pretty(r)?;
     match &a.result {
         Some(p) => std::fs::write(p, text).with_context(|| format!("cannot write {}", p.display())),
@@ -46,7 +46,7 @@ fn write_result(a: &ChildArgs, r: &ChildResult) -> Result<()> {
 
 /// Sleeps to tick k's absolute deadline `t0 + k · period` and returns (deadline, wake), or None
 /// once SIGTERM arrived (before the sleep, or during it: that wake-up is no measurement).
-fn sleep_to_tick(t0: u64, period: u64, k: u64) -> Option<(u64, u64)> {
+pub(crate) fn sleep_to_tick(t0: u64, period: u64, k: u64) -> Option<(u64, u64)> {
     if signals::termination_requested() {
         return None;
     }
@@ -82,17 +82,19 @@ pub(crate) fn ping(a: &ChildArgs) -> Result<()> {
     let wake_pong = bus.waker(&[Inbox::Controller])?;
     let fanout = a.fanout.as_str();
     // The fdi's and the supervisor's inboxes, notified as the plant does (or after the answer).
-    let extra = if fanout == "none" {
-        bus.waker(&[])?
-    } else {
-        bus.waker(&[Inbox::Fdi, Inbox::Supervisor])?
+    // viewers: passive viewers on the supervisor's inbox, woken after the answer as the plant
+    // wakes the supervisor (docs/ARCHITECTURE.md, rule 3).
+    let extra = match fanout {
+        "none" => bus.waker(&[])?,
+        "viewers" => bus.waker(&[Inbox::Supervisor])?,
+        _ => bus.waker(&[Inbox::Fdi, Inbox::Supervisor])?,
     };
     // interleaved: tick k runs fan-out mode k % 3 (0 bare, 1 stack, 2 deferred), so that the
     // three compare under the same load.
     let interleaved = fanout == "interleaved";
     let fixed_mode = match fanout {
         "stack" => 1,
-        "deferred" => 2,
+        "deferred" | "viewers" => 2,
         _ => 0,
     };
     wait_for_pong(&bus, 1 + a.sinks)?;
@@ -237,13 +239,13 @@ pub(crate) fn sink(a: &ChildArgs) -> Result<()> {
     Ok(())
 }
 
-fn as_bytes<T: Copy>(v: &T) -> &[u8] {
+pub(crate) fn as_bytes<T: Copy>(v: &T) -> &[u8] {
     // SAFETY: T is one of the stack's #[repr(C)] samples: plain 8-byte fields, no padding.
     unsafe { std::slice::from_raw_parts(v as *const T as *const u8, std::mem::size_of::<T>()) }
 }
 
 /// Receives one datagram into `v`; returns the byte count or the errno.
-fn recv_into<T: Copy>(fd: i32, v: &mut T) -> std::result::Result<usize, i32> {
+pub(crate) fn recv_into<T: Copy>(fd: i32, v: &mut T) -> std::result::Result<usize, i32> {
     // SAFETY: writes at most size_of::<T>() bytes into `v`, whose every bit pattern is valid (u64
     // and f64 fields only).
     let n = unsafe {
@@ -262,9 +264,13 @@ fn recv_into<T: Copy>(fd: i32, v: &mut T) -> std::result::Result<usize, i32> {
 }
 
 fn send_from<T: Copy>(fd: i32, v: &T) -> std::result::Result<(), i32> {
+    send_flags(fd, v, 0)
+}
+
+fn send_flags<T: Copy>(fd: i32, v: &T, flags: i32) -> std::result::Result<(), i32> {
     let b = as_bytes(v);
     // SAFETY: sends the bytes of a valid value on our own socket.
-    let n = unsafe { libc::send(fd, b.as_ptr() as *const libc::c_void, b.len(), 0) };
+    let n = unsafe { libc::send(fd, b.as_ptr() as *const libc::c_void, b.len(), flags) };
     if n == b.len() as isize {
         Ok(())
     } else {
@@ -327,6 +333,11 @@ pub(crate) fn uds_ping(a: &ChildArgs) -> Result<()> {
                 Err(libc::EINTR) if !signals::termination_requested() => continue,
                 Err(_) => break, // EAGAIN: budget over (or terminated)
             }
+        }
+        // Viewers after the answer, as the iceoryx2 pinger wakes its viewers; a viewer whose
+        // socket is full loses this sample rather than stalling the tick.
+        for v in 0..a.viewers {
+            let _ = send_flags(UDS_FD + 1 + v as i32, &s, libc::MSG_DONTWAIT);
         }
         if k < a.warmup {
             continue;

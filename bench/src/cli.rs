@@ -51,6 +51,41 @@ pub(crate) struct BenchOpts {
     /// --rt) next to every full-stack run.
     #[arg(long)]
     pub(crate) no_witness: bool,
+    /// Measure how the cost grows instead of the bars (docs/PERFORMANCE.md, "How the cost
+    /// grows"): viewers, payload sizes and stacks at once; writes the `scale` key of
+    /// DIR/bench.json (keeping its other keys) and DIR/scale_*.png. Runs with SCHED_FIFO +
+    /// mlockall when --sched lists rt (the default), else under the default scheduler.
+    #[arg(long)]
+    pub(crate) scale: bool,
+    /// Sections of --scale to run.
+    #[arg(
+        long,
+        default_value = "subscribers,payload,stacks",
+        value_delimiter = ','
+    )]
+    pub(crate) scale_sections: Vec<String>,
+    /// Seconds per point and round of the subscribers and payload sections.
+    #[arg(long, default_value_t = 2.0)]
+    pub(crate) scale_duration: f64,
+    /// Rounds per point (the median is kept; the points take turns within each round).
+    #[arg(long, default_value_t = 3)]
+    pub(crate) scale_repeats: usize,
+    /// Extra passive viewers on the state service, per point.
+    #[arg(long, default_value = "0,1,4,16", value_delimiter = ',')]
+    pub(crate) scale_viewers: Vec<usize>,
+    /// Payload sizes (bytes, K = KiB, M = MiB).
+    #[arg(long, default_value = "64,4K,64K,1M,4M", value_delimiter = ',', value_parser = parse_size_arg)]
+    pub(crate) scale_payloads: Vec<usize>,
+    /// Numbers of complete stacks run at once.
+    #[arg(long, default_value = "1,2,4,8", value_delimiter = ',')]
+    pub(crate) scale_stacks: Vec<usize>,
+    /// Seconds each stacks point runs.
+    #[arg(long, default_value_t = 10.0)]
+    pub(crate) scale_stack_duration: f64,
+}
+
+fn parse_size_arg(s: &str) -> Result<usize, String> {
+    crate::scale::stats::parse_size(s)
 }
 
 #[derive(Debug, Subcommand)]
@@ -73,6 +108,27 @@ pub(crate) enum Role {
     /// A listener standing in for the fdi or the supervisor (`--inbox fdi|supervisor`).
     #[command(hide = true)]
     Sink(ChildArgs),
+    /// A passive viewer of the state service that records each state's delivery delay.
+    #[command(hide = true)]
+    Viewer(ChildArgs),
+    /// The same over a Unix socket (descriptor 3).
+    #[command(hide = true)]
+    UdsViewer(ChildArgs),
+    /// iceoryx2 payload sender (loan a slice, write in place, send).
+    #[command(hide = true)]
+    PayloadSend(ChildArgs),
+    /// iceoryx2 payload receiver (reads every byte).
+    #[command(hide = true)]
+    PayloadRecv(ChildArgs),
+    /// Unix stream socket payload sender (descriptor 3).
+    #[command(hide = true)]
+    UdsPayloadSend(ChildArgs),
+    /// Unix stream socket payload receiver (descriptor 3).
+    #[command(hide = true)]
+    UdsPayloadRecv(ChildArgs),
+    /// A plain memcpy loop per `--sizes`.
+    #[command(hide = true)]
+    Memcpy(ChildArgs),
 }
 
 #[derive(Debug, Clone, Args)]
@@ -97,7 +153,9 @@ pub(crate) struct ChildArgs {
     /// controller, fdi and supervisor before it waits, the controller notifies plant and
     /// supervisor, as the stack does today); deferred (only the pair notify each other inside
     /// the round trip; the pinger notifies fdi and supervisor after the answer).
-    #[arg(long, default_value = "none", value_parser = ["none", "stack", "deferred", "interleaved"])]
+    /// viewers: only the pair inside the round trip; after the answer the pinger wakes the
+    /// supervisor's inbox, where the `--sinks` viewers listen.
+    #[arg(long, default_value = "none", value_parser = ["none", "stack", "deferred", "interleaved", "viewers"])]
     pub(crate) fanout: String,
     /// State subscribers besides the ponger (the sinks) the pinger waits for.
     #[arg(long, default_value_t = 0)]
@@ -119,4 +177,17 @@ pub(crate) struct ChildArgs {
     /// vCPU itself was not running (no wait).
     #[arg(long)]
     pub(crate) runq: bool,
+    /// Unix-socket pinger: viewer sockets on descriptors 4, 5, … that get each state after the
+    /// answer.
+    #[arg(long, default_value_t = 0)]
+    pub(crate) viewers: usize,
+    /// A viewer's number (its node name).
+    #[arg(long, default_value_t = 0)]
+    pub(crate) index: usize,
+    /// Payload size in bytes (payload sender and receiver).
+    #[arg(long, default_value_t = 64)]
+    pub(crate) bytes: usize,
+    /// Copy sizes of the memcpy loop (bytes).
+    #[arg(long, value_delimiter = ',')]
+    pub(crate) sizes: Vec<usize>,
 }

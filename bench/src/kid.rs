@@ -9,6 +9,11 @@ use std::path::Path;
 use std::process::ExitStatus;
 use std::time::{Duration, Instant};
 
+/// Descriptors a child can be handed (the pinger of 16 viewers and its ponger: 17).
+const MAX_FDS: usize = 32;
+/// Where the handed descriptors are parked in the child before they are moved to 3, 4, …
+const HIGH_FD: i32 = 200;
+
 /// A child that is killed and reaped whatever happens to the bench.
 pub(crate) struct Kid {
     proc: ChildProc,
@@ -26,6 +31,24 @@ impl Kid {
         fd: Option<i32>,
         timer_slack: bool,
     ) -> Result<Self> {
+        Self::spawn_fds(name, program, args, log, fd.as_slice(), timer_slack)
+    }
+
+    /// [`Kid::spawn`] with several descriptors: `fds[i]` becomes descriptor `3 + i`.
+    pub(crate) fn spawn_fds(
+        name: &str,
+        program: &Path,
+        args: &[String],
+        log: &Path,
+        fds: &[i32],
+        timer_slack: bool,
+    ) -> Result<Self> {
+        if fds.len() > MAX_FDS {
+            bail!("{name}: at most {MAX_FDS} descriptors can be handed to a child");
+        }
+        let mut given = [-1i32; MAX_FDS];
+        given[..fds.len()].copy_from_slice(fds);
+        let n = fds.len();
         // ChildProc appends (a restarted stack process continues its log); a bench child's log
         // is one run's.
         let _ = std::fs::remove_file(log);
@@ -36,13 +59,17 @@ impl Kid {
                     if timer_slack {
                         libc::prctl(libc::PR_SET_TIMERSLACK, 1 as libc::c_ulong, 0, 0, 0);
                     }
-                    if let Some(fd) = fd {
-                        let rc = if fd == UDS_FD {
-                            libc::fcntl(fd, libc::F_SETFD, 0)
-                        } else {
-                            libc::dup2(fd, UDS_FD)
-                        };
-                        if rc < 0 {
+                    // First out of the way of the targets (a source may be another's target),
+                    // then into place; dup2 clears close-on-exec on the copies.
+                    let mut high = given;
+                    for h in high.iter_mut().take(n) {
+                        *h = libc::fcntl(*h, libc::F_DUPFD_CLOEXEC, HIGH_FD);
+                        if *h < 0 {
+                            return Err(std::io::Error::last_os_error());
+                        }
+                    }
+                    for (i, &h) in high.iter().take(n).enumerate() {
+                        if libc::dup2(h, UDS_FD + i as i32) < 0 {
                             return Err(std::io::Error::last_os_error());
                         }
                     }

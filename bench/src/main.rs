@@ -30,6 +30,7 @@ mod kid;
 mod meter;
 mod pingpong;
 mod render;
+mod scale;
 mod stack;
 mod witness;
 
@@ -67,6 +68,13 @@ fn main() {
         Some(Role::UdsPong(a)) => children::uds_pong(a),
         Some(Role::Floor(a)) => children::floor(a),
         Some(Role::Sink(a)) => children::sink(a),
+        Some(Role::Viewer(a)) => scale::kids::viewer(a),
+        Some(Role::UdsViewer(a)) => scale::kids::uds_viewer(a),
+        Some(Role::PayloadSend(a)) => scale::kids::payload_send(a),
+        Some(Role::PayloadRecv(a)) => scale::kids::payload_recv(a),
+        Some(Role::UdsPayloadSend(a)) => scale::kids::uds_payload_send(a),
+        Some(Role::UdsPayloadRecv(a)) => scale::kids::uds_payload_recv(a),
+        Some(Role::Memcpy(a)) => scale::kids::memcpy(a),
     };
     if let Err(e) = r {
         eprintln!("bench: error: {e:#}");
@@ -243,6 +251,9 @@ fn investigate(
 }
 
 fn bench(o: &BenchOpts) -> Result<()> {
+    if o.scale {
+        return scale_only(o);
+    }
     if !(o.duration >= 1.0 && o.duration.is_finite()) {
         bail!("--duration must be at least 1 s (got {})", o.duration);
     }
@@ -382,4 +393,28 @@ fn bench(o: &BenchOpts) -> Result<()> {
     print!("{}", render(&json, &ctx));
     println!("bench.json: {}", path.display());
     Ok(())
+}
+
+/// `bench --scale`: only the scale sections, each child ticking for `--scale-duration`.
+fn scale_only(o: &BenchOpts) -> Result<()> {
+    scale::plan(o)?;
+    let cfg = match &o.config {
+        Some(p) => Config::load(p)?,
+        None => Config::embedded(),
+    };
+    std::fs::create_dir_all(&o.out)
+        .with_context(|| format!("cannot create --out {}", o.out.display()))?;
+    let raw = o.out.join("raw");
+    std::fs::create_dir_all(&raw)?;
+    let ctx = Ctx {
+        opts: o.clone(),
+        exe: std::env::current_exe().context("cannot find the bench binary")?,
+        raw,
+        ticks: (o.scale_duration * 100.0).round() as u64,
+        pinning: cfg.pinning.clone(),
+        budget_ns: cfg.plant.budget_us * 1000,
+        cyclictest: None,
+        notes: vec![],
+    };
+    scale::run_scale(&ctx)
 }

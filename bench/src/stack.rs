@@ -167,7 +167,6 @@ fn stack_recording(path: &Path, budget_ns: u64) -> Result<StackRec> {
     })
 }
 
-/// The config for a stack without fdi: the user's config (or none) with `[fdi] active = "none"`.
 /// The stack's config for one run: the user's (or none) with, where asked, the controller moved
 /// to `controller_core` and the fdi turned off (`[fdi] active = "none"`).
 fn stack_config(
@@ -176,40 +175,45 @@ fn stack_config(
     controller_core: Option<usize>,
     no_fdi: bool,
 ) -> Result<Option<PathBuf>> {
-    if controller_core.is_none() && !no_fdi {
+    let mut sets = vec![];
+    if let Some(c) = controller_core {
+        sets.push(("pinning", "controller", toml::Value::Integer(c as i64)));
+    }
+    if no_fdi {
+        sets.push(("fdi", "active", toml::Value::String("none".into())));
+    }
+    config_with(ctx, name, &sets)
+}
+
+/// The user's config (or none) with `sets` (table, key, value) applied, written as
+/// `raw/NAME.toml`; the user's own file where there is nothing to set.
+pub(crate) fn config_with(
+    ctx: &Ctx,
+    name: &str,
+    sets: &[(&str, &str, toml::Value)],
+) -> Result<Option<PathBuf>> {
+    if sets.is_empty() {
         return Ok(ctx.opts.config.clone());
     }
     let mut t: toml::Table = match &ctx.opts.config {
         Some(p) => std::fs::read_to_string(p)?.parse()?,
         None => toml::Table::new(),
     };
-    let mut set = |table: &str, key: &str, v: toml::Value| {
+    for (table, key, v) in sets {
         let e = t
-            .entry(table)
+            .entry(*table)
             .or_insert_with(|| toml::Value::Table(toml::Table::new()));
         if let toml::Value::Table(f) = e {
-            f.insert(key.into(), v);
+            f.insert((*key).into(), v.clone());
         }
-    };
-    if let Some(c) = controller_core {
-        set("pinning", "controller", toml::Value::Integer(c as i64));
-    }
-    if no_fdi {
-        set("fdi", "active", toml::Value::String("none".into()));
     }
     let p = ctx.raw.join(format!("{name}.toml"));
     std::fs::write(&p, toml::to_string(&t)?)?;
     Ok(Some(p))
 }
 
-pub(crate) fn run_stack(
-    ctx: &Ctx,
-    rt: bool,
-    active_fdi: &str,
-    name: &str,
-    controller_core: Option<usize>,
-    witness: bool,
-) -> Result<Stack> {
+/// The supervisor binary beside the bench.
+pub(crate) fn supervisor_bin(ctx: &Ctx) -> Result<PathBuf> {
     let sup = ctx
         .exe
         .parent()
@@ -221,6 +225,18 @@ pub(crate) fn run_stack(
             sup.display()
         );
     }
+    Ok(sup)
+}
+
+pub(crate) fn run_stack(
+    ctx: &Ctx,
+    rt: bool,
+    active_fdi: &str,
+    name: &str,
+    controller_core: Option<usize>,
+    witness: bool,
+) -> Result<Stack> {
+    let sup = supervisor_bin(ctx)?;
     let dir = ctx.opts.out.join(format!("{name}-{}", tag(rt)));
     let ns = format!("bench-stack-{}", std::process::id());
     let duration = ctx.ticks as f64 * TICK_NS as f64 / 1e9;
@@ -299,6 +315,31 @@ pub(crate) fn run_stack(
     if let Some(w) = witness.as_mut() {
         w.stop();
     }
+    let mut st = read_stack(
+        ctx,
+        &dir,
+        format!("{} {}", sup.display(), args.join(" ")),
+        fdi,
+        fallback,
+        env,
+    )?;
+    if let Some(w) = witness {
+        let rec = stack_recording(&dir.join("recording.csv"), ctx.budget_ns)?;
+        st.host_witness = Some(w.finish(ctx, &rec));
+    }
+    Ok(st)
+}
+
+/// Reads what a finished `supervisor run --out DIR` left behind: report.json, the processes'
+/// logs (refusals) and recording.csv (legs and outliers).
+pub(crate) fn read_stack(
+    ctx: &Ctx,
+    dir: &Path,
+    command: String,
+    fdi: String,
+    fallback: Option<String>,
+    env: Env,
+) -> Result<Stack> {
     let report_path = dir.join("report.json");
     let text = std::fs::read_to_string(&report_path)
         .with_context(|| format!("cannot read {}", report_path.display()))?;
@@ -342,10 +383,9 @@ pub(crate) fn run_stack(
         }
     }
     let rec = stack_recording(&dir.join("recording.csv"), ctx.budget_ns)?;
-    let host_witness = witness.map(|w| w.finish(ctx, &rec));
     let s2f = p(&r["latency_us"]["state_to_fdi"]);
     Ok(Stack {
-        command: format!("{} {}", sup.display(), args.join(" ")),
+        command,
         fdi,
         fdi_fallback_reason: fallback,
         state_to_torque_us: p(&r["latency_us"]["state_to_torque"]),
@@ -362,7 +402,7 @@ pub(crate) fn run_stack(
         outliers_total: rec.outliers_total,
         report: report_path,
         env,
-        host_witness,
+        host_witness: None,
         witnessed_run: None,
     })
 }

@@ -20,6 +20,13 @@ pub struct PubSubQos {
 
 const NODES: usize = 32;
 
+/// Subscribers per pub/sub service: the stack's own (controller, two fdi during a swap, the
+/// supervisor, the bridge) plus 16 passive viewers (docs/PERFORMANCE.md, "How the cost grows").
+pub const MAX_SUBSCRIBERS: usize = 24;
+
+/// Listeners per event service: every viewer listens on the supervisor's inbox.
+pub const MAX_LISTENERS: usize = 24;
+
 /// The publish/subscribe services of the stack.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Topic {
@@ -58,7 +65,7 @@ impl Topic {
     pub fn qos(self) -> PubSubQos {
         let base = PubSubQos {
             max_publishers: 4,
-            max_subscribers: 16,
+            max_subscribers: MAX_SUBSCRIBERS,
             max_nodes: NODES,
             buffer: 16,
             history: 1,

@@ -5,7 +5,7 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
-use ipc_types::services::{event, Inbox, Topic};
+use ipc_types::services::{event, Inbox, Topic, MAX_LISTENERS};
 use std::fmt::Debug;
 use std::time::Duration;
 
@@ -159,7 +159,7 @@ impl Bus {
             .service_builder(&name)
             .event()
             .max_notifiers(32)
-            .max_listeners(8)
+            .max_listeners(MAX_LISTENERS)
             .max_nodes(32)
             .event_id_max_value(event::MAX)
             .open_or_create()
