@@ -80,8 +80,9 @@ fn bench_scale_measures_every_point_without_loss_and_zero_copy_wins_at_4_mib() {
             .map(|p| p["one_way_us"]["p50"].as_f64().unwrap())
             .unwrap()
     };
-    // Measured 21 µs against 556 µs (26 ×) under a load of 7 on this 2-core machine; the bound
-    // only asks that zero-copy win, a 26-fold margin.
+    // Measured p50 36.7 µs against 531.5 µs (14 ×; docs/PERFORMANCE.md, "How the cost grows")
+    // and 21 against 556 µs in a 1 s run under a load of 7: the bound only asks that zero-copy
+    // win, a margin of 14 × or more.
     assert!(
         one_way("iceoryx2") < one_way("unix_socket"),
         "iceoryx2 {} µs, socket {} µs",

@@ -160,7 +160,7 @@ impl RecvMeter {
 }
 
 fn words_of(a: &ChildArgs) -> Result<usize> {
-    if a.bytes % 8 != 0 || a.bytes < 8 * (HDR_WORDS + 1) {
+    if !a.bytes.is_multiple_of(8) || a.bytes < 8 * (HDR_WORDS + 1) {
         bail!("--bytes {} is not a payload size", a.bytes);
     }
     Ok(a.bytes / 8)

@@ -30,11 +30,10 @@ use stats::{fmt_bytes, ratio};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 
-/// A stacks point is saturated when it misses deadlines, when the stacks' own CPU reaches this
-/// share of every core together (%), or when its worst tick-jitter p99 reaches
-/// [`JITTER_GROWTH`] × the first point's.
+/// A stacks point is saturated when it misses deadlines or when the stacks' own CPU reaches
+/// this share of every core together (%). (Tick jitter is reported, not judged: on a shared VM
+/// its tail moves with the host from one 10 s run to the next.)
 pub(crate) const SATURATED_CPU_PCT: f64 = 90.0;
-pub(crate) const JITTER_GROWTH: f64 = 2.0;
 
 /// The sections `--scale-sections` accepts.
 pub(crate) const SECTIONS: [&str; 3] = ["subscribers", "payload", "stacks"];
@@ -123,8 +122,7 @@ pub(crate) struct StackPoint {
     pub(crate) cpu_pct_per_stack: f64,
     /// Non-idle % of each core while the stacks ran (everything on the machine).
     pub(crate) busy_pct: Vec<f64>,
-    /// Deadline misses, the stacks' CPU ≥ 90 % of all cores, or the worst tick-jitter p99 at
-    /// ≥ 2 × the first point's.
+    /// Deadline misses, or the stacks' CPU ≥ 90 % of all cores.
     pub(crate) saturated: bool,
     pub(crate) per_stack: Vec<StackOne>,
     pub(crate) env: Env,
@@ -136,6 +134,9 @@ pub(crate) struct Stacks {
     pub(crate) bare_pair_round_trip_us: Percentiles,
     /// The first count that saturated the machine (none: not within the counts measured).
     pub(crate) saturated_at: Option<usize>,
+    /// An extrapolation, not a measurement: the stacks whose CPU, at the last point's CPU per
+    /// stack, would reach 90 % of all cores.
+    pub(crate) cpu_limit_stacks: Option<usize>,
     pub(crate) points: Vec<StackPoint>,
 }
 
@@ -489,9 +490,11 @@ pub(crate) fn table(s: &Scale) -> String {
         }
         let _ = writeln!(
             t,
-            "saturation (misses, the stacks' CPU ≥ {SATURATED_CPU_PCT} % of all cores, or tick-jitter p99 ≥ {JITTER_GROWTH} × the first point's): {}",
+            "saturation (misses, or the stacks' CPU ≥ {SATURATED_CPU_PCT} % of all cores): {}; \
+             CPU alone would reach it at ≈ {} stacks (extrapolated from the last point)",
             st.saturated_at
-                .map_or("not reached".into(), |n| format!("at {n} stacks"))
+                .map_or("not reached".into(), |n| format!("at {n} stacks")),
+            st.cpu_limit_stacks.map_or("-".into(), |n| n.to_string())
         );
     }
     let _ = writeln!(t, "\nGoals:");

@@ -26,12 +26,12 @@ pub(crate) const FILES: [&str; 3] = [
     "scale_stacks.png",
 ];
 
-type Chart<'a, 'b, X> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<X, X>>;
+type Chart<'a, 'b, X, Y = X> = ChartContext<'a, BitMapBackend<'b>, Cartesian2d<X, Y>>;
 
 /// A polyline with markers; p99-like series dashed. Points that are not finite (or, on a log
 /// axis, not positive: `log`) are left out.
-fn series<X: Ranged<ValueType = f64>>(
-    chart: &mut Chart<'_, '_, X>,
+fn series<X: Ranged<ValueType = f64>, Y: Ranged<ValueType = f64>>(
+    chart: &mut Chart<'_, '_, X, Y>,
     pts: &[(f64, f64)],
     color: RGBColor,
     dashed: bool,
@@ -51,18 +51,20 @@ fn series<X: Ranged<ValueType = f64>>(
     };
     if dashed {
         anno.label(label).legend(move |(x, y)| {
-            DashedPathElement::new(vec![(x, y), (x + 36, y)], 8, 5, color.stroke_width(3))
+            DashedPathElement::new(vec![(x, y), (x + 20, y)], 8, 5, color.stroke_width(3))
         });
     } else {
         anno.label(label).legend(move |(x, y)| {
-            PathElement::new(vec![(x, y), (x + 36, y)], color.stroke_width(3))
+            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(3))
         });
     }
     chart.draw_series(pts.iter().map(|&p| Circle::new(p, 5, color.filled())))?;
     Ok(())
 }
 
-fn legend<'a, 'b: 'a, X: Ranged<ValueType = f64>>(chart: &mut Chart<'a, 'b, X>) -> Result<()> {
+fn legend<'a, 'b: 'a, X: Ranged<ValueType = f64>, Y: Ranged<ValueType = f64>>(
+    chart: &mut Chart<'a, 'b, X, Y>,
+) -> Result<()> {
     chart
         .configure_series_labels()
         .position(SeriesLabelPosition::UpperLeft)
@@ -92,7 +94,7 @@ fn linear_panel(
         .x_label_area_size(55)
         .y_label_area_size(80)
         .build_cartesian_2d(-0.5..x_max + 0.5, 0.0..(y_max * 1.25).max(1.0))?;
-    let int = |v: &f64| format!("{v:.0}");
+    let int = |v: &f64| whole(*v);
     c.configure_mesh()
         .x_desc(x_desc)
         .y_desc(y_desc)
@@ -331,49 +333,71 @@ fn stacks(s: &Scale, path: &Path) -> Result<bool> {
         st.points.iter().map(|p| p.state_to_torque_p99_us_worst),
     ));
     let bare = st.bare_pair_round_trip_us.p99;
-    linear_panel(
-        &panels[0],
-        "(a) latency, worst stack",
-        "stacks running",
-        "µs",
-        x_max,
-        y_max,
-        |c| {
-            series(
-                c,
-                &pts(|p| p.tick_jitter_p99_us_worst),
-                IOX,
-                false,
-                "tick jitter p99",
-                false,
-            )?;
-            series(
-                c,
-                &pts(|p| p.tick_jitter_p999_us_worst),
-                IOX,
-                true,
-                "tick jitter p99.9",
-                false,
-            )?;
-            series(
-                c,
-                &pts(|p| p.state_to_torque_p99_us_worst),
-                UDS,
-                false,
-                "state→torque p99",
-                false,
-            )?;
-            let flat: Vec<(f64, f64)> = st.counts.iter().map(|&n| (n as f64, bare)).collect();
-            series(
-                c,
-                &flat,
-                LIMIT,
-                true,
-                "bare iceoryx2 pair p99 (same run)",
-                false,
-            )
-        },
+    // Log y: the p99.9 of a shared VM is a host stall, an order above the p99s.
+    let lo = st
+        .points
+        .iter()
+        .map(|p| {
+            p.tick_jitter_p99_us_worst
+                .min(p.state_to_torque_p99_us_worst)
+        })
+        .chain([bare])
+        .filter(|v| *v > 0.0)
+        .fold(f64::INFINITY, f64::min);
+    let lo = if lo.is_finite() { lo / 2.0 } else { 1.0 };
+    let mut c = ChartBuilder::on(&panels[0])
+        .caption("(a) latency, worst stack (log scale)", (FONT, 22))
+        .margin(18)
+        .x_label_area_size(55)
+        .y_label_area_size(80)
+        .build_cartesian_2d(
+            0.5..x_max + 0.5,
+            (lo..(y_max * 3.0).max(lo * 10.0)).log_scale(),
+        )?;
+    let int = |v: &f64| whole(*v);
+    c.configure_mesh()
+        .x_desc("stacks running")
+        .y_desc("µs (log scale)")
+        .x_label_formatter(&int)
+        .y_label_formatter(&int)
+        .label_style((FONT, 16))
+        .axis_desc_style((FONT, 18))
+        .light_line_style(BLACK.mix(0.04))
+        .draw()?;
+    series(
+        &mut c,
+        &pts(|p| p.tick_jitter_p99_us_worst),
+        IOX,
+        false,
+        "tick jitter p99",
+        true,
     )?;
+    series(
+        &mut c,
+        &pts(|p| p.tick_jitter_p999_us_worst),
+        IOX,
+        true,
+        "tick jitter p99.9",
+        true,
+    )?;
+    series(
+        &mut c,
+        &pts(|p| p.state_to_torque_p99_us_worst),
+        UDS,
+        false,
+        "state→torque p99",
+        true,
+    )?;
+    let flat: Vec<(f64, f64)> = st.counts.iter().map(|&n| (n as f64, bare)).collect();
+    series(
+        &mut c,
+        &flat,
+        LIMIT,
+        true,
+        "bare iceoryx2 pair p99 (same run)",
+        true,
+    )?;
+    legend(&mut c)?;
     // The cores' busy time is in the table, not here: on a shared machine it is the other
     // tenants' as much as the stacks'.
     let y2 = max_of(
@@ -410,6 +434,16 @@ fn stacks(s: &Scale, path: &Path) -> Result<bool> {
     )?;
     root.present()?;
     Ok(true)
+}
+
+/// An axis label for whole numbers only (the counts of viewers and stacks; µs on a linear
+/// axis), so that a fractional tick does not repeat its neighbour's label.
+fn whole(v: f64) -> String {
+    if (v - v.round()).abs() < 1e-6 {
+        format!("{}", v.round() as i64)
+    } else {
+        String::new()
+    }
 }
 
 /// 100 B, 10 kB, 1 MB: the decades of a log axis.

@@ -121,17 +121,17 @@ pub(crate) fn run(ctx: &Ctx, rt: bool, counts: &[usize], secs: f64) -> Result<St
         p.state_to_torque_p99_vs_bare = ratio(p.state_to_torque_p99_us_worst, bare.p99);
         points.push(p);
     }
-    // A tick-jitter tail that grows past twice the first point's is saturation too.
-    let first = points.first().map(|p| p.tick_jitter_p99_us_worst);
-    for p in &mut points {
-        if first.is_some_and(|f| f > 0.0 && p.tick_jitter_p99_us_worst >= super::JITTER_GROWTH * f)
-        {
-            p.saturated = true;
-        }
-    }
     let saturation = points.iter().find(|p| p.saturated).map(|p| p.stacks);
+    // Where the stacks' own CPU would reach the limit if it kept growing as at the last point.
+    let cpu_limit_stacks = points.last().and_then(|p| {
+        (p.cpu_pct_per_stack > 0.0).then(|| {
+            (super::SATURATED_CPU_PCT * node::rt::online_cores() as f64 / p.cpu_pct_per_stack)
+                .floor() as usize
+        })
+    });
     Ok(Stacks {
         counts: counts.to_vec(),
+        cpu_limit_stacks,
         bare_pair_round_trip_us: median_percentiles(&[bare]),
         saturated_at: saturation,
         points,

@@ -113,7 +113,7 @@ pub(crate) fn parse_size(s: &str) -> Result<usize, String> {
         .checked_mul(mult)
         .ok_or_else(|| format!("size '{s}' is too large"))?;
     let min = 8 * (HDR_WORDS + 1);
-    if bytes < min || bytes % 8 != 0 || bytes > 64 << 20 {
+    if bytes < min || !bytes.is_multiple_of(8) || bytes > 64 << 20 {
         return Err(format!(
             "payload size '{s}' must be a multiple of 8 bytes from {min} B to 64 MiB"
         ));
@@ -123,9 +123,9 @@ pub(crate) fn parse_size(s: &str) -> Result<usize, String> {
 
 /// 64 B, 4 KiB, 1 MiB … for tables and axes.
 pub(crate) fn fmt_bytes(b: usize) -> String {
-    if b >= 1 << 20 && b % (1 << 20) == 0 {
+    if b >= 1 << 20 && b.is_multiple_of(1 << 20) {
         format!("{} MiB", b >> 20)
-    } else if b >= 1 << 10 && b % (1 << 10) == 0 {
+    } else if b >= 1 << 10 && b.is_multiple_of(1 << 10) {
         format!("{} KiB", b >> 10)
     } else {
         format!("{b} B")
