@@ -894,7 +894,11 @@ mod layout_tests {
             println!("{}", doc_lines().join("\n"));
         }
         for line in doc_lines() {
-            assert!(doc.contains(&line), "docs/INTERFACES.md lacks:\n{line}");
+            assert_eq!(
+                doc.matches(&line).count(),
+                1,
+                "docs/INTERFACES.md must list this channel exactly once:\n{line}"
+            );
         }
     }
 

@@ -120,9 +120,10 @@ fn a_foxglove_client_receives_every_state_tick_at_100_hz() {
         "ticks not consecutive at {gaps:?}; {}",
         host_context(&out)
     );
-    // Received rate over the window (the view forwards what it polls every 5 ms, so the ends of
-    // the window are uncertain by one poll, 0.1 % of 5 s) and the rate of the samples' own
-    // stamps: both must be the stack's 100 Hz within ±2 Hz.
+    // Received rate over the window (the view forwards what it takes on each wake-up of the
+    // supervisor's inbox, once a tick, so the ends of the window are uncertain by about one
+    // tick, 0.2 % of 5 s) and the rate of the samples' own stamps: both must be the stack's
+    // 100 Hz within ±2 Hz.
     let received_hz = (ticks.len() - 1) as f64 / elapsed;
     let span_s = (stamps[stamps.len() - 1] - stamps[0]) as f64 / 1e9;
     let stamped_hz = (ticks.len() - 1) as f64 / span_s;
@@ -243,14 +244,21 @@ fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
         host_context(&out)
     );
     // Bounds from the measured figures (docs/PERFORMANCE.md) with room for a shared machine:
-    // the round trip's p99 with the view at most 1.5 times (or 100 µs more than) the one
-    // without; deadline misses at most 5 more; the MCAP at most 1.5 times its measured size.
-    let bound = (plain.state_to_torque_p99_us * 1.5).max(plain.state_to_torque_p99_us + 100.0);
+    // the round trip's p99 with the view at most 1.5 times (or 100 µs more than) the runs
+    // without it; deadline misses at most 5 more; the MCAP at most 1.5 times its measured size.
+    // Two runs without the view (plain and without the MCAP) give the baseline its own spread:
+    // 20 s runs on this VM move by 3× from one to the next with nothing changed (67 and 202 µs
+    // beside two busy loops), so one baseline run alone made the bound a coin toss.
+    let base = plain
+        .state_to_torque_p99_us
+        .max(nomcap.state_to_torque_p99_us);
+    let bound = (base * 1.5).max(base + 100.0);
     assert!(
         live.state_to_torque_p99_us <= bound,
-        "p99 {} µs with the view vs {} µs without; {}",
+        "p99 {} µs with the view vs {} / {} µs without (plain / no MCAP); {}",
         live.state_to_torque_p99_us,
         plain.state_to_torque_p99_us,
+        nomcap.state_to_torque_p99_us,
         host_context(&out)
     );
     assert!(live.deadline_misses <= plain.deadline_misses + 5);

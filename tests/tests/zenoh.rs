@@ -69,6 +69,10 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
             "--bridge",
             &listen,
             "--bridge-arg=--robot=r1",
+            // The state→torque bound below is about the bridge staying off the tick's path;
+            // without SCHED_FIFO a CPU-bound neighbour preempts the tick itself (4.3 ms p99
+            // beside two busy loops), which says nothing about the bridge.
+            "--rt",
         ],
     );
     wait_for_ticks(&out, 20, Duration::from_secs(20));
@@ -144,8 +148,16 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
     // The tick does not wait for the bridge: state→torque p99 measured 141–197 µs with it and
     // 217 µs without it in the same pair of runs; 2 ms is far above both and far below the
     // plant's 5 ms budget.
+    // That needs the tick at SCHED_FIFO (`--rt`): where it is refused, the run warns and the
+    // bound holds only on an idle machine, as the message says.
     let p99 = r["latency_us"]["state_to_torque"]["p99"].as_f64().unwrap();
-    assert!(p99 < 2000.0, "state→torque p99 {p99} µs with the bridge on");
+    assert!(
+        p99 < 2000.0,
+        "state→torque p99 {p99} µs with the bridge on (this bound needs SCHED_FIFO for the \
+         plant and controller: rt {}, logs/plant.log says if it was refused); {}",
+        r["rt"],
+        host_context(&out)
+    );
     for pid in bridge["pid"].as_array().unwrap() {
         let pid = pid.as_u64().unwrap() as u32;
         assert!(!pid_exists(pid), "bridge pid {pid} still exists");

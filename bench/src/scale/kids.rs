@@ -77,6 +77,54 @@ pub(crate) struct SendResult {
     pub(crate) rt: RtInfo,
 }
 
+/// The sender's meters: the write time of each recorded tick, and its CPU from the first one.
+struct SendMeter {
+    write: Hist,
+    sent: u64,
+    cpu0: Option<u64>,
+    warmup: u64,
+}
+
+impl SendMeter {
+    fn new(warmup: u64) -> Self {
+        Self {
+            write: Hist::default(),
+            sent: 0,
+            cpu0: None,
+            warmup,
+        }
+    }
+
+    /// At the top of tick `k`: the CPU count starts with the first recorded tick.
+    fn tick(&mut self, k: u64) {
+        if k == self.warmup {
+            self.cpu0 = Some(node::rt::process_cpu_ns());
+        }
+    }
+
+    /// After tick `k`'s send: its write took `t0` → `t1`.
+    fn record(&mut self, k: u64, t0: u64, t1: u64) {
+        if k >= self.warmup {
+            self.write.record_ns(t1 - t0);
+            self.sent += 1;
+        }
+    }
+
+    fn finish(&self, a: &ChildArgs, rt: RtInfo) -> Result<()> {
+        write_result(
+            a,
+            &SendResult {
+                write_us: self.write.percentiles(),
+                sent: self.sent,
+                cpu_ns: self
+                    .cpu0
+                    .map_or(0, |c| node::rt::process_cpu_ns().saturating_sub(c)),
+                rt,
+            },
+        )
+    }
+}
+
 /// What a payload receiver hands back.
 #[derive(Debug, Default, Serialize, Deserialize)]
 pub(crate) struct RecvResult {
@@ -210,17 +258,13 @@ pub(crate) fn payload_send(a: &ChildArgs) -> Result<()> {
     if !matches!(waited, Waited::Ready) {
         bail!("the payload receiver did not subscribe within 20 s");
     }
-    let mut write = Hist::default();
-    let mut sent = 0;
-    let mut cpu0 = None;
+    let mut m = SendMeter::new(a.warmup);
     let t_start = monotonic_ns() + 2 * TICK_NS;
     for k in 0..a.warmup + a.ticks {
         if sleep_to_tick(t_start, TICK_NS, k).is_none() {
             break;
         }
-        if k == a.warmup {
-            cpu0 = Some(node::rt::process_cpu_ns());
-        }
+        m.tick(k);
         let t0 = monotonic_ns();
         let mut s = publisher
             .loan_slice_uninit(words)
@@ -236,20 +280,9 @@ pub(crate) fn payload_send(a: &ChildArgs) -> Result<()> {
         s.send()
             .map_err(|e| anyhow::anyhow!("send failed: {e:?}"))?;
         wake.wake();
-        if k >= a.warmup {
-            write.record_ns(t1 - t0);
-            sent += 1;
-        }
+        m.record(k, t0, t1);
     }
-    write_result(
-        a,
-        &SendResult {
-            write_us: write.percentiles(),
-            sent,
-            cpu_ns: cpu0.map_or(0, |c| node::rt::process_cpu_ns().saturating_sub(c)),
-            rt,
-        },
-    )
+    m.finish(a, rt)
 }
 
 /// iceoryx2 receiver: wakes on its inbox, reads every word of each sample in place (checksum)
@@ -349,17 +382,13 @@ pub(crate) fn uds_payload_send(a: &ChildArgs) -> Result<()> {
     let rt = child_setup(a);
     let words = words_of(a)?;
     let mut buf = vec![0u64; words];
-    let mut write = Hist::default();
-    let mut sent = 0;
-    let mut cpu0 = None;
+    let mut m = SendMeter::new(a.warmup);
     let t_start = monotonic_ns() + 2 * TICK_NS;
     for k in 0..a.warmup + a.ticks {
         if sleep_to_tick(t_start, TICK_NS, k).is_none() {
             break;
         }
-        if k == a.warmup {
-            cpu0 = Some(node::rt::process_cpu_ns());
-        }
+        m.tick(k);
         let t0 = monotonic_ns();
         let sum = fill(&mut buf[HDR_WORDS..], k);
         let t1 = monotonic_ns();
@@ -370,20 +399,9 @@ pub(crate) fn uds_payload_send(a: &ChildArgs) -> Result<()> {
             }
             bail!("send failed: {}", std::io::Error::from_raw_os_error(e));
         }
-        if k >= a.warmup {
-            write.record_ns(t1 - t0);
-            sent += 1;
-        }
+        m.record(k, t0, t1);
     }
-    write_result(
-        a,
-        &SendResult {
-            write_us: write.percentiles(),
-            sent,
-            cpu_ns: cpu0.map_or(0, |c| node::rt::process_cpu_ns().saturating_sub(c)),
-            rt,
-        },
-    )
+    m.finish(a, rt)
 }
 
 /// Unix stream receiver: reads each frame into its buffer, then every word of it (checksum),
