@@ -239,8 +239,12 @@ fn await_torque(
             }
         }
         if !acked {
+            // The supervisor's acknowledgement of tick k is the gains it computed from it, which
+            // take effect from k + 1. The start-up gains (history, tick 0, effective from 0) are
+            // no acknowledgement: taking them for one let the plant run ahead at tick 0 and the
+            // supervisor record tick 0 without the fdi's answer (seen on a loaded machine).
             while let Ok(Some(g)) = p.gains_sub.receive() {
-                if g.header.tick >= k {
+                if g.effective_tick > k {
                     acked = true;
                 }
             }
