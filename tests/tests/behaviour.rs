@@ -344,7 +344,11 @@ fn a_retired_fdi_that_ignores_sigterm_is_killed_2_s_later() {
         external_fdi("--misbehave ignore-term:30")
     );
     let cfg = config(&out, &text);
-    let sup = spawn_run(&ns, &out, &["--config", cfg.to_str().unwrap()]);
+    // --rt: the test asserts every tick has the new fdi's answer; under the default scheduler
+    // a CPU-bound neighbour on the fdi's core delayed it past the supervisor's wait in bursts
+    // of 3–5 ticks (13 ticks of 700 beside two busy loops), which is not what this test is
+    // about. Where SCHED_FIFO is refused the run warns and goes on without it.
+    let sup = spawn_run(&ns, &out, &["--config", cfg.to_str().unwrap(), "--rt"]);
     let log = out.join("logs/fdi-stubborn-1.log");
     let deadline = Instant::now() + Duration::from_secs(20);
     let (pid, term_ns) = loop {
@@ -382,7 +386,7 @@ fn a_retired_fdi_that_ignores_sigterm_is_killed_2_s_later() {
     assert_eq!(r["fdi_swaps"][0]["from"], "stubborn");
     assert_eq!(r["ended_by"], "duration");
     // Its outputs after the swap (it kept publishing) were never taken for the new fdi's.
-    assert_eq!(r["fdi_missing_ticks"], 0);
+    assert_eq!(r["fdi_missing_ticks"], 0, "{}", host_context(&out));
     let inst = recording(&out).col("fdi_instance").unwrap().to_vec();
     let at = r["fdi_swaps"][0]["tick"].as_u64().unwrap() as usize;
     assert!(inst[at..].iter().all(|&i| i == 2.0));
