@@ -53,7 +53,13 @@ pub fn run(cfg: &ControllerProcessConfig) -> anyhow::Result<ControllerStats> {
                 stats.skipped += 1;
             }
         }
-        let Some(s) = newest else { continue };
+        // A wake without a state: a peer's PORTS_CHANGED (or the idle wake). Connecting here,
+        // between ticks, keeps the mapping of a joining fdi's torque connection out of the
+        // round trip.
+        let Some(s) = newest else {
+            torque_out.update_connections();
+            continue;
+        };
         // Gains after the state: the supervisor publishes the gains for tick k before the plant
         // can publish state k, so once state k is here its gains are too. Draining them first
         // could miss gains published between the two drains.

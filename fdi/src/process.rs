@@ -71,6 +71,8 @@ fn parse_misbehave(s: &Option<String>) -> anyhow::Result<Misbehave> {
 }
 
 const IDLE_WAKE: Duration = Duration::from_millis(200);
+/// Longest wait for a tick's fan-out before creating the ports (two ticks).
+const JOIN_ALIGN: Duration = Duration::from_millis(25);
 const TORQUE_RING: usize = 8;
 
 pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
@@ -82,10 +84,18 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
     let mut diag = methods::build(method, args.model.as_deref(), args.instance)?;
 
     let bus = Bus::new(&args.common.namespace, &format!("fdi-{}", args.instance))?;
+    let inbox = bus.listener(Inbox::Fdi)?;
+    let announcer = bus.announcer()?;
+    announcer.announce();
+    // Joining a running stack (a swap candidate, a restart): create the ports the plant and the
+    // controller send to right after a tick's fan-out, then say so, so that both connect in
+    // the slack that follows rather than inside the next round trip. A stack that is not
+    // ticking yet (its plant waits for this process) sends no fan-out: go on after two ticks.
+    let _ = bus::wait(&inbox, JOIN_ALIGN);
     let state_sub = bus.subscriber::<StateSample>(Topic::State)?;
     let torque_sub = bus.subscriber::<TorqueSample>(Topic::Torque)?;
     let fdi_out = bus.outlet::<FdiSample>(Topic::Fdi, &[Inbox::Supervisor])?;
-    let inbox = bus.listener(Inbox::Fdi)?;
+    announcer.announce();
 
     let mut torques = [no_torque(); TORQUE_RING];
     let mut order = validate::TickOrder::default();
@@ -143,6 +153,10 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
             answered += 1;
         }
     }
+    // Leaving: drop the ports first, then say so, so that the plant and the controller release
+    // their connections to them between ticks.
+    drop((state_sub, torque_sub, fdi_out));
+    announcer.announce();
     eprintln!(
         "fdi[{}] {}: {answered} ticks answered, {rejected} samples rejected",
         args.instance,

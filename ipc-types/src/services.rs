@@ -125,11 +125,15 @@ impl Inbox {
     }
 }
 
-/// Event ids: what the notification says is ready.
-/// Event services: an event means only "look at your subscribers", so no id is sent with a
-/// meaning; ids up to this are accepted so that peers which do send one still join.
+/// Event ids. A tick's events mean only "look at your subscribers" and carry the default id;
+/// ids up to [`event::MAX`] are accepted so that peers which send another one still join.
 pub mod event {
     pub const MAX: usize = 7;
+    /// "My ports on your services were created or dropped": a process that joins or leaves the
+    /// stack sends it to the plant's and the controller's inboxes, which then connect to the
+    /// new ports (or release the old) at once, in their slack, instead of inside the next
+    /// tick's round trip (iceoryx2 builds a connection when the sender next sends).
+    pub const PORTS_CHANGED: usize = 1;
 }
 
 /// Checks a user-given namespace: iceoryx2 service names are paths, so keep it to a safe alphabet.

@@ -220,6 +220,33 @@ impl Waker {
             let _ = n.notify();
         }
     }
+
+    /// Wakes every receiver with event id `id`.
+    pub fn wake_with(&self, id: usize) {
+        for n in &self.notifiers {
+            let _ = n.notify_with_custom_event_id(EventId::new(id));
+        }
+    }
+
+    /// See [`Outlet::update_connections`].
+    pub fn update_connections(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        for n in &self.notifiers {
+            let _ = n.update_connections();
+        }
+    }
+}
+
+/// Tells the plant and the controller that this process's ports were created or dropped, so
+/// that they connect (or release) in their slack rather than in the next round trip
+/// ([`ipc_types::services::event::PORTS_CHANGED`]). A peer that never says it still works: its
+/// connections are then built inside the tick that first sends to it.
+pub struct PortsAnnouncer(Waker);
+
+impl PortsAnnouncer {
+    pub fn announce(&self) {
+        self.0.wake_with(ipc_types::services::event::PORTS_CHANGED);
+    }
 }
 
 /// A publisher together with the receivers it wakes: the one place that publishes and then
@@ -249,6 +276,15 @@ impl<T: Debug + ZeroCopySend + Copy + Stamped + 'static> Outlet<T> {
     pub fn publisher(&self) -> &Pub<T> {
         &self.publisher
     }
+
+    /// Connects to subscribers and listeners that joined since the last send, and releases
+    /// those that left, now rather than inside the next send. Not for the tick's path: a new
+    /// connection maps shared memory (measured 0.2–0.4 ms here).
+    pub fn update_connections(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        let _ = self.publisher.update_connections();
+        self.waker.update_connections();
+    }
 }
 
 impl Bus {
@@ -268,6 +304,13 @@ impl Bus {
             })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Waker { notifiers })
+    }
+
+    /// A [`PortsAnnouncer`] to the inboxes of the processes on the tick's path.
+    pub fn announcer(&self) -> Result<PortsAnnouncer, BusError> {
+        Ok(PortsAnnouncer(
+            self.waker(&[Inbox::Plant, Inbox::Controller])?,
+        ))
     }
 
     /// A publisher on `topic` that wakes `inboxes` after each sample.
@@ -381,4 +424,102 @@ stamped!(
 /// our processes' output to what concerns the user unless `IOX2_LOG_LEVEL` asks for more.
 fn quiet_iceoryx2_logs() {
     set_log_level_from_env_or(LogLevel::Error);
+}
+
+/// What ended a [`DeadlineWait::until`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Woke {
+    /// The deadline passed (or termination was asked for).
+    Deadline,
+    /// An event reached the inbox first; its notifications are drained.
+    Event,
+}
+
+/// A sleep until an absolute CLOCK_MONOTONIC deadline that an inbox event can end early: the
+/// plant's sleep between ticks, so that it can connect to a joining peer's ports in its slack
+/// (see [`PortsAnnouncer`]).
+///
+/// A timerfd armed with the absolute deadline, polled beside the listener's socket: the timer
+/// keeps `clock_nanosleep`'s absolute deadline and its precision (a `ppoll` timeout is
+/// relative, and for a task under the default scheduler the kernel adds 0.1 % of it as slack:
+/// ~10 µs of a 10 ms tick).
+pub struct DeadlineWait {
+    timer: std::os::fd::OwnedFd,
+}
+
+impl DeadlineWait {
+    pub fn new() -> Result<Self, String> {
+        use std::os::fd::FromRawFd;
+        // SAFETY: timerfd_create takes flags only; a non-negative result is a descriptor we own.
+        let fd = unsafe { libc::timerfd_create(libc::CLOCK_MONOTONIC, libc::TFD_CLOEXEC) };
+        if fd < 0 {
+            return Err(format!(
+                "timerfd_create failed: {}",
+                std::io::Error::last_os_error()
+            ));
+        }
+        // SAFETY: fd is a fresh descriptor that nothing else owns.
+        Ok(Self {
+            timer: unsafe { std::os::fd::OwnedFd::from_raw_fd(fd) },
+        })
+    }
+
+    /// Sleeps until `deadline_ns` or until `listener` gets an event, whichever comes first.
+    pub fn until(&self, deadline_ns: u64, listener: &Inboxes) -> Woke {
+        use std::os::fd::AsRawFd;
+        let tfd = self.timer.as_raw_fd();
+        let spec = libc::itimerspec {
+            it_interval: libc::timespec {
+                tv_sec: 0,
+                tv_nsec: 0,
+            },
+            it_value: libc::timespec {
+                tv_sec: (deadline_ns / 1_000_000_000) as libc::time_t,
+                tv_nsec: (deadline_ns % 1_000_000_000) as libc::c_long,
+            },
+        };
+        // SAFETY: a valid descriptor and itimerspec; the old value is not asked for.
+        if unsafe {
+            libc::timerfd_settime(tfd, libc::TFD_TIMER_ABSTIME, &spec, std::ptr::null_mut())
+        } != 0
+        {
+            crate::time::sleep_until_ns(deadline_ns);
+            return Woke::Deadline;
+        }
+        // SAFETY: the descriptor belongs to `listener`, which outlives this call.
+        let lfd = unsafe { listener.file_descriptor().native_handle() };
+        loop {
+            let mut fds = [
+                libc::pollfd {
+                    fd: tfd,
+                    events: libc::POLLIN,
+                    revents: 0,
+                },
+                libc::pollfd {
+                    fd: lfd,
+                    events: libc::POLLIN,
+                    revents: 0,
+                },
+            ];
+            // SAFETY: two valid pollfds, no timeout (the timer ends the wait), no mask change.
+            let r = unsafe { libc::ppoll(fds.as_mut_ptr(), 2, std::ptr::null(), std::ptr::null()) };
+            if r < 0 {
+                // EINTR: a signal; stop for termination, else sleep on.
+                if crate::signals::termination_requested()
+                    || std::io::Error::last_os_error().kind() != std::io::ErrorKind::Interrupted
+                {
+                    return Woke::Deadline;
+                }
+                continue;
+            }
+            if fds[0].revents != 0 {
+                let mut expirations = 0u64;
+                // SAFETY: reads the 8-byte expiration count into a u64 we own.
+                let _ = unsafe { libc::read(tfd, (&mut expirations as *mut u64).cast(), 8) };
+                return Woke::Deadline;
+            }
+            drain(listener);
+            return Woke::Event;
+        }
+    }
 }

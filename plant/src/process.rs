@@ -109,6 +109,33 @@ impl Ports {
             fan_out: bus.waker(&[Inbox::Fdi, Inbox::Supervisor])?,
         })
     }
+
+    fn update_connections(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        self.state_out.update_connections();
+        self.fan_out.update_connections();
+        let _ = self.torque_sub.update_connections();
+        let _ = self.gains_sub.update_connections();
+        let _ = self.fault_sub.update_connections();
+    }
+}
+
+/// Most early wake-ups in one slack: a peer that floods the inbox cannot make the plant spin.
+const MAX_SLACK_WAKES: u32 = 8;
+
+/// The sleep until deadline `d`. An event on the inbox in the meantime (a joining or leaving
+/// peer's [`ipc_types::services::event::PORTS_CHANGED`], or a torque that came after its
+/// budget) ends it early: the plant then connects to new ports, or releases those of a peer
+/// that left, here, where the mapping and unmapping of shared memory (0.2–0.4 ms measured)
+/// costs no round trip, and sleeps on.
+fn sleep_in_slack(p: &Ports, slack: &bus::DeadlineWait, d: u64) {
+    for _ in 0..MAX_SLACK_WAKES {
+        if slack.until(d, &p.inbox) == bus::Woke::Deadline {
+            return;
+        }
+        p.update_connections();
+    }
+    sleep_until_ns(d);
 }
 
 /// What waiting for torque k gave.
@@ -122,6 +149,7 @@ struct TorqueWait {
 pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
     let bus = Bus::new(&cfg.namespace, "plant")?;
     let p = Ports::open(&bus)?;
+    let slack = bus::DeadlineWait::new().map_err(anyhow::Error::msg)?;
     wait_for_subscribers(&bus, cfg.wait_subscribers)?;
 
     let mut sim = PlantSim::new(cfg.sim);
@@ -149,7 +177,7 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
             monotonic_ns()
         } else {
             let d = t0 + (k - first_tick) * ipc_types::TICK_NS;
-            sleep_until_ns(d);
+            sleep_in_slack(&p, &slack, d);
             d
         };
         let wake = monotonic_ns();

@@ -74,6 +74,23 @@ pub struct SwapRecord {
     pub gap_ticks: u64,
 }
 
+/// One quantity's percentiles inside fdi swap windows and outside them, in the same run.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct InsideOutside {
+    pub inside: Percentiles,
+    pub outside: Percentiles,
+}
+
+/// What fdi swaps cost the tick: a swap window runs from a candidate's spawn to
+/// `after_s` after its switch (or its refusal), where the retired fdi exits. Ticks of the first
+/// second (start-up) are in neither.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct SwapWindows {
+    pub after_s: f64,
+    pub tick_jitter_us: InsideOutside,
+    pub state_to_torque_us: InsideOutside,
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct SwapRefusal {
     pub tick: u64,
@@ -144,6 +161,9 @@ pub struct Report {
     pub fdi_swaps: Vec<SwapRecord>,
     #[serde(default)]
     pub fdi_swap_refusals: Vec<SwapRefusal>,
+    /// Present when the run began a swap.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub swap_windows: Option<SwapWindows>,
     pub faults: Vec<FaultRecord>,
     pub detections: Vec<Detection>,
     pub restarts: Vec<Restart>,

@@ -197,3 +197,90 @@ fn ctl_swaps_a_running_supervisor_and_refuses_unknown_names() {
         stderr(&o)
     );
 }
+
+/// A process joining a running stack the way the fdi does (its inbox listener first, its
+/// subscribers right after a tick's fan-out, then PORTS_CHANGED to the plant and the
+/// controller) is connected in the slack of that tick: it receives state k and torque k from the
+/// services' history before tick k + 1's deadline. Without the announcement the plant and the
+/// controller build those connections when they next send, inside tick k + 1's round trip
+/// (measured 0.2–0.4 ms each here), and nothing arrives before that deadline.
+#[test]
+#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
+fn a_joining_fdi_is_connected_between_ticks_not_inside_one() {
+    use ipc_types::services::{Inbox, Topic};
+    use ipc_types::{StateSample, TorqueSample};
+    use node::bus::{self, Bus};
+    use node::time::monotonic_ns;
+    use std::time::Duration;
+
+    let ns = namespace("join-slack");
+    let out = bin_dir().join("test-out").join(&ns);
+    let _ = std::fs::remove_dir_all(&out);
+    let mut sup = spawn_run(&ns, &out, &["--rt", "--duration", "30"]);
+    wait_for_ticks(&out, 100, Duration::from_secs(30));
+    // This thread joins as the fdi would, on the fdi's core and above the default scheduler
+    // (under which a busy neighbour could delay it past the slack); refused: a warning.
+    for w in node::rt::apply(Some(0), true, 50).warnings {
+        eprintln!("join test: warning: {w}");
+    }
+    let bus = Bus::new(&ns, "join-test").unwrap();
+    let announcer = bus.announcer().unwrap();
+    let mut report = vec![];
+    let mut late = 0;
+    for round in 0..10 {
+        let inbox = bus.listener(Inbox::Fdi).unwrap();
+        announcer.announce();
+        // Two fan-outs: the first may come from a plant that connected to this listener
+        // inside its tick, the second starts a slack this test can rely on.
+        for _ in 0..2 {
+            assert!(
+                bus::wait(&inbox, Duration::from_millis(100)).unwrap() > 0,
+                "no fan-out within 100 ms; {}",
+                host_context(&out)
+            );
+        }
+        let joined = monotonic_ns();
+        let state = bus.subscriber::<StateSample>(Topic::State).unwrap();
+        let torque = bus.subscriber::<TorqueSample>(Topic::Torque).unwrap();
+        announcer.announce();
+        let (mut s_first, mut t_first) = (None, None);
+        while monotonic_ns() < joined + 30_000_000 && (s_first.is_none() || t_first.is_none()) {
+            let now = monotonic_ns();
+            if s_first.is_none() {
+                if let Ok(Some(s)) = state.receive() {
+                    s_first = Some((s.header.tick, s.deadline_ns, now));
+                }
+            }
+            if t_first.is_none() {
+                if let Ok(Some(t)) = torque.receive() {
+                    t_first = Some((t.header.tick, now));
+                }
+            }
+            std::thread::sleep(Duration::from_micros(100));
+        }
+        let (k, deadline_k, s_at) = s_first.expect("a state within 30 ms of joining");
+        let (tk, t_at) = t_first.expect("a torque within 30 ms of joining");
+        let next_deadline = deadline_k + ipc_types::TICK_NS;
+        let ok = deadline_k < joined && tk == k && s_at < next_deadline && t_at < next_deadline;
+        late += usize::from(!ok);
+        report.push(format!(
+            "round {round}: joined {:.2} ms after deadline k = {k}; state k at +{:.2} ms, torque {tk} at +{:.2} ms",
+            (joined as f64 - deadline_k as f64) / 1e6,
+            (s_at as f64 - deadline_k as f64) / 1e6,
+            (t_at as f64 - deadline_k as f64) / 1e6,
+        ));
+        drop((state, torque, inbox));
+        announcer.announce();
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let _ = sup.kill();
+    let _ = sup.wait();
+    eprintln!("{}", report.join("\n"));
+    // One round may meet a host stall longer than the slack (a VM preempted for milliseconds).
+    assert!(
+        late <= 1,
+        "{late} of 10 joins were connected only at the next tick:\n{}\n{}",
+        report.join("\n"),
+        host_context(&out)
+    );
+}

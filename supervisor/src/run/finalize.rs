@@ -343,12 +343,19 @@ impl Session<'_> {
     /// Latencies, compute times and fault edges of tick k.
     fn measure(&mut self, next: u64, slot: &Slot, state: &StateSample) {
         let m = &mut self.m;
+        let side = m.swap_windows.side(next, self.swap.is_some());
         if self.clock == Clock::Realtime {
-            m.jitter
-                .record_ns(state.wake_ns.saturating_sub(state.deadline_ns));
+            let j = state.wake_ns.saturating_sub(state.deadline_ns);
+            m.jitter.record_ns(j);
+            if let Some(i) = side {
+                m.swap_windows.jitter[i].record_ns(j);
+            }
         }
         if state.rtt_prev_ns > 0 {
             m.state_to_torque.record_ns(state.rtt_prev_ns);
+            if let Some(i) = side {
+                m.swap_windows.state_to_torque[i].record_ns(state.rtt_prev_ns);
+            }
         }
         if next > 0 {
             m.compute.plant.record_ns(state.compute_ns);

@@ -39,6 +39,49 @@ pub(super) struct Meters {
     /// plants that died before it.
     pub last_misses: u64,
     pub misses_base: u64,
+    pub swap_windows: WindowMeters,
+}
+
+/// Tick jitter and state→torque split by whether the tick is in an fdi swap window.
+#[derive(Default)]
+pub(super) struct WindowMeters {
+    /// Whether any swap began (the report says nothing of windows otherwise).
+    pub any: bool,
+    /// Last tick of the window that follows the newest switch or refusal.
+    pub until: u64,
+    pub jitter: [Hist; 2],
+    pub state_to_torque: [Hist; 2],
+}
+
+impl WindowMeters {
+    /// Ticks after a switch or a refusal that still count as the swap's: the retired fdi gets
+    /// SIGTERM at the switch and exits within this.
+    pub const AFTER_TICKS: u64 = 100;
+    /// Start-up ticks, in neither set.
+    const FROM_TICK: u64 = 100;
+
+    /// The swap under way or just ended ends its window `AFTER_TICKS` after `tick`.
+    pub fn ended(&mut self, tick: u64) {
+        self.until = tick + Self::AFTER_TICKS;
+    }
+
+    /// Index 0 inside a window, 1 outside; None in the first second.
+    pub fn side(&self, tick: u64, swap_under_way: bool) -> Option<usize> {
+        (tick >= Self::FROM_TICK).then_some(usize::from(!(swap_under_way || tick <= self.until)))
+    }
+
+    pub fn report(&self) -> Option<report::metrics::SwapWindows> {
+        use report::metrics::{InsideOutside, SwapWindows};
+        let split = |h: &[Hist; 2]| InsideOutside {
+            inside: h[0].percentiles(),
+            outside: h[1].percentiles(),
+        };
+        self.any.then(|| SwapWindows {
+            after_s: Self::AFTER_TICKS as f64 * DT,
+            tick_jitter_us: split(&self.jitter),
+            state_to_torque_us: split(&self.state_to_torque),
+        })
+    }
 }
 
 impl Meters {
@@ -62,6 +105,7 @@ impl Meters {
             after: RmsWindow::new(first_fault, f64::INFINITY),
             last_misses: 0,
             misses_base: 0,
+            swap_windows: WindowMeters::default(),
         }
     }
 }
@@ -196,6 +240,7 @@ impl Session<'_> {
         report.latency_us.state_to_torque = m.state_to_torque.percentiles();
         report.latency_us.state_to_fdi = m.state_to_fdi.percentiles();
         report.latency_us.fdi_to_gains = m.fdi_to_gains.percentiles();
+        report.swap_windows = m.swap_windows.report();
         report.tracking_rms_rad = Tracking {
             before_fault: Some(m.before.rms()).filter(|v| v.is_finite()),
             after_fault: Some(m.after.rms()).filter(|v| v.is_finite()),
@@ -279,6 +324,21 @@ pub fn summary(r: &Report, out: &Path) -> String {
         s += &format!("tick jitter      {}\n", p(&r.tick_jitter_us));
     }
     s += &format!("state→torque     {}\n", p(&r.latency_us.state_to_torque));
+    if let Some(w) = &r.swap_windows {
+        let io = |x: &report::metrics::InsideOutside| {
+            format!(
+                "p99 {:.1} µs inside ({} ticks) / {:.1} µs outside",
+                x.inside.p99, x.inside.count, x.outside.p99
+            )
+        };
+        if r.clock == "realtime" {
+            s += &format!("  swap windows: tick jitter {}\n", io(&w.tick_jitter_us));
+        }
+        s += &format!(
+            "  swap windows: state→torque {}\n",
+            io(&w.state_to_torque_us)
+        );
+    }
     if r.latency_us.state_to_fdi.count > 0 {
         s += &format!("state→fdi        {}\n", p(&r.latency_us.state_to_fdi));
     }

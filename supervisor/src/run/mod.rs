@@ -150,6 +150,7 @@ struct Ports {
     ctl_req: bus::Sub<ControlRequest>,
     ctl_resp: bus::Outlet<ControlResponse>,
     inbox: bus::Inboxes,
+    announcer: bus::PortsAnnouncer,
 }
 
 impl Ports {
@@ -168,6 +169,7 @@ impl Ports {
             ctl_req: bus.subscriber::<ControlRequest>(Topic::ControlRequest)?,
             ctl_resp: bus.outlet::<ControlResponse>(Topic::ControlResponse, &[Inbox::Control])?,
             inbox: bus.listener(Inbox::Supervisor)?,
+            announcer: bus.announcer()?,
         })
     }
 }
@@ -307,7 +309,7 @@ impl<'o> Session<'o> {
             self.control_requests(p);
             self.finalize(p, overdue_ns)?;
             self.rec.flush()?;
-            self.watch_children(bus)?;
+            self.watch_children(bus, p)?;
             self.sample_processes();
         }
         Ok(())

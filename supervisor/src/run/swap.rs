@@ -107,6 +107,7 @@ impl Session<'_> {
             .spawn_fdi(to)
             .map_err(|e| format!("the candidate cannot start: {e:#}"))?;
         self.children.candidate = Some(cand);
+        self.m.swap_windows.any = true;
         self.swap = Some(Swap {
             to: to.to_string(),
             from,
@@ -165,6 +166,7 @@ impl Session<'_> {
             }
         }
         self.ftc.fdi_swapped();
+        self.m.swap_windows.ended(tick);
         self.last_alarm = false;
         self.watch.last_seen.fdi = Instant::now();
         let duration_ms = sw.spawned.elapsed().as_secs_f64() * 1e3;
@@ -190,6 +192,7 @@ impl Session<'_> {
     /// answered at the next loop, if it was requested).
     pub(super) fn fail_swap(&mut self, reason: &str) {
         let Some(sw) = self.swap.take() else { return };
+        self.m.swap_windows.ended(self.ticks.next);
         if let Some(mut c) = self.children.candidate.take() {
             c.proc.signal(libc::SIGKILL);
             c.proc.started = Instant::now();

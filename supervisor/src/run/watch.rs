@@ -2,7 +2,7 @@
 //! policy with exponential backoff, the recovery time of each restart, retired fdi processes, and
 //! the process faults a soak injects.
 
-use super::Session;
+use super::{Ports, Session};
 use crate::config::{ProcessFault, RestartMode};
 use crate::role::{PerRole, Role};
 use anyhow::bail;
@@ -73,7 +73,7 @@ impl Session<'_> {
     }
 
     /// Reaps children, detects hangs, restarts the dead per policy.
-    pub(super) fn watch_children(&mut self, bus: &Bus) -> anyhow::Result<()> {
+    pub(super) fn watch_children(&mut self, bus: &Bus, p: &Ports) -> anyhow::Result<()> {
         self.kill_hung();
         if let Some(status) = self.children.bridge.as_mut().and_then(|c| c.poll_exit()) {
             // Outside the loop: the run goes on without it, and a restarted plant no longer
@@ -116,8 +116,8 @@ impl Session<'_> {
                 silent.as_secs()
             ));
         }
-        self.restart_due(bus)?;
-        self.reap_retired(bus);
+        self.restart_due(bus, p)?;
+        self.reap_retired(bus, p);
         Ok(())
     }
 
@@ -202,14 +202,14 @@ impl Session<'_> {
 
     /// Restarts whose backoff has passed. Dead nodes go first, so that the new process never
     /// meets the ports of its dead predecessor.
-    fn restart_due(&mut self, bus: &Bus) -> anyhow::Result<()> {
+    fn restart_due(&mut self, bus: &Bus, p: &Ports) -> anyhow::Result<()> {
         let now = Instant::now();
         let (due, wait): (Vec<_>, Vec<_>) = std::mem::take(&mut self.watch.restarts)
             .into_iter()
             .partition(|r| r.at <= now);
         self.watch.restarts = wait;
         if !due.is_empty() {
-            let _ = bus.node.try_cleanup_dead_nodes();
+            clear_dead_nodes(bus, p);
         }
         for r in due {
             self.restart(r.role)?;
@@ -251,7 +251,7 @@ impl Session<'_> {
     }
 
     /// Retired fdi processes: reap; SIGKILL whoever ignores SIGTERM for 2 s.
-    fn reap_retired(&mut self, bus: &Bus) {
+    fn reap_retired(&mut self, bus: &Bus, p: &Ports) {
         let mut reaped = false;
         self.retiring.retain_mut(|c| {
             if c.poll_exit().is_some() {
@@ -264,7 +264,7 @@ impl Session<'_> {
             true
         });
         if reaped {
-            let _ = bus.node.try_cleanup_dead_nodes();
+            clear_dead_nodes(bus, p);
         }
     }
 
@@ -282,4 +282,11 @@ impl Session<'_> {
             }
         }
     }
+}
+
+/// Removes the ports of dead processes and tells the plant and the controller, so that they
+/// release their connections to those ports between ticks.
+fn clear_dead_nodes(bus: &Bus, p: &Ports) {
+    let _ = bus.node.try_cleanup_dead_nodes();
+    p.announcer.announce();
 }
