@@ -87,15 +87,19 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
     let inbox = bus.listener(Inbox::Fdi)?;
     let announcer = bus.announcer()?;
     announcer.announce();
-    // Joining a running stack (a swap candidate, a restart): create the ports the plant and the
-    // controller send to right after a tick's fan-out, then say so, so that both connect in
-    // the slack that follows rather than inside the next round trip. A stack that is not
-    // ticking yet (its plant waits for this process) sends no fan-out: go on after two ticks.
-    let _ = bus::wait(&inbox, JOIN_ALIGN);
-    let state_sub = bus.subscriber::<StateSample>(Topic::State)?;
-    let torque_sub = bus.subscriber::<TorqueSample>(Topic::Torque)?;
+    // Joining a running stack (a swap candidate, a restart): each port the plant or the
+    // controller sends to is created right after a tick's fan-out and then announced, so that
+    // they connect to it in the slack that follows rather than inside the next round trip.
+    // Creating a port takes milliseconds here (iceoryx2 writes and fsyncs its descriptor), so
+    // one port per slack. A stack that is not ticking yet (its plant waits for this process)
+    // sends no fan-out: each wait ends after two ticks.
+    let state_sub = join(&inbox, &announcer, || {
+        bus.subscriber::<StateSample>(Topic::State)
+    })?;
+    let torque_sub = join(&inbox, &announcer, || {
+        bus.subscriber::<TorqueSample>(Topic::Torque)
+    })?;
     let fdi_out = bus.outlet::<FdiSample>(Topic::Fdi, &[Inbox::Supervisor])?;
-    announcer.announce();
 
     let mut torques = [no_torque(); TORQUE_RING];
     let mut order = validate::TickOrder::default();
@@ -163,6 +167,21 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
         method.name()
     );
     Ok(())
+}
+
+/// Creates one port the plant or the controller sends to, right after a tick's fan-out (or two
+/// ticks of waiting for one), and announces it.
+fn join<T>(
+    inbox: &bus::Inboxes,
+    announcer: &bus::PortsAnnouncer,
+    create: impl FnOnce() -> Result<T, bus::BusError>,
+) -> anyhow::Result<T> {
+    // Fan-outs that came while the last port was being made are old news: wait for a new one.
+    bus::drain(inbox);
+    let _ = bus::wait(inbox, JOIN_ALIGN);
+    let port = create()?;
+    announcer.announce();
+    Ok(port)
 }
 
 /// For `ignore-term:S`: true while the SIGTERM that arrived is to be ignored (for S seconds, so
