@@ -441,8 +441,8 @@ pub enum Woke {
 ///
 /// A timerfd armed with the absolute deadline, polled beside the listener's socket: the timer
 /// keeps `clock_nanosleep`'s absolute deadline and its precision (a `ppoll` timeout is
-/// relative, and for a task under the default scheduler the kernel adds 0.1 % of it as slack:
-/// ~10 µs of a 10 ms tick).
+/// relative, and for a task under the default scheduler the kernel's poll rounds it up by 0.1 %,
+/// ~10 µs of a 10 ms tick: the kernel's rule, not measured here).
 pub struct DeadlineWait {
     timer: std::os::fd::OwnedFd,
 }

@@ -304,8 +304,7 @@ fn await_torque(
         };
         expected = now + wait;
         if bus::wait(&p.inbox, Duration::from_nanos(wait)).is_ok_and(|n| n == 0) && lockstep {
-            use iceoryx2::port::update_connections::UpdateConnections;
-            let _ = p.state_out.publisher().update_connections();
+            p.update_connections();
         }
     }
     if !announced {
