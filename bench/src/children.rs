@@ -75,7 +75,7 @@ fn wait_for_pong(bus: &Bus, state_subscribers: usize) -> Result<()> {
 /// The plant's half of the bare iceoryx2 ping-pong: the plant's tick without the simulation.
 pub(crate) fn ping(a: &ChildArgs) -> Result<()> {
     let rt = child_setup(a);
-    let bus = Bus::new(&a.namespace, "ping")?;
+    let bus = Bus::with_wake(&a.namespace, "ping", a.wake)?;
     let inbox = bus.listener(Inbox::Plant)?;
     let torque_sub = bus.subscriber::<TorqueSample>(Topic::Torque)?;
     let state_pub = bus.publisher::<StateSample>(Topic::State)?;
@@ -172,7 +172,7 @@ pub(crate) fn ping(a: &ChildArgs) -> Result<()> {
 /// The controller's half: wakes on its inbox, answers the newest state with torque k.
 pub(crate) fn pong(a: &ChildArgs) -> Result<()> {
     let _rt = child_setup(a);
-    let bus = Bus::new(&a.namespace, "pong")?;
+    let bus = Bus::with_wake(&a.namespace, "pong", a.wake)?;
     // Listener and subscriber before the publisher: the pinger starts once it sees the publisher.
     let inbox = bus.listener(Inbox::Controller)?;
     let state_sub = bus.subscriber::<StateSample>(Topic::State)?;
@@ -215,7 +215,7 @@ pub(crate) fn sink(a: &ChildArgs) -> Result<()> {
         "fdi" => (Inbox::Fdi, "sink-fdi"),
         _ => (Inbox::Supervisor, "sink-supervisor"),
     };
-    let bus = Bus::new(&a.namespace, name)?;
+    let bus = Bus::with_wake(&a.namespace, name, a.wake)?;
     let inbox = bus.listener(inbox_id)?;
     let torque_sub = if inbox_id == Inbox::Supervisor {
         Some(bus.subscriber::<TorqueSample>(Topic::Torque)?)

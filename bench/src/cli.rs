@@ -33,6 +33,9 @@ pub(crate) struct BenchOpts {
     /// Scheduling variants to measure: default, rt or both.
     #[arg(long, default_value = "default,rt", value_delimiter = ',')]
     pub(crate) sched: Vec<String>,
+    /// How the iceoryx2 pair and the stack wake each other (the stack's `--wake`).
+    #[arg(long, value_enum, default_value_t = node::wake::WakeBackend::default())]
+    pub(crate) wake: node::wake::WakeBackend,
     /// SCHED_FIFO priority of the rt variant (the stack's rt_priority default).
     #[arg(long, default_value_t = 80)]
     pub(crate) rt_priority: i32,
@@ -135,6 +138,9 @@ pub(crate) enum Role {
 pub(crate) struct ChildArgs {
     #[arg(long, default_value = "bench")]
     pub(crate) namespace: String,
+    /// The iceoryx2 pair's wake-ups (the stack's `--wake`).
+    #[arg(long, value_enum, default_value_t = node::wake::WakeBackend::default())]
+    pub(crate) wake: node::wake::WakeBackend,
     #[arg(long)]
     pub(crate) core: Option<usize>,
     #[arg(long)]

@@ -104,6 +104,8 @@ impl Ctx {
             self.ticks.to_string(),
             "--result".into(),
             result.display().to_string(),
+            "--wake".into(),
+            self.opts.wake.as_str().into(),
         ];
         if let Some(c) = core {
             a.extend(["--core".into(), c.to_string()]);

@@ -250,6 +250,8 @@ pub(crate) fn run_stack(
         ns,
         "--no-plots".into(),
         "--quiet".into(),
+        "--wake".into(),
+        ctx.opts.wake.as_str().into(),
     ];
     if rt {
         base.push("--rt".into());

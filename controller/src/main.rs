@@ -49,6 +49,7 @@ fn main() -> anyhow::Result<()> {
     }
     let cfg = ControllerProcessConfig {
         namespace: a.common.namespace.clone(),
+        wake: a.common.wake,
         trajectory,
         gains,
     };

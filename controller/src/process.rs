@@ -14,6 +14,7 @@ use std::time::Duration;
 #[derive(Debug, Clone)]
 pub struct ControllerProcessConfig {
     pub namespace: String,
+    pub wake: node::wake::WakeBackend,
     pub trajectory: Trajectory,
     pub gains: Gains,
 }
@@ -29,7 +30,7 @@ pub struct ControllerStats {
 const IDLE_WAKE: Duration = Duration::from_millis(200);
 
 pub fn run(cfg: &ControllerProcessConfig) -> anyhow::Result<ControllerStats> {
-    let bus = Bus::new(&cfg.namespace, "controller")?;
+    let bus = Bus::with_wake(&cfg.namespace, "controller", cfg.wake)?;
     let state_sub = bus.subscriber::<StateSample>(Topic::State)?;
     let gains_sub = bus.subscriber::<GainsSample>(Topic::Gains)?;
     let torque_out = bus.outlet::<TorqueSample>(Topic::Torque, &[Inbox::Plant])?;

@@ -83,7 +83,11 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
     let misbehave = parse_misbehave(&args.misbehave)?;
     let mut diag = methods::build(method, args.model.as_deref(), args.instance)?;
 
-    let bus = Bus::new(&args.common.namespace, &format!("fdi-{}", args.instance))?;
+    let bus = Bus::with_wake(
+        &args.common.namespace,
+        &format!("fdi-{}", args.instance),
+        args.common.wake,
+    )?;
     let inbox = bus.listener(Inbox::Fdi)?;
     let announcer = bus.announcer()?;
     announcer.announce();

@@ -9,10 +9,44 @@ use ipc_types::services::{event, Inbox, Topic, MAX_LISTENERS};
 use std::fmt::Debug;
 use std::time::Duration;
 
+pub use crate::wake::WakeBackend;
+use crate::wake::{futex_config, FutexIpc};
+use std::cell::OnceCell;
+
 pub type Pub<T> = Publisher<ipc::Service, T, ()>;
 pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
-pub type Wake = Notifier<ipc::Service>;
-pub type Inboxes = Listener<ipc::Service>;
+
+/// A notifier to one inbox, on the variant that inbox's listener runs on.
+pub enum Wake {
+    Socket(Notifier<ipc::Service>),
+    Futex(Notifier<FutexIpc>),
+}
+
+impl Wake {
+    #[inline]
+    fn notify_with(&self, id: EventId) {
+        // A receiver that has gone away is not an error of the sender.
+        let _ = match self {
+            Wake::Socket(n) => n.notify_with_custom_event_id(id),
+            Wake::Futex(n) => n.notify_with_custom_event_id(id),
+        };
+    }
+
+    fn update_connections(&self) {
+        use iceoryx2::port::update_connections::UpdateConnections;
+        let _ = match self {
+            Wake::Socket(n) => n.update_connections(),
+            Wake::Futex(n) => n.update_connections(),
+        };
+    }
+}
+
+/// A process's own inbox: a listener on the socket or on the futex variant
+/// ([`crate::wake`]). Waited on only through [`wait`], [`drain`] and [`DeadlineWait`].
+pub enum Inboxes {
+    Socket(Listener<ipc::Service>),
+    Futex(Listener<FutexIpc>),
+}
 
 /// A failure to join the stack's shared memory, with what to do about it.
 #[derive(Debug, thiserror::Error)]
@@ -40,33 +74,66 @@ pub enum BusError {
     },
 }
 
-/// One process's connection to the stack: an iceoryx2 node under a namespace.
+/// One process's connection to the stack: an iceoryx2 node under a namespace, and, once the
+/// process touches the plant's or the controller's inbox with [`WakeBackend::Futex`], a second
+/// node of the futex variant for those two inboxes.
 pub struct Bus {
     pub node: Node<ipc::Service>,
     pub namespace: String,
+    pub wake: WakeBackend,
+    node_name: String,
+    futex_node: OnceCell<Node<FutexIpc>>,
 }
 
 impl Bus {
-    /// Creates the node. Signal handling is left to [`crate::signals`] (see there why).
+    /// Creates the node with the default [`WakeBackend`]. Signal handling is left to
+    /// [`crate::signals`] (see there why).
     pub fn new(namespace: &str, node_name: &str) -> Result<Self, BusError> {
+        Self::with_wake(namespace, node_name, WakeBackend::default())
+    }
+
+    /// Creates the node; the plant's and the controller's inboxes wake through `wake`.
+    pub fn with_wake(
+        namespace: &str,
+        node_name: &str,
+        wake: WakeBackend,
+    ) -> Result<Self, BusError> {
         quiet_iceoryx2_logs();
         let full = format!("{namespace}.{node_name}");
-        let name: NodeName = full.as_str().try_into().map_err(|e| BusError::Node {
-            node: full.clone(),
-            detail: format!("{e:?}"),
-        })?;
-        let node = NodeBuilder::new()
-            .name(&name)
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<ipc::Service>()
-            .map_err(|e| BusError::Node {
-                node: full.clone(),
-                detail: format!("{e:?}"),
-            })?;
+        let node = node_named::<ipc::Service>(&full, Config::global_config())?;
         Ok(Self {
             node,
             namespace: namespace.to_string(),
+            wake,
+            node_name: full,
+            futex_node: OnceCell::new(),
         })
+    }
+
+    /// The futex variant's node, created on first use.
+    fn futex_node(&self) -> Result<&Node<FutexIpc>, BusError> {
+        if let Some(n) = self.futex_node.get() {
+            return Ok(n);
+        }
+        let n = node_named::<FutexIpc>(&self.node_name, &futex_config())?;
+        Ok(self.futex_node.get_or_init(|| n))
+    }
+
+    /// The backend `inbox` runs on: the round trip's two inboxes on [`Bus::wake`], the rest on
+    /// sockets (their wake-ups are outside state→torque, and external peers listen there).
+    pub fn backend_of(&self, inbox: Inbox) -> WakeBackend {
+        match inbox {
+            Inbox::Plant | Inbox::Controller => self.wake,
+            _ => WakeBackend::Socket,
+        }
+    }
+
+    /// Removes the resources of dead nodes of this namespace's stack, on both variants.
+    pub fn try_cleanup_dead_nodes(&self) {
+        let _ = self.node.try_cleanup_dead_nodes();
+        if let Ok(n) = self.futex_node() {
+            let _ = n.try_cleanup_dead_nodes();
+        }
     }
 
     fn service<T: Debug + ZeroCopySend + Copy + 'static>(
@@ -149,14 +216,17 @@ impl Bus {
             })
     }
 
-    fn event(&self, inbox: Inbox) -> Result<PortFactoryEvent, BusError> {
-        let service = inbox.service_name(&self.namespace);
+    fn event<S: iceoryx2::service::Service>(
+        node: &Node<S>,
+        namespace: &str,
+        inbox: Inbox,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<S>, BusError> {
+        let service = inbox.service_name(namespace);
         let name: ServiceName = service.as_str().try_into().map_err(|e| BusError::Service {
             service: service.clone(),
             detail: format!("{e:?}"),
         })?;
-        self.node
-            .service_builder(&name)
+        node.service_builder(&name)
             .event()
             .max_notifiers(32)
             .max_listeners(MAX_LISTENERS)
@@ -193,15 +263,69 @@ impl Bus {
 
     /// This process's own inbox.
     pub fn listener(&self, inbox: Inbox) -> Result<Inboxes, BusError> {
-        self.event(inbox)?
-            .listener_builder()
-            .create()
-            .map_err(|e| BusError::Port {
-                service: inbox.service_name(&self.namespace),
-                port: "listener",
-                detail: format!("{e:?}"),
-            })
+        let err = |e: &dyn Debug| BusError::Port {
+            service: inbox.service_name(&self.namespace),
+            port: "listener",
+            detail: format!("{e:?}"),
+        };
+        Ok(match self.backend_of(inbox) {
+            WakeBackend::Socket => Inboxes::Socket(
+                Self::event(&self.node, &self.namespace, inbox)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| err(&e))?,
+            ),
+            WakeBackend::Futex => Inboxes::Futex(
+                Self::event(self.futex_node()?, &self.namespace, inbox)?
+                    .listener_builder()
+                    .create()
+                    .map_err(|e| err(&e))?,
+            ),
+        })
     }
+
+    /// A notifier to `inbox`.
+    fn notifier(&self, inbox: Inbox) -> Result<Wake, BusError> {
+        let err = |e: &dyn Debug| BusError::Port {
+            service: inbox.service_name(&self.namespace),
+            port: "notifier",
+            detail: format!("{e:?}"),
+        };
+        Ok(match self.backend_of(inbox) {
+            WakeBackend::Socket => Wake::Socket(
+                Self::event(&self.node, &self.namespace, inbox)?
+                    .notifier_builder()
+                    .create()
+                    .map_err(|e| err(&e))?,
+            ),
+            WakeBackend::Futex => Wake::Futex(
+                Self::event(self.futex_node()?, &self.namespace, inbox)?
+                    .notifier_builder()
+                    .create()
+                    .map_err(|e| err(&e))?,
+            ),
+        })
+    }
+}
+
+/// An iceoryx2 node of variant `S` named `full`.
+fn node_named<S: iceoryx2::service::Service>(
+    full: &str,
+    config: &Config,
+) -> Result<Node<S>, BusError> {
+    let name: NodeName = full.try_into().map_err(|e| BusError::Node {
+        node: full.to_string(),
+        detail: format!("{e:?}"),
+    })?;
+    NodeBuilder::new()
+        .name(&name)
+        .config(config)
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<S>()
+        .map_err(|e| BusError::Node {
+            node: full.to_string(),
+            detail: format!("{e:?}"),
+        })
 }
 
 /// The receivers one event wakes. Built at start-up (the `Vec` is never touched inside a tick).
@@ -217,22 +341,21 @@ impl Waker {
     #[inline]
     pub fn wake(&self) {
         for n in &self.notifiers {
-            let _ = n.notify();
+            n.notify_with(EventId::default());
         }
     }
 
     /// Wakes every receiver with event id `id`.
     pub fn wake_with(&self, id: usize) {
         for n in &self.notifiers {
-            let _ = n.notify_with_custom_event_id(EventId::new(id));
+            n.notify_with(EventId::new(id));
         }
     }
 
     /// See [`Outlet::update_connections`].
     pub fn update_connections(&self) {
-        use iceoryx2::port::update_connections::UpdateConnections;
         for n in &self.notifiers {
-            let _ = n.update_connections();
+            n.update_connections();
         }
     }
 }
@@ -292,16 +415,7 @@ impl Bus {
     pub fn waker(&self, inboxes: &[Inbox]) -> Result<Waker, BusError> {
         let notifiers = inboxes
             .iter()
-            .map(|&i| {
-                self.event(i)?
-                    .notifier_builder()
-                    .create()
-                    .map_err(|e| BusError::Port {
-                        service: i.service_name(&self.namespace),
-                        port: "notifier",
-                        detail: format!("{e:?}"),
-                    })
-            })
+            .map(|&i| self.notifier(i))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Waker { notifiers })
     }
@@ -328,7 +442,6 @@ impl Bus {
 
 type PortFactoryPubSub<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
-type PortFactoryEvent = iceoryx2::service::port_factory::event::PortFactory<ipc::Service>;
 
 /// Publishes a sample, stamping its header with the send time. Copies 100–200 bytes into the
 /// loaned shared-memory slot: no heap allocation.
@@ -352,14 +465,24 @@ pub fn publish<T: Debug + ZeroCopySend + Copy + Stamped>(
 /// Waits on an inbox for at most `timeout`, returning how many notifications arrived. Only
 /// reports readiness: the caller drains its subscribers after.
 ///
-/// Not `Listener::timed_wait`: on `ipc::Service` that is a blocking `recvfrom` under
+/// On the socket variant not `Listener::timed_wait`: that is a blocking `recvfrom` under
 /// `SO_RCVTIMEO`, which the kernel rounds up to whole jiffies — a 1 ms wait measured 7.7–7.9 ms
 /// here (strace of the plant with a stopped controller), so every torque budget overran the tick
 /// and the plant fell 6 ms further behind with each tick of a controller outage. `ppoll` on the
 /// listener's socket sleeps on a high-resolution timer; the notifications are then collected
-/// without blocking.
+/// without blocking. The futex variant's own timed wait already sleeps on a high-resolution
+/// timer (an absolute CLOCK_MONOTONIC futex timeout).
 #[inline]
 pub fn wait(listener: &Inboxes, timeout: Duration) -> Result<u64, String> {
+    match listener {
+        Inboxes::Futex(l) => l
+            .timed_wait(|_| {}, timeout)
+            .map_err(|e| format!("wait failed: {e:?}")),
+        Inboxes::Socket(l) => socket_wait(l, timeout),
+    }
+}
+
+fn socket_wait(listener: &Listener<ipc::Service>, timeout: Duration) -> Result<u64, String> {
     // SAFETY: the descriptor belongs to `listener`, which outlives this call; ppoll only reads it.
     let fd = unsafe { listener.file_descriptor().native_handle() };
     let mut pfd = libc::pollfd {
@@ -393,7 +516,10 @@ pub fn wait(listener: &Inboxes, timeout: Duration) -> Result<u64, String> {
 /// Drains pending notifications without blocking.
 #[inline]
 pub fn drain(listener: &Inboxes) {
-    let _ = listener.try_wait(|_| {});
+    let _ = match listener {
+        Inboxes::Futex(l) => l.try_wait(|_| {}),
+        Inboxes::Socket(l) => l.try_wait(|_| {}),
+    };
 }
 
 /// Samples that carry a [`ipc_types::Header`].
@@ -466,6 +592,13 @@ impl DeadlineWait {
 
     /// Sleeps until `deadline_ns` or until `listener` gets an event, whichever comes first.
     pub fn until(&self, deadline_ns: u64, listener: &Inboxes) -> Woke {
+        match listener {
+            Inboxes::Socket(l) => self.socket_until(deadline_ns, l),
+            Inboxes::Futex(l) => futex_until(deadline_ns, l),
+        }
+    }
+
+    fn socket_until(&self, deadline_ns: u64, listener: &Listener<ipc::Service>) -> Woke {
         use std::os::fd::AsRawFd;
         let tfd = self.timer.as_raw_fd();
         let spec = libc::itimerspec {
@@ -518,8 +651,30 @@ impl DeadlineWait {
                 let _ = unsafe { libc::read(tfd, (&mut expirations as *mut u64).cast(), 8) };
                 return Woke::Deadline;
             }
-            drain(listener);
+            let _ = listener.try_wait(|_| {});
             return Woke::Event;
+        }
+    }
+}
+
+/// [`DeadlineWait::until`] on a futex inbox: the futex's own timed wait, whose timeout is made
+/// absolute on CLOCK_MONOTONIC as it is entered (so the deadline moves by the few hundred
+/// nanoseconds between this clock read and that one, never by a rounding). No timerfd: a futex
+/// is no descriptor to poll beside one, and needs none.
+fn futex_until(deadline_ns: u64, listener: &Listener<FutexIpc>) -> Woke {
+    loop {
+        let now = crate::time::monotonic_ns();
+        if now >= deadline_ns || crate::signals::termination_requested() {
+            return Woke::Deadline;
+        }
+        match listener.timed_wait(|_| {}, Duration::from_nanos(deadline_ns - now)) {
+            Ok(n) if n > 0 => return Woke::Event,
+            // A wake-up without a notification (one already taken) or a signal: sleep on.
+            Ok(_) => continue,
+            Err(_) => {
+                crate::time::sleep_until_ns(deadline_ns);
+                return Woke::Deadline;
+            }
         }
     }
 }

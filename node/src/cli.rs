@@ -44,6 +44,10 @@ pub struct CommonArgs {
     /// SCHED_FIFO priority with --rt.
     #[arg(long, default_value_t = DEFAULT_RT_PRIORITY)]
     pub rt_priority: i32,
+    /// How the plant and the controller wake each other: futex (shared memory) or socket
+    /// (iceoryx2's default); every process of one stack must use the same.
+    #[arg(long, value_enum, default_value_t = crate::wake::WakeBackend::default())]
+    pub wake: crate::wake::WakeBackend,
 }
 
 impl CommonArgs {

@@ -10,9 +10,11 @@
 
 pub mod bus;
 pub mod cli;
+pub mod futex_event;
 pub mod procstat;
 pub mod rt;
 pub mod signals;
 pub mod spawn;
 pub mod startup;
 pub mod time;
+pub mod wake;

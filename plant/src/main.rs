@@ -101,6 +101,7 @@ fn main() -> anyhow::Result<()> {
     profile.seed = a.profile_seed;
     let cfg = PlantProcessConfig {
         namespace: a.common.namespace.clone(),
+        wake: a.common.wake,
         clock: a.common.clock,
         sim: PlantConfig {
             q0: a.q0,

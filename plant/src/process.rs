@@ -17,6 +17,7 @@ pub const DEFAULT_BUDGET_US: u64 = 5000;
 #[derive(Debug, Clone)]
 pub struct PlantProcessConfig {
     pub namespace: String,
+    pub wake: node::wake::WakeBackend,
     pub clock: Clock,
     pub sim: PlantConfig,
     /// Time after the deadline within which torque k must arrive (realtime).
@@ -147,7 +148,7 @@ struct TorqueWait {
 }
 
 pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
-    let bus = Bus::new(&cfg.namespace, "plant")?;
+    let bus = Bus::with_wake(&cfg.namespace, "plant", cfg.wake)?;
     let p = Ports::open(&bus)?;
     let slack = bus::DeadlineWait::new().map_err(anyhow::Error::msg)?;
     wait_for_subscribers(&bus, cfg.wait_subscribers)?;

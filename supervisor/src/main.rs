@@ -48,6 +48,9 @@ struct RunArgs {
     /// SCHED_FIFO + mlockall for the children (warns and goes on where refused).
     #[arg(long)]
     rt: bool,
+    /// How the plant and the controller wake each other: futex or socket (overrides run.wake).
+    #[arg(long, value_enum)]
+    wake: Option<node::wake::WakeBackend>,
     /// Do not render the PNG plots.
     #[arg(long)]
     no_plots: bool,
@@ -160,6 +163,9 @@ fn build_config(a: &RunArgs) -> anyhow::Result<Config> {
     }
     if a.rt {
         cfg.run.rt = true;
+    }
+    if let Some(w) = a.wake {
+        cfg.run.wake = w;
     }
     cfg.validate()
         .map_err(|e| anyhow::anyhow!("invalid option: {e}"))?;

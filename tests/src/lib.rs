@@ -82,14 +82,30 @@ pub fn config(dir: &Path, text: &str) -> PathBuf {
     p
 }
 
-/// Names of the iceoryx2 nodes of a namespace that still exist, alive or dead: after a clean
-/// shutdown there must be none.
+/// Names of the iceoryx2 nodes of a namespace that still exist, alive or dead, on either
+/// variant (the futex variant's are marked "(futex)"): after a clean shutdown there must be none.
 pub fn nodes_of(ns: &str) -> Vec<String> {
+    let mut names = nodes_of_variant::<iceoryx2::prelude::ipc::Service>(
+        ns,
+        iceoryx2::config::Config::global_config(),
+    );
+    names.extend(
+        nodes_of_variant::<node::wake::FutexIpc>(ns, &node::wake::futex_config())
+            .into_iter()
+            .map(|n| format!("{n} (futex)")),
+    );
+    names
+}
+
+fn nodes_of_variant<S: iceoryx2::service::Service>(
+    ns: &str,
+    config: &iceoryx2::config::Config,
+) -> Vec<String> {
     use iceoryx2::node::NodeView;
     use iceoryx2::prelude::*;
     let prefix = format!("{ns}.");
     let mut names = vec![];
-    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+    let _ = Node::<S>::list(config, |state| {
         let name = match &state {
             NodeState::Alive(v) => v.details().as_ref().map(|d| d.name().as_str().to_string()),
             NodeState::Dead(v) => v.details().as_ref().map(|d| d.name().as_str().to_string()),

@@ -7,6 +7,7 @@ use fdi::methods::Method;
 use ftc::scenario::{FaultSpec, Scenario};
 use ftc::FtcRule;
 use node::cli::Clock;
+use node::wake::WakeBackend;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -24,6 +25,9 @@ pub struct RunCfg {
     /// isolation, the paper's finding).
     #[serde(default)]
     pub ftc_period: Option<f64>,
+    /// How the plant and the controller wake each other (`futex` or `socket`).
+    #[serde(default)]
+    pub wake: WakeBackend,
 }
 
 impl Default for RunCfg {
@@ -36,6 +40,7 @@ impl Default for RunCfg {
             rt: false,
             rt_priority: node::cli::DEFAULT_RT_PRIORITY,
             ftc_period: None,
+            wake: WakeBackend::default(),
         }
     }
 }

@@ -186,6 +186,13 @@ fn common_args(cfg: &Config, c: Common, core: Option<usize>) -> Vec<String> {
     a
 }
 
+/// `--wake`, for the stack's own binaries only: a third-party fdi's command line stays what
+/// docs/FDI-CONTRACT.md promises (it needs no wake backend: it listens on the fdi's inbox,
+/// which is always a socket, and its optional announcements are only a courtesy).
+fn wake_args(cfg: &Config) -> [String; 2] {
+    ["--wake".into(), cfg.run.wake.as_str().into()]
+}
+
 /// The plant's command line (plant/src/main.rs).
 fn plant_args(
     cfg: &Config,
@@ -195,6 +202,7 @@ fn plant_args(
 ) -> Vec<String> {
     let p = &cfg.plant;
     let mut a = common_args(cfg, c, cfg.pinning.plant);
+    a.extend(wake_args(cfg));
     if let Some(s) = resume {
         a.extend([
             "--start-tick".into(),
@@ -237,6 +245,7 @@ fn plant_args(
 fn controller_args(cfg: &Config, c: Common) -> Vec<String> {
     let g = cfg.gains();
     let mut a = common_args(cfg, c, cfg.pinning.controller);
+    a.extend(wake_args(cfg));
     let pair = |v: [f64; 2]| format!("{:?},{:?}", v[0], v[1]);
     // `--key=value`: values may start with '-', which clap would take for an option.
     a.extend([
@@ -267,6 +276,7 @@ fn fdi_args(
         }
         (Some(method), None) => {
             let mut args = vec!["serve".into(), "--method".into(), method.name().into()];
+            args.extend(wake_args(cfg));
             if let Some(m) = &v.model {
                 args.push("--model".into());
                 args.push(m.display().to_string());

@@ -91,10 +91,10 @@ pub fn run_with(opts: &RunOptions, process_faults: &[ProcessFault]) -> anyhow::R
             serde_json::to_string_pretty(&t)?,
         )?;
     }
-    let bus = Bus::new(&opts.namespace, "supervisor")?;
+    let bus = Bus::with_wake(&opts.namespace, "supervisor", opts.config.run.wake)?;
     // A killed earlier run may have left nodes behind in this namespace: clear them now, never
     // inside a tick.
-    let _ = bus.node.try_cleanup_dead_nodes();
+    bus.try_cleanup_dead_nodes();
     let ports = Ports::open(&bus, clock)?;
     let ftc = FtcSupervisor::new(cfg.ftc_config(), scenario.faults.clone());
     // The start-up gains, kept as history for a controller that connects (or reconnects) later.

@@ -287,6 +287,6 @@ impl Session<'_> {
 /// Removes the ports of dead processes and tells the plant and the controller, so that they
 /// release their connections to those ports between ticks.
 fn clear_dead_nodes(bus: &Bus, p: &Ports) {
-    let _ = bus.node.try_cleanup_dead_nodes();
+    bus.try_cleanup_dead_nodes();
     p.announcer.announce();
 }
