@@ -36,6 +36,10 @@ pub(crate) struct BenchOpts {
     /// How the iceoryx2 pair and the stack wake each other (the stack's `--wake`).
     #[arg(long, value_enum, default_value_t = node::wake::WakeBackend::default())]
     pub(crate) wake: node::wake::WakeBackend,
+    /// Also run the stack with `--wake socket` (iceoryx2's default wake-up) in the same run, as
+    /// `stack_socket` (the bare pair on sockets is always measured beside a futex bench).
+    #[arg(long)]
+    pub(crate) compare_wake: bool,
     /// SCHED_FIFO priority of the rt variant (the stack's rt_priority default).
     #[arg(long, default_value_t = 80)]
     pub(crate) rt_priority: i32,

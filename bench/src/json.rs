@@ -99,6 +99,10 @@ pub(crate) struct Ratios {
     pub(crate) bare_vs_uds_p99: Option<f64>,
     /// Stack state→torque p50 / bare iceoryx2 p50.
     pub(crate) stack_vs_bare_p50: Option<f64>,
+    /// Stack state→torque p50 and p99 / the Unix socket pair's round trip p50 and p99 (goal:
+    /// both ≤ 1).
+    pub(crate) stack_vs_uds_p50: Option<f64>,
+    pub(crate) stack_vs_uds_p99: Option<f64>,
 }
 
 #[derive(Debug, Clone, Default, Serialize)]
@@ -106,6 +110,7 @@ pub(crate) struct Bars {
     stack_vs_bare_p99_le_1_2: Option<bool>,
     jitter_vs_floor_p999_le_1_5: Option<bool>,
     max_state_to_torque_lt_1ms: Option<bool>,
+    stack_le_uds_p50_and_p99: Option<bool>,
     cpu_lt_1pct: BTreeMap<String, bool>,
     rss_flat: BTreeMap<String, bool>,
 }
@@ -113,11 +118,19 @@ pub(crate) struct Bars {
 #[derive(Debug, Clone, Serialize)]
 pub(crate) struct Variant {
     pub(crate) sched: String,
+    /// How `bare_iceoryx2` and `stack` woke each other (`--wake`): futex or socket.
+    pub(crate) wake: String,
     pub(crate) timer_floor: Floor,
     pub(crate) bare_iceoryx2: PingPong,
+    /// The same pair on iceoryx2's default socket wake-ups (beside a futex bench).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) bare_iceoryx2_socket: Option<PingPong>,
     pub(crate) uds: PingPong,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub(crate) stack: Option<Stack>,
+    /// The stack with `--wake socket` (`--compare-wake`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) stack_socket: Option<Stack>,
     pub(crate) ratios: Ratios,
     pub(crate) bars: Bars,
     /// Everything of this variant that did not get the asked pinning, SCHED_FIFO or mlockall
@@ -173,7 +186,17 @@ pub(crate) const RSS_FLAT_KB: i64 = 256;
 
 pub(crate) fn judge(v: &mut Variant) {
     let mut refused = vec![];
-    for (what, pp) in [("iceoryx2", &v.bare_iceoryx2), ("socket", &v.uds)] {
+    let pairs = [
+        ("iceoryx2", Some(&v.bare_iceoryx2)),
+        ("socket", Some(&v.uds)),
+    ]
+    .into_iter()
+    .chain([(
+        "iceoryx2 (socket wake-ups)",
+        v.bare_iceoryx2_socket.as_ref(),
+    )])
+    .filter_map(|(w, p)| p.map(|p| (w, p)));
+    for (what, pp) in pairs {
         for (who, r) in &pp.rt {
             refused.extend(r.warnings.iter().map(|w| format!("{what} {who}: {w}")));
         }
@@ -208,6 +231,14 @@ pub(crate) fn judge(v: &mut Variant) {
     if let Some(s) = &v.stack {
         v.ratios.stack_vs_bare_p99 = ratio(s.state_to_torque_us.p99, bare.p99);
         v.ratios.stack_vs_bare_p50 = ratio(s.state_to_torque_us.p50, bare.p50);
+        let uds = &v.uds.round_trip_us;
+        v.ratios.stack_vs_uds_p50 = ratio(s.state_to_torque_us.p50, uds.p50);
+        v.ratios.stack_vs_uds_p99 = ratio(s.state_to_torque_us.p99, uds.p99);
+        v.bars.stack_le_uds_p50_and_p99 =
+            match (v.ratios.stack_vs_uds_p50, v.ratios.stack_vs_uds_p99) {
+                (Some(a), Some(b)) => Some(a <= 1.0 && b <= 1.0),
+                _ => None,
+            };
         v.ratios.jitter_vs_floor_p999 = ratio(s.tick_jitter_us.p999, v.timer_floor.jitter_us.p999);
         v.bars.stack_vs_bare_p99_le_1_2 = v.ratios.stack_vs_bare_p99.map(|r| r <= 1.2);
         v.bars.jitter_vs_floor_p999_le_1_5 = v.ratios.jitter_vs_floor_p999.map(|r| r <= 1.5);

@@ -41,6 +41,7 @@ use floor::{find_cyclictest, run_floor};
 use host::{snapshot, uname, utc_now};
 use ipc_types::TICK_NS;
 use json::{judge, Bars, BenchJson, Investigation, Ratios, Variant};
+use node::wake::WakeBackend;
 use pingpong::{run_bare, run_iceoryx2, run_uds};
 use render::render;
 use stack::run_stack;
@@ -93,6 +94,9 @@ struct Ctx {
     budget_ns: u64,
     cyclictest: Option<(PathBuf, String)>,
     notes: Vec<String>,
+    /// The wake-up backend of the measurement under way (`--wake`, or socket for the
+    /// comparisons of [`Ctx::with_wake`]).
+    wake: std::cell::Cell<WakeBackend>,
 }
 
 impl Ctx {
@@ -105,7 +109,7 @@ impl Ctx {
             "--result".into(),
             result.display().to_string(),
             "--wake".into(),
-            self.opts.wake.as_str().into(),
+            self.wake.get().as_str().into(),
         ];
         if let Some(c) = core {
             a.extend(["--core".into(), c.to_string()]);
@@ -118,6 +122,14 @@ impl Ctx {
             ]);
         }
         a
+    }
+
+    /// Runs `f` with the iceoryx2 children and the stack on `wake`.
+    fn with_wake<R>(&self, wake: WakeBackend, f: impl FnOnce() -> R) -> R {
+        let before = self.wake.replace(wake);
+        let r = f();
+        self.wake.set(before);
+        r
     }
 
     fn timeout(&self) -> Duration {
@@ -163,8 +175,17 @@ fn measure_variant(
         }
     ));
     let timer_floor = run_floor(ctx, rt)?;
-    say("bare iceoryx2 ping-pong");
+    say(&format!(
+        "bare iceoryx2 ping-pong ({} wake-ups)",
+        ctx.wake.get().as_str()
+    ));
     let bare_iceoryx2 = run_bare(ctx, rt)?;
+    let bare_iceoryx2_socket = if ctx.wake.get() == WakeBackend::Socket {
+        None
+    } else {
+        say("bare iceoryx2 ping-pong (socket wake-ups, iceoryx2's default)");
+        Some(ctx.with_wake(WakeBackend::Socket, || run_bare(ctx, rt))?)
+    };
     say("Unix socket ping-pong");
     let uds = run_uds(ctx, rt)?;
     let stack = if ctx.opts.skip_stack {
@@ -185,12 +206,24 @@ fn measure_variant(
         }
         Some(s)
     };
+    let stack_socket =
+        if ctx.opts.skip_stack || !ctx.opts.compare_wake || ctx.wake.get() == WakeBackend::Socket {
+            None
+        } else {
+            say("full stack with --wake socket");
+            Some(ctx.with_wake(WakeBackend::Socket, || {
+                run_stack(ctx, rt, fdi, "stack-socket", None, false)
+            })?)
+        };
     let mut v = Variant {
         sched: name,
+        wake: ctx.wake.get().as_str().to_string(),
         timer_floor,
         bare_iceoryx2,
+        bare_iceoryx2_socket,
         uds,
         stack,
+        stack_socket,
         ratios: Ratios::default(),
         bars: Bars::default(),
         refused: vec![],
@@ -296,6 +329,7 @@ fn bench(o: &BenchOpts) -> Result<()> {
         budget_ns: cfg.plant.budget_us * 1000,
         cyclictest,
         notes: vec![],
+        wake: std::cell::Cell::new(o.wake),
     };
     if ctx.cyclictest.is_none() {
         ctx.notes.push(
@@ -303,7 +337,11 @@ fn bench(o: &BenchOpts) -> Result<()> {
                 .into(),
         );
     }
-    let per_variant = 3 + usize::from(!o.skip_stack) * (1 + usize::from(!o.no_witness));
+    let socket_too = o.wake != WakeBackend::Socket;
+    let per_variant = 3
+        + usize::from(socket_too)
+        + usize::from(!o.skip_stack)
+            * (1 + usize::from(!o.no_witness) + usize::from(o.compare_wake && socket_too));
     let per_investigation = if o.investigate {
         3 + usize::from(!o.skip_stack)
     } else {
@@ -417,6 +455,7 @@ fn scale_only(o: &BenchOpts) -> Result<()> {
         budget_ns: cfg.plant.budget_us * 1000,
         cyclictest: None,
         notes: vec![],
+        wake: std::cell::Cell::new(o.wake),
     };
     scale::run_scale(&ctx)
 }

@@ -181,6 +181,17 @@ pub(crate) fn render(j: &BenchJson, ctx: &Ctx) -> String {
         );
     }
     for (tag, v) in &variants {
+        if let Some(b) = &v.bare_iceoryx2_socket {
+            row(
+                &mut s,
+                "bare iceoryx2, socket wake: round trip",
+                tag,
+                &b.round_trip_us,
+                count(&b.outliers, Kind::RoundTrip),
+            );
+        }
+    }
+    for (tag, v) in &variants {
         let u = &v.uds;
         row(
             &mut s,
@@ -216,6 +227,15 @@ pub(crate) fn render(j: &BenchJson, ctx: &Ctx) -> String {
             if let Some(f) = &st.state_to_fdi_us {
                 row(&mut s, "stack: state→fdi", tag, f, 0);
             }
+        }
+        if let Some(st) = &v.stack_socket {
+            row(
+                &mut s,
+                "stack, socket wake: state→torque",
+                tag,
+                &st.state_to_torque_us,
+                count(&st.outliers, Kind::RoundTrip),
+            );
         }
     }
     for inv in &j.investigation {
@@ -282,6 +302,15 @@ pub(crate) fn render(j: &BenchJson, ctx: &Ctx) -> String {
                 "  (the bar is defined with --rt)"
             }
         );
+        if let (Some(a), Some(b)) = (v.ratios.stack_vs_uds_p50, v.ratios.stack_vs_uds_p99) {
+            let _ = writeln!(
+                s,
+                "  {tag:<7} stack state→torque / Unix socket round trip = {a:.2} (p50), {b:.2} (p99) \
+                 ({} wake-ups; goal ≤ 1 both: {})",
+                v.wake,
+                if a <= 1.0 && b <= 1.0 { "met" } else { "MISSED" }
+            );
+        }
         let _ = writeln!(
             s,
             "  {tag:<7} bare iceoryx2 p99 / Unix socket p99 = {}",

@@ -251,7 +251,7 @@ pub(crate) fn run_stack(
         "--no-plots".into(),
         "--quiet".into(),
         "--wake".into(),
-        ctx.opts.wake.as_str().into(),
+        ctx.wake.get().as_str().into(),
     ];
     if rt {
         base.push("--rt".into());

@@ -40,8 +40,15 @@ pub fn run(cfg: &ControllerProcessConfig) -> anyhow::Result<ControllerStats> {
     let mut order = validate::TickOrder::default();
     let mut stats = ControllerStats::default();
 
+    // When to loan the next torque's slot: halfway through the slack of the tick just answered.
+    // Not right after the send: the plant shares this core at equal priority and runs only once
+    // this process blocks, so anything done here before blocking is inside its round trip.
+    let mut loan_at: Option<u64> = None;
     while !signals::termination_requested() {
-        let _ = bus::wait(&inbox, IDLE_WAKE);
+        let wait = loan_at.map_or(IDLE_WAKE, |t| {
+            Duration::from_nanos(t.saturating_sub(monotonic_ns())).min(IDLE_WAKE)
+        });
+        let _ = bus::wait(&inbox, wait);
         let mut newest: Option<StateSample> = None;
         while let Ok(Some(s)) = state_sub.receive() {
             let s = *s;
@@ -58,6 +65,10 @@ pub fn run(cfg: &ControllerProcessConfig) -> anyhow::Result<ControllerStats> {
         // between ticks, keeps the mapping of a joining fdi's torque connection out of the
         // round trip.
         let Some(s) = newest else {
+            if loan_at.is_some_and(|t| monotonic_ns() >= t) {
+                torque_out.loan_ahead();
+                loan_at = None;
+            }
             torque_out.update_connections();
             continue;
         };
@@ -83,6 +94,7 @@ pub fn run(cfg: &ControllerProcessConfig) -> anyhow::Result<ControllerStats> {
         // rule 3).
         torque_out.send(t).map_err(anyhow::Error::msg)?;
         stats.ticks += 1;
+        loan_at = Some(s.deadline_ns + ipc_types::TICK_NS / 2);
     }
     Ok(stats)
 }

@@ -11,7 +11,7 @@ use std::time::Duration;
 
 pub use crate::wake::WakeBackend;
 use crate::wake::{futex_config, FutexIpc};
-use std::cell::OnceCell;
+use std::cell::{Cell, OnceCell};
 
 pub type Pub<T> = Publisher<ipc::Service, T, ()>;
 pub type Sub<T> = Subscriber<ipc::Service, T, ()>;
@@ -64,6 +64,15 @@ pub enum BusError {
          stack is running in this namespace"
     )]
     QosMismatch { service: String, detail: String },
+    #[error(
+        "'{service}' is listened on with --wake {theirs} and this process has --wake {ours}: \
+         every process of one stack needs the same (run.wake in the supervisor's config)"
+    )]
+    WakeMismatch {
+        service: String,
+        ours: &'static str,
+        theirs: &'static str,
+    },
     #[error("cannot open service '{service}': {detail}")]
     Service { service: String, detail: String },
     #[error("cannot create a {port} port on '{service}': {detail}")]
@@ -308,6 +317,56 @@ impl Bus {
     }
 }
 
+impl Bus {
+    /// Listeners on `inbox` through `backend` (start-up checks and tests).
+    pub fn listeners(&self, inbox: Inbox, backend: WakeBackend) -> Result<usize, BusError> {
+        Ok(match backend {
+            WakeBackend::Socket => listeners_on(&self.node, &self.namespace, inbox),
+            WakeBackend::Futex => listeners_on(self.futex_node()?, &self.namespace, inbox),
+        })
+    }
+
+    fn check_same_wake(&self, inbox: Inbox) -> Result<(), BusError> {
+        if !matches!(inbox, Inbox::Plant | Inbox::Controller) {
+            return Ok(());
+        }
+        let socket = self.listeners(inbox, WakeBackend::Socket)?;
+        let futex = self.listeners(inbox, WakeBackend::Futex)?;
+        let (ours, theirs) = match self.wake {
+            WakeBackend::Futex => (futex, socket),
+            WakeBackend::Socket => (socket, futex),
+        };
+        if ours == 0 && theirs > 0 {
+            let other = match self.wake {
+                WakeBackend::Futex => WakeBackend::Socket,
+                WakeBackend::Socket => WakeBackend::Futex,
+            };
+            return Err(BusError::WakeMismatch {
+                service: inbox.service_name(&self.namespace),
+                ours: self.wake.as_str(),
+                theirs: other.as_str(),
+            });
+        }
+        Ok(())
+    }
+}
+
+/// Listeners on `inbox` in variant `S` (0 where the service does not exist there).
+fn listeners_on<S: iceoryx2::service::Service>(
+    node: &Node<S>,
+    namespace: &str,
+    inbox: Inbox,
+) -> usize {
+    let Ok(name) = ServiceName::new(&inbox.service_name(namespace)) else {
+        return 0;
+    };
+    node.service_builder(&name)
+        .event()
+        .open()
+        .map(|f| f.dynamic_config().number_of_listeners())
+        .unwrap_or(0)
+}
+
 /// An iceoryx2 node of variant `S` named `full`.
 fn node_named<S: iceoryx2::service::Service>(
     full: &str,
@@ -377,7 +436,12 @@ impl PortsAnnouncer {
 pub struct Outlet<T: Debug + ZeroCopySend + Copy + Stamped + 'static> {
     publisher: Pub<T>,
     waker: Waker,
+    /// A slot loaned in the sender's slack by [`Outlet::loan_ahead`], for the next send.
+    ahead: Cell<Option<Loan<T>>>,
 }
+
+type Loan<T> =
+    iceoryx2::sample_mut_uninit::SampleMutUninit<ipc::Service, std::mem::MaybeUninit<T>, ()>;
 
 impl<T: Debug + ZeroCopySend + Copy + Stamped + 'static> Outlet<T> {
     /// Publishes `value` (stamped with the send time) and wakes the receivers; returns the stamp.
@@ -390,9 +454,31 @@ impl<T: Debug + ZeroCopySend + Copy + Stamped + 'static> Outlet<T> {
 
     /// Publishes without waking anyone, for a sender whose wake-ups must wait (the plant wakes
     /// the fdi and the supervisor only after the round trip; docs/ARCHITECTURE.md, rule 3).
+    /// Writes into the slot [`Outlet::loan_ahead`] took, if there is one.
     #[inline]
-    pub fn publish(&self, value: T) -> Result<u64, String> {
-        publish(&self.publisher, value)
+    pub fn publish(&self, mut value: T) -> Result<u64, String> {
+        let Some(sample) = self.ahead.take() else {
+            return publish(&self.publisher, value);
+        };
+        let stamp = crate::time::monotonic_ns();
+        value.header_mut().stamp_ns = stamp;
+        sample
+            .write_payload(value)
+            .send()
+            .map_err(|e| format!("send failed: {e:?}"))?;
+        Ok(stamp)
+    }
+
+    /// Loans the next sample's shared-memory slot now, in the sender's slack, so that the next
+    /// send only writes and delivers. The loan is iceoryx2's most expensive step on the send
+    /// side (it reclaims the slots subscribers gave back and allocates one from the pool:
+    /// 10–15 µs of a cold-cache tick, docs/PERFORMANCE.md); taken here, it leaves the round
+    /// trip. Holds one of the publisher's two loans. A failed loan is left to the next send,
+    /// which loans (and reports the failure) itself.
+    pub fn loan_ahead(&self) {
+        let held = self.ahead.take();
+        self.ahead
+            .set(held.or_else(|| self.publisher.loan_uninit().ok()));
     }
 
     /// The publisher itself, for connection counts and start-up checks.
@@ -428,12 +514,19 @@ impl Bus {
     }
 
     /// A publisher on `topic` that wakes `inboxes` after each sample.
+    ///
+    /// Refuses to wake a round-trip inbox whose listener runs on the other wake-up backend: its
+    /// notifications would reach nobody, and every tick would miss its torque.
     pub fn outlet<T: Debug + ZeroCopySend + Copy + Stamped + 'static>(
         &self,
         topic: Topic,
         inboxes: &[Inbox],
     ) -> Result<Outlet<T>, BusError> {
+        for &i in inboxes {
+            self.check_same_wake(i)?;
+        }
         Ok(Outlet {
+            ahead: Cell::new(None),
             publisher: self.publisher::<T>(topic)?,
             waker: self.waker(inboxes)?,
         })

@@ -25,8 +25,8 @@ use core::mem::MaybeUninit;
 use core::ptr::NonNull;
 use core::sync::atomic::{AtomicU32, Ordering};
 use core::time::Duration;
-use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use iceoryx2_bb_elementary_traits::testing::abandonable::Abandonable;
+use iceoryx2_bb_elementary_traits::zero_copy_send::ZeroCopySend;
 use iceoryx2_bb_lock_free::mpmc::counting_bit_set::RelocatableCountingBitSet;
 use iceoryx2_cal::dynamic_storage::{posix_shared_memory, DynamicStorage};
 use iceoryx2_cal::event::common::EventImpl;
@@ -155,7 +155,9 @@ impl<E> FutexWaiter<E> {
                 return Ok(());
             }
             let seen = self.seen.load(Ordering::Relaxed);
-            let ts = deadline.as_ref().map_or(core::ptr::null(), |t| t as *const _);
+            let ts = deadline
+                .as_ref()
+                .map_or(core::ptr::null(), |t| t as *const _);
             // SAFETY: FUTEX_WAIT_BITSET on a valid, aligned u32 of a shared mapping, with an
             // absolute CLOCK_MONOTONIC timeout (no FUTEX_CLOCK_REALTIME) or none.
             let r = unsafe {

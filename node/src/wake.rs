@@ -85,3 +85,88 @@ impl iceoryx2::service::Service for FutexIpc {
 }
 
 impl iceoryx2::service::internal::ServiceInternal<FutexIpc> for FutexIpc {}
+
+#[cfg(test)]
+mod tests {
+    use super::WakeBackend;
+    use crate::bus::{self, Bus, Woke};
+    use ipc_types::services::Inbox;
+    use std::time::{Duration, Instant};
+
+    fn bus(tag: &str, wake: WakeBackend) -> Bus {
+        let ns = format!("wake-test-{tag}-{}", std::process::id());
+        Bus::with_wake(&ns, tag, wake).expect("bus")
+    }
+
+    #[test]
+    fn the_round_trip_inboxes_follow_the_backend_and_the_others_stay_sockets() {
+        let b = bus("routes", WakeBackend::Futex);
+        assert!(matches!(
+            b.listener(Inbox::Plant).unwrap(),
+            bus::Inboxes::Futex(_)
+        ));
+        assert!(matches!(
+            b.listener(Inbox::Controller).unwrap(),
+            bus::Inboxes::Futex(_)
+        ));
+        assert!(matches!(
+            b.listener(Inbox::Fdi).unwrap(),
+            bus::Inboxes::Socket(_)
+        ));
+        let s = bus("routes-s", WakeBackend::Socket);
+        assert!(matches!(
+            s.listener(Inbox::Plant).unwrap(),
+            bus::Inboxes::Socket(_)
+        ));
+    }
+
+    #[test]
+    fn a_futex_notification_is_kept_until_taken_and_taken_once() {
+        let b = bus("kept", WakeBackend::Futex);
+        let inbox = b.listener(Inbox::Plant).unwrap();
+        let waker = b.waker(&[Inbox::Plant]).unwrap();
+        waker.wake();
+        assert!(bus::wait(&inbox, Duration::from_secs(5)).unwrap() >= 1);
+        // Taken: a second wait has nothing and runs to its timeout.
+        let t0 = Instant::now();
+        assert_eq!(bus::wait(&inbox, Duration::from_millis(30)).unwrap(), 0);
+        assert!(t0.elapsed() >= Duration::from_millis(30));
+    }
+
+    #[test]
+    fn a_futex_wait_ends_at_the_notification_not_at_its_timeout() {
+        let b = bus("wakes", WakeBackend::Futex);
+        let inbox = b.listener(Inbox::Controller).unwrap();
+        let ns = b.namespace.clone();
+        let t = std::thread::spawn(move || {
+            let other = Bus::with_wake(&ns, "wakes-peer", WakeBackend::Futex).unwrap();
+            let w = other.waker(&[Inbox::Controller]).unwrap();
+            std::thread::sleep(Duration::from_millis(50));
+            w.wake();
+            std::thread::sleep(Duration::from_millis(100));
+        });
+        let t0 = Instant::now();
+        let n = bus::wait(&inbox, Duration::from_secs(10)).unwrap();
+        let took = t0.elapsed();
+        t.join().unwrap();
+        assert!(n >= 1, "woken without a notification");
+        assert!(
+            took >= Duration::from_millis(50) && took < Duration::from_secs(5),
+            "the wait took {took:?}: it must end with the notification sent after 50 ms"
+        );
+    }
+
+    #[test]
+    fn a_deadline_wait_on_a_futex_inbox_sleeps_to_its_deadline_or_ends_at_an_event() {
+        let b = bus("deadline", WakeBackend::Futex);
+        let inbox = b.listener(Inbox::Plant).unwrap();
+        let slack = bus::DeadlineWait::new().unwrap();
+        let d = crate::time::monotonic_ns() + 20_000_000;
+        assert_eq!(slack.until(d, &inbox), Woke::Deadline);
+        assert!(crate::time::monotonic_ns() >= d);
+        b.waker(&[Inbox::Plant]).unwrap().wake();
+        let d = crate::time::monotonic_ns() + 5_000_000_000;
+        assert_eq!(slack.until(d, &inbox), Woke::Event);
+        assert!(crate::time::monotonic_ns() < d);
+    }
+}

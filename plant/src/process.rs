@@ -223,6 +223,8 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
         sim.advance(got.torque);
         compute_ns = monotonic_ns() - c0;
         stats.ticks += 1;
+        // The slot for state k + 1, loaned now that the round trip is over.
+        p.state_out.loan_ahead();
     }
     stats.misses = sim.deadline_misses();
     Ok(stats)
@@ -249,25 +251,32 @@ fn await_torque(
     // When the plant expected to be running at the latest: right after its wake-up, then the
     // end of each wait it asks for.
     let mut expected = wake;
+    // The first look comes after the first wait: until this process blocks, the controller on
+    // its core cannot answer (equal priority), and a controller elsewhere that answered already
+    // has left a notification that ends the wait at once. An empty receive here would sit in
+    // the round trip.
+    let mut looked = false;
     loop {
-        while let Ok(Some(t)) = p.torque_sub.receive() {
-            let t = *t;
-            if validate::torque(&t).is_err() {
-                stats.rejected += 1;
-                continue;
-            }
-            if t.header.tick == k {
-                if torque_order.accept(k).is_ok() {
-                    torque = Some(t.tau);
-                    rtt = monotonic_ns().saturating_sub(stamp);
+        if looked {
+            while let Ok(Some(t)) = p.torque_sub.receive() {
+                let t = *t;
+                if validate::torque(&t).is_err() {
+                    stats.rejected += 1;
+                    continue;
                 }
-            } else if t.header.tick < k {
-                stats.late_torques += 1;
-            } else {
-                stats.rejected += 1;
+                if t.header.tick == k {
+                    if torque_order.accept(k).is_ok() {
+                        torque = Some(t.tau);
+                        rtt = monotonic_ns().saturating_sub(stamp);
+                    }
+                } else if t.header.tick < k {
+                    stats.late_torques += 1;
+                } else {
+                    stats.rejected += 1;
+                }
             }
         }
-        if !acked {
+        if !acked && looked {
             // The supervisor's acknowledgement of tick k is the gains it computed from it, which
             // take effect from k + 1. The start-up gains (history, tick 0, effective from 0) are
             // no acknowledgement: taking them for one let the plant run ahead at tick 0 and the
@@ -304,6 +313,7 @@ fn await_torque(
             budget.end - now
         };
         expected = now + wait;
+        looked = true;
         if bus::wait(&p.inbox, Duration::from_nanos(wait)).is_ok_and(|n| n == 0) && lockstep {
             p.update_connections();
         }

@@ -1,5 +1,6 @@
 //! The process set end to end: real binaries, real iceoryx2 shared memory.
 
+use ipc_types::services::Inbox;
 use report::record::Recording;
 use sim::{self, TickRecord};
 use stack_tests::*;
@@ -553,4 +554,47 @@ fn lockstep_with_the_realistic_profile_equals_the_in_process_loop() {
     let last = records.last().unwrap();
     assert_ne!(last.state.q, last.state.q_true);
     assert_recording_equals(&out, &records);
+}
+
+#[test]
+fn a_controller_with_the_other_wake_backend_is_refused_with_a_clear_error() {
+    let ns = namespace("wake-mismatch");
+    let mut plant = std::process::Command::new(bin("plant"))
+        .args(["--namespace", &ns, "--wake", "socket"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .expect("spawn plant");
+    let probe = node::bus::Bus::new(&ns, "probe").unwrap();
+    let t0 = std::time::Instant::now();
+    while probe
+        .listeners(Inbox::Plant, node::wake::WakeBackend::Socket)
+        .unwrap()
+        == 0
+    {
+        assert!(
+            t0.elapsed().as_secs() < 30,
+            "the plant's inbox never came up"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    drop(probe);
+    let o = std::process::Command::new(bin("controller"))
+        .args(["--namespace", &ns, "--wake", "futex"])
+        .env_remove("RUST_BACKTRACE")
+        .output()
+        .expect("run controller");
+    // SAFETY: kill on the pid of a child we spawned and have not reaped.
+    unsafe { libc::kill(plant.id() as i32, libc::SIGTERM) };
+    let _ = plant.wait();
+    assert!(
+        !o.status.success(),
+        "the controller ran beside a socket plant"
+    );
+    let e = stderr(&o);
+    assert!(
+        e.contains("--wake socket") && e.contains("--wake futex") && e.contains("wake/plant"),
+        "the error does not name the backends and the inbox: {e}"
+    );
+    assert!(!e.contains("panicked"), "panic instead of an error: {e}");
 }
