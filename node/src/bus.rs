@@ -272,11 +272,7 @@ impl Bus {
 
     /// This process's own inbox.
     pub fn listener(&self, inbox: Inbox) -> Result<Inboxes, BusError> {
-        let err = |e: &dyn Debug| BusError::Port {
-            service: inbox.service_name(&self.namespace),
-            port: "listener",
-            detail: format!("{e:?}"),
-        };
+        let err = |e: &dyn Debug| self.port_error(inbox, "listener", e);
         Ok(match self.backend_of(inbox) {
             WakeBackend::Socket => Inboxes::Socket(
                 Self::event(&self.node, &self.namespace, inbox)?
@@ -293,13 +289,17 @@ impl Bus {
         })
     }
 
+    fn port_error(&self, inbox: Inbox, port: &'static str, e: &dyn Debug) -> BusError {
+        BusError::Port {
+            service: inbox.service_name(&self.namespace),
+            port,
+            detail: format!("{e:?}"),
+        }
+    }
+
     /// A notifier to `inbox`.
     fn notifier(&self, inbox: Inbox) -> Result<Wake, BusError> {
-        let err = |e: &dyn Debug| BusError::Port {
-            service: inbox.service_name(&self.namespace),
-            port: "notifier",
-            detail: format!("{e:?}"),
-        };
+        let err = |e: &dyn Debug| self.port_error(inbox, "notifier", e);
         Ok(match self.backend_of(inbox) {
             WakeBackend::Socket => Wake::Socket(
                 Self::event(&self.node, &self.namespace, inbox)?

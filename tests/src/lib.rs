@@ -187,3 +187,22 @@ pub fn run_config(test: &str, cfg_text: &str, extra: &[&str]) -> (Output, PathBu
     let o = supervisor(&args);
     (o, out, ns)
 }
+
+/// Runs `bench ARGS --out OUT` and returns its `bench.json`; panics with the bench's stderr if it
+/// failed.
+pub fn run_bench(args: &[&str], out: &Path) -> serde_json::Value {
+    let o = std::process::Command::new(bin("bench"))
+        .args(args)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .expect("spawn bench");
+    assert!(
+        o.status.success(),
+        "bench {} failed: {}",
+        args.join(" "),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let text = std::fs::read_to_string(out.join("bench.json")).expect("bench.json");
+    serde_json::from_str(&text).expect("bench.json parses")
+}

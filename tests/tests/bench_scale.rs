@@ -2,14 +2,13 @@
 //! corrupted, the plots are written, and zero-copy beats the socket at 4 MiB.
 
 use stack_tests::*;
-use std::process::Command;
 
 #[test]
 #[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
 fn bench_scale_measures_every_point_without_loss_and_zero_copy_wins_at_4_mib() {
     let out = out_dir("bench-scale");
-    let o = Command::new(bin("bench"))
-        .args([
+    let v = run_bench(
+        &[
             "--scale",
             "--sched",
             "rt",
@@ -23,18 +22,9 @@ fn bench_scale_measures_every_point_without_loss_and_zero_copy_wins_at_4_mib() {
             "0,2",
             "--scale-payloads",
             "64,4M",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .expect("spawn bench");
-    assert!(
-        o.status.success(),
-        "bench --scale failed: {}",
-        String::from_utf8_lossy(&o.stderr)
+        ],
+        &out,
     );
-    let text = std::fs::read_to_string(out.join("bench.json")).expect("bench.json");
-    let v: serde_json::Value = serde_json::from_str(&text).expect("bench.json parses");
     let s = &v["scale"];
 
     let subs = s["subscribers"]["points"]
