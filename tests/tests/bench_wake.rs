@@ -39,10 +39,10 @@ fn futex_wake_ups_shorten_the_round_trip_against_sockets_in_the_same_run() {
         assert!(v[s]["ticks"].as_u64().unwrap() >= 900, "{s} ran short");
     }
     // Measured on this machine kind, futex / socket p50 in one bench run (docs/PERFORMANCE.md,
-    // "Futex wake-ups"): the stack 0.62 (10 s) and 0.67 (60 s), the bare pair 0.78 (10 s) and
-    // 0.45 (60 s). The stack's bound, 0.9, keeps a quarter of the gain as margin; a futex path
-    // that paid a socket's syscalls again would be near 1. The bare pair moves more from run to
-    // run, so it is only held to "not slower".
+    // "Futex wake-ups"): the stack 0.62 (10 s) and 0.53–0.67 (three 60 s runs), the bare pair
+    // 0.78 (10 s) and 0.45–0.78 (60 s). The stack's bound, 0.9, is a third above the largest
+    // measured ratio; a futex path that paid a socket's syscalls again would be near 1. The bare
+    // pair moves more from run to run, so it is only held to "not slower".
     assert!(
         bare <= bare_socket,
         "bare pair p50: futex {bare} µs against socket {bare_socket} µs"
