@@ -537,7 +537,10 @@ type PortFactoryPubSub<T> =
     iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>;
 
 /// Publishes a sample, stamping its header with the send time. Copies 100–200 bytes into the
-/// loaned shared-memory slot: no heap allocation.
+/// loaned shared-memory slot. No allocation of ours; iceoryx2 0.10 itself allocates one small
+/// `Rc` per loan (the sample's shared state) and frees it in `send` (seen in a perf call graph
+/// of the plant), which is one more reason for [`Outlet::loan_ahead`]: the allocation then
+/// happens in the slack, only the free stays in the round trip.
 #[inline]
 pub fn publish<T: Debug + ZeroCopySend + Copy + Stamped>(
     publisher: &Pub<T>,
