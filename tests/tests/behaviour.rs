@@ -177,8 +177,12 @@ fn an_fdi_restart_keeps_the_ftc_rule_in_force_until_the_new_fdi_alarms() {
     // 10 s. The new fdi sees a healthy arm and says "no alarm" from its first outputs on: as
     // documented (docs/RELIABILITY.md), that silence is not taken as a cleared fault, so the
     // compensation stays. (A fault still in force is re-detected within a tick or two by either
-    // method, which would not exercise the rule.)
-    let text = "[run]\nclock = \"lockstep\"\nduration = 16.0\nftc = \"comp\"\n\
+    // method, which would not exercise the rule.) The restart's backoff and start-up take wall
+    // time while lockstep runs on at full speed without an fdi, so the faster the round trip,
+    // the more ticks pass before the new fdi answers: measured 476 ticks with futex wake-ups and
+    // 365 with sockets (quiet machine), which left 137 of the 600 ticks a 16 s run had after the
+    // kill (a CI failure). The run goes on to 30 s: 2 000 ticks after the kill.
+    let text = "[run]\nclock = \"lockstep\"\nduration = 30.0\nftc = \"comp\"\n\
                 [scenario]\nfaults = [{ time = 3.0, joint = 1, alpha = 0.5 }, \
                 { time = 9.0, joint = 1, alpha = 0.0 }]\n\
                 process_faults = [{ time = 10.0, target = \"fdi\", kind = \"kill\" }]\n";
