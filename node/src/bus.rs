@@ -131,9 +131,10 @@ impl Bus {
     /// The backend `inbox` runs on: the round trip's two inboxes on [`Bus::wake`], the rest on
     /// sockets (their wake-ups are outside state→torque, and external peers listen there).
     pub fn backend_of(&self, inbox: Inbox) -> WakeBackend {
-        match inbox {
-            Inbox::Plant | Inbox::Controller => self.wake,
-            _ => WakeBackend::Socket,
+        if on_round_trip(inbox) {
+            self.wake
+        } else {
+            WakeBackend::Socket
         }
     }
 
@@ -327,20 +328,11 @@ impl Bus {
     }
 
     fn check_same_wake(&self, inbox: Inbox) -> Result<(), BusError> {
-        if !matches!(inbox, Inbox::Plant | Inbox::Controller) {
+        if !on_round_trip(inbox) {
             return Ok(());
         }
-        let socket = self.listeners(inbox, WakeBackend::Socket)?;
-        let futex = self.listeners(inbox, WakeBackend::Futex)?;
-        let (ours, theirs) = match self.wake {
-            WakeBackend::Futex => (futex, socket),
-            WakeBackend::Socket => (socket, futex),
-        };
-        if ours == 0 && theirs > 0 {
-            let other = match self.wake {
-                WakeBackend::Futex => WakeBackend::Socket,
-                WakeBackend::Socket => WakeBackend::Futex,
-            };
+        let other = self.wake.other();
+        if self.listeners(inbox, self.wake)? == 0 && self.listeners(inbox, other)? > 0 {
             return Err(BusError::WakeMismatch {
                 service: inbox.service_name(&self.namespace),
                 ours: self.wake.as_str(),
@@ -349,6 +341,12 @@ impl Bus {
         }
         Ok(())
     }
+}
+
+/// The plant's and the controller's inboxes: the two wake-ups inside state→torque, the only
+/// ones that follow [`Bus::wake`].
+fn on_round_trip(inbox: Inbox) -> bool {
+    matches!(inbox, Inbox::Plant | Inbox::Controller)
 }
 
 /// Listeners on `inbox` in variant `S` (0 where the service does not exist there).
@@ -462,17 +460,15 @@ impl<T: Debug + ZeroCopySend + Copy + Stamped + 'static> Outlet<T> {
         };
         let stamp = crate::time::monotonic_ns();
         value.header_mut().stamp_ns = stamp;
-        sample
-            .write_payload(value)
-            .send()
-            .map_err(|e| format!("send failed: {e:?}"))?;
+        write_and_send(sample, value)?;
         Ok(stamp)
     }
 
     /// Loans the next sample's shared-memory slot now, in the sender's slack, so that the next
     /// send only writes and delivers. The loan is iceoryx2's most expensive step on the send
-    /// side (it reclaims the slots subscribers gave back and allocates one from the pool:
-    /// 10–15 µs of a cold-cache tick, docs/PERFORMANCE.md); taken here, it leaves the round
+    /// side (it reclaims the slots subscribers gave back and allocates one from the pool: 17.5 %
+    /// of the bench pair's CPU in a perf profile, about 14 µs a loan at that tick's CPU time,
+    /// docs/PERFORMANCE.md); taken here, it leaves the round
     /// trip. Holds one of the publisher's two loans. A failed loan is left to the next send,
     /// which loans (and reports the failure) itself.
     pub fn loan_ahead(&self) {
@@ -551,11 +547,18 @@ pub fn publish<T: Debug + ZeroCopySend + Copy + Stamped>(
     let sample = publisher
         .loan_uninit()
         .map_err(|e| format!("loan failed: {e:?}"))?;
+    write_and_send(sample, value)?;
+    Ok(stamp)
+}
+
+/// Writes a stamped `value` into a loaned slot and delivers it.
+#[inline]
+fn write_and_send<T: Debug + ZeroCopySend + Copy>(sample: Loan<T>, value: T) -> Result<(), String> {
     sample
         .write_payload(value)
         .send()
-        .map_err(|e| format!("send failed: {e:?}"))?;
-    Ok(stamp)
+        .map(|_| ())
+        .map_err(|e| format!("send failed: {e:?}"))
 }
 
 /// Waits on an inbox for at most `timeout`, returning how many notifications arrived. Only

@@ -42,6 +42,13 @@ impl WakeBackend {
             WakeBackend::Socket => "socket",
         }
     }
+
+    pub fn other(self) -> Self {
+        match self {
+            WakeBackend::Futex => WakeBackend::Socket,
+            WakeBackend::Socket => WakeBackend::Futex,
+        }
+    }
 }
 
 /// File prefix of [`FutexIpc`]'s resources (iceoryx2's own is `iox2_`).
