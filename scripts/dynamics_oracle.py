@@ -18,8 +18,8 @@ OUT.csv (header row) holds, per state row:
                   damping, friction loss, stiffness zeroed and contacts, limits, equality
                   constraints disabled: the rigid-body forward dynamics alone.
 
-`--bench` instead prints Pinocchio's per-call time (rnea, crba, aba, and M, h + Cholesky solve)
-with the Python call overhead measured on a no-op binding call and subtracted.
+`--bench` instead prints Pinocchio's per-call time of rnea and aba (its own C++ batch loops)
+and crba (through the binding, the overhead of a no-op binding call subtracted).
 
 Robot and gravity: Pinocchio's and MuJoCo's defaults, 9.81 m/s² along −z, as the Rust side.
 Used by robot/tests/oracle.rs and the dynamics bench; needs `pin` and `mujoco` (.ci/run).
@@ -151,40 +151,56 @@ def header(n):
 
 
 def bench(urdf_text, joints, states, reps):
-    """Per-call ns of Pinocchio's algorithms through the binding, overhead subtracted."""
+    """Per-call ns of Pinocchio's algorithms, best of many rounds (a shared machine disturbs
+    most of them).
+
+    RNEA and ABA run in Pinocchio's own C++ batch loops (rneaInParallel, abaInParallel, one
+    thread, the states as columns): no Python in the timed loop. CRBA has no batch loop: it is
+    timed per call through the binding, minus the binding's overhead measured on a no-op call
+    (pin.neutral) in the same run.
+    """
     import pinocchio as pin
 
     model, idx, qidx = pinocchio_model(urdf_text, joints)
     data = model.createData()
     n = len(joints)
-    xs = []
-    for s in states[:64]:
+    cols = []
+    for s in states:
         q, qd, qdd, tau = (s[k * n:(k + 1) * n] for k in range(4))
         qp = pin_config(model, qidx, q)
         qdp, qddp, taup = (np.zeros(model.nv) for _ in range(3))
         qdp[idx], qddp[idx], taup[idx] = qd, qdd, tau
-        xs.append((qp, qdp, qddp, taup))
+        cols.append((qp, qdp, qddp, taup))
+    reps_batch = max(1, 4096 // len(cols))
+    Q, V, A, T = (np.asfortranarray(np.tile(np.stack([c[k] for c in cols], axis=1), reps_batch))
+                  for k in range(4))
+    batch = Q.shape[1]
+    pool = pin.ModelPool(model, 1)
 
-    def per_call(fn):
+    def best_batch(fn, rounds=40):
         best = float("inf")
-        for _ in range(7):
+        for _ in range(rounds):
             t0 = time.perf_counter_ns()
-            for _ in range(reps // len(xs)):
-                for x in xs:
-                    fn(*x)
-            best = min(best, (time.perf_counter_ns() - t0) / (reps // len(xs) * len(xs)))
+            fn()
+            best = min(best, (time.perf_counter_ns() - t0) / batch)
         return best
 
-    # The binding's fixed cost: a call into the same module that computes (almost) nothing,
-    # with the same four-array argument list shape the timed calls pass.
-    overhead = per_call(lambda q, v, a, t: pin.neutral(model))
-    out = {
+    def per_call(fn, rounds=40):
+        best = float("inf")
+        for _ in range(rounds):
+            t0 = time.perf_counter_ns()
+            for x in cols:
+                fn(*x)
+            best = min(best, (time.perf_counter_ns() - t0) / len(cols))
+        return best
+
+    overhead = per_call(lambda q, v, a, t: pin.neutral(model), rounds=200)
+    return {
         "overhead": overhead,
-        "rnea": per_call(lambda q, v, a, t: pin.rnea(model, data, q, v, a)) - overhead,
-        "crba": per_call(lambda q, v, a, t: pin.crba(model, data, q)) - overhead,
-        "aba": per_call(lambda q, v, a, t: pin.aba(model, data, q, v, t)) - overhead,
+        "rnea": best_batch(lambda: pin.rneaInParallel(1, pool, Q, V, A)),
+        "crba": per_call(lambda q, v, a, t: pin.crba(model, data, q), rounds=200) - overhead,
+        "aba": best_batch(lambda: pin.abaInParallel(1, pool, Q, V, T)),
     }
-    return out
 
 
 def main():
