@@ -4,6 +4,7 @@
 
 pub mod config;
 pub mod ctl;
+pub mod robot_cli;
 pub mod role;
 pub mod run;
 pub mod soak;

@@ -119,6 +119,11 @@ enum Cmd {
         #[arg(long)]
         duration: Option<f64>,
     },
+    /// A robot model from its URDF: the chain, inverse and forward dynamics, mass matrix.
+    Robot {
+        #[command(subcommand)]
+        cmd: supervisor::robot_cli::RobotCmd,
+    },
     /// Talk to a running supervisor.
     Ctl {
         #[command(subcommand)]
@@ -201,6 +206,7 @@ fn real_main() -> anyhow::Result<()> {
             robot,
             duration,
         } => monitor_cmd(&zenoh, robot, duration),
+        Cmd::Robot { cmd } => supervisor::robot_cli::run(&cmd),
         Cmd::Config => {
             print!("{}", supervisor::config::DEFAULT_TOML);
             Ok(())

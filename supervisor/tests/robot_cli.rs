@@ -1,0 +1,254 @@
+//! `supervisor robot`: a round trip id → fd through CSV files returns the accelerations it
+//! started from, `mass` agrees with `id`, and bad input is one error line naming the file and
+//! the line, with a non-zero exit.
+
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn supervisor(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_supervisor"))
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("robot-cli-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn read(p: &std::path::Path) -> (String, Vec<Vec<f64>>) {
+    let t = std::fs::read_to_string(p).unwrap();
+    let mut l = t.lines();
+    let h = l.next().unwrap().to_string();
+    let rows = l
+        .map(|r| r.split(',').map(|x| x.parse().unwrap()).collect())
+        .collect();
+    (h, rows)
+}
+
+fn error_line(o: &Output) -> String {
+    assert!(!o.status.success(), "exit 0 for bad input");
+    let e = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(e.lines().count(), 1, "one error line: {e}");
+    e
+}
+
+#[test]
+fn id_then_fd_returns_the_accelerations() {
+    let d = dir("roundtrip");
+    let urdf = concat!(env!("CARGO_MANIFEST_DIR"), "/../robots/panda.urdf");
+    let mut text = String::new();
+    let cols = ["q", "qd", "qdd"];
+    let header: Vec<String> = cols
+        .iter()
+        .flat_map(|p| (1..=7).map(move |i| format!("{p}{i}")))
+        .collect();
+    text += &(header.join(",") + "\n");
+    for k in 0..50 {
+        let row: Vec<String> = (0..21)
+            .map(|i| {
+                let x = ((k * 21 + i) as f64 * 0.618).sin();
+                // q4 of the Panda lives in [-3.07, -0.07]: keep the states inside the limits.
+                if i == 3 {
+                    format!("{}", -1.5 + 0.5 * x)
+                } else {
+                    format!("{x}")
+                }
+            })
+            .collect();
+        text += &(row.join(",") + "\n");
+    }
+    let states = d.join("states.csv");
+    std::fs::write(&states, &text).unwrap();
+    let tau = d.join("tau.csv");
+    let o = supervisor(&[
+        "robot",
+        "id",
+        "--urdf",
+        urdf,
+        "--tip",
+        "panda_hand_tcp",
+        "--csv",
+        states.to_str().unwrap(),
+        "--out",
+        tau.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (h, taus) = read(&tau);
+    assert_eq!(h, "tau1,tau2,tau3,tau4,tau5,tau6,tau7");
+    assert_eq!(taus.len(), 50);
+    // 17 significant digits: every value round-trips.
+    let first = std::fs::read_to_string(&tau)
+        .unwrap()
+        .lines()
+        .nth(1)
+        .unwrap()
+        .to_string();
+    assert!(
+        first
+            .split(',')
+            .all(|c| c.split('e').next().unwrap().trim_start_matches('-').len() == 18),
+        "{first}"
+    );
+    // fd's input: q, qd from the states, tau from id.
+    let (_, xs) = read(&states);
+    let mut fd_in = String::new();
+    let names: Vec<String> = ["q", "qd", "tau"]
+        .iter()
+        .flat_map(|p| (1..=7).map(move |i| format!("{p}{i}")))
+        .collect();
+    fd_in += &(names.join(",") + "\n");
+    for (x, t) in xs.iter().zip(&taus) {
+        let row: Vec<String> = x[..14]
+            .iter()
+            .chain(t)
+            .map(|v| format!("{v:.16e}"))
+            .collect();
+        fd_in += &(row.join(",") + "\n");
+    }
+    let fd_csv = d.join("fd-in.csv");
+    std::fs::write(&fd_csv, fd_in).unwrap();
+    let qdd = d.join("qdd.csv");
+    let o = supervisor(&[
+        "robot",
+        "fd",
+        "--robot",
+        "panda",
+        "--csv",
+        fd_csv.to_str().unwrap(),
+        "--out",
+        qdd.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (h, qdds) = read(&qdd);
+    assert_eq!(h, "qdd1,qdd2,qdd3,qdd4,qdd5,qdd6,qdd7");
+    let mut worst = 0.0f64;
+    for (x, a) in xs.iter().zip(&qdds) {
+        for i in 0..7 {
+            worst = worst.max((a[i] - x[14 + i]).abs());
+        }
+    }
+    eprintln!("fd(id(qdd)) − qdd: max {worst:.2e} rad/s²");
+    // Measured 8.5e-14 rad/s² through the 17-digit text; the bound is 100× that.
+    assert!(worst < 1e-11, "fd(id(qdd)) differs from qdd by {worst:e}");
+    // mass: symmetric with a positive diagonal, M's names row-major.
+    let qs = d.join("q.csv");
+    let qtext: String = std::iter::once(
+        (1..=7)
+            .map(|i| format!("q{i}"))
+            .collect::<Vec<_>>()
+            .join(","),
+    )
+    .chain(xs.iter().map(|x| {
+        x[..7]
+            .iter()
+            .map(|v| v.to_string())
+            .collect::<Vec<_>>()
+            .join(",")
+    }))
+    .collect::<Vec<_>>()
+    .join("\n");
+    std::fs::write(&qs, qtext).unwrap();
+    let m = d.join("m.csv");
+    let o = supervisor(&[
+        "robot",
+        "mass",
+        "--robot",
+        "panda",
+        "--csv",
+        qs.to_str().unwrap(),
+        "--out",
+        m.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (h, ms) = read(&m);
+    assert!(h.starts_with("m11,m12,") && h.ends_with(",m77"), "{h}");
+    for row in &ms {
+        assert_eq!(row.len(), 49);
+        for i in 0..7 {
+            assert!(row[i * 7 + i] > 0.0);
+            for j in 0..7 {
+                assert_eq!(row[i * 7 + j], row[j * 7 + i]);
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}
+
+#[test]
+fn bad_input_is_one_error_line_naming_file_and_line() {
+    let d = dir("bad");
+    let p = |n: &str| d.join(n).to_str().unwrap().to_string();
+    let out = p("out.csv");
+    // A missing URDF.
+    let e = error_line(&supervisor(&[
+        "robot",
+        "info",
+        "--urdf",
+        "/no/such/arm.urdf",
+    ]));
+    assert!(e.contains("cannot read /no/such/arm.urdf"), "{e}");
+    // A tip that does not exist.
+    let e = error_line(&supervisor(&[
+        "robot", "info", "--robot", "ur5", "--tip", "hand",
+    ]));
+    assert!(e.contains("tip link 'hand' does not exist"), "{e}");
+    // A URDF with a loop.
+    let looped = r#"<robot name="r">
+      <link name="a"/><link name="b"/>
+      <joint name="j1" type="revolute"><parent link="a"/><child link="b"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+      <joint name="j2" type="revolute"><parent link="b"/><child link="a"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+    </robot>"#;
+    std::fs::write(p("loop.urdf"), looped).unwrap();
+    let e = error_line(&supervisor(&["robot", "info", "--urdf", &p("loop.urdf")]));
+    assert!(e.contains("loop.urdf") && e.contains("loop"), "{e}");
+    // A CSV with the wrong column count on line 3.
+    std::fs::write(p("short.csv"), "q1,q2\n0.1,0.2\n0.3\n").unwrap();
+    let e = error_line(&supervisor(&[
+        "robot",
+        "mass",
+        "--robot",
+        "paper-2link",
+        "--csv",
+        &p("short.csv"),
+        "--out",
+        &out,
+    ]));
+    assert!(e.contains("short.csv:3: 1 values, want 2"), "{e}");
+    // A non-finite value.
+    std::fs::write(p("nan.csv"), "q1,q2\n0.1,NaN\n").unwrap();
+    let e = error_line(&supervisor(&[
+        "robot",
+        "mass",
+        "--robot",
+        "paper-2link",
+        "--csv",
+        &p("nan.csv"),
+        "--out",
+        &out,
+    ]));
+    assert!(
+        e.contains("nan.csv:2: column q2 is NaN: must be finite"),
+        "{e}"
+    );
+    // A header that names other columns.
+    std::fs::write(p("hdr.csv"), "q1,qd1\n0.1,0.2\n").unwrap();
+    let e = error_line(&supervisor(&[
+        "robot",
+        "mass",
+        "--robot",
+        "paper-2link",
+        "--csv",
+        &p("hdr.csv"),
+        "--out",
+        &out,
+    ]));
+    assert!(e.contains("hdr.csv:1: column 2 is 'qd1', want 'q2'"), "{e}");
+    assert!(
+        !d.join("out.csv").exists(),
+        "no output written for bad input"
+    );
+    let _ = std::fs::remove_dir_all(&d);
+}
