@@ -1,5 +1,7 @@
 //! Forward dynamics by the articulated-body algorithm (RBDA Table 7.1), O(n), in body
 //! coordinates with 6×6 articulated inertias on the stack.
+// The loops index several per-body arrays by body number, as RBDA's tables do.
+#![allow(clippy::needless_range_loop)]
 
 use crate::spatial::{Force, Motion, V3};
 use crate::{Robot, Workspace};

@@ -185,7 +185,7 @@ pub(crate) fn extract(t: &Tree, tip: Option<&str>, source: &str) -> Result<Chain
     let mut links = Vec::with_capacity(t.links.len());
     for (li, link) in t.links.iter().enumerate() {
         let (b, at) = owner[li];
-        if b > 0 && link.mass > 0.0 || b > 0 && link.inertia.abs().max() > 0.0 {
+        if b > 0 && (link.mass > 0.0 || link.inertia.abs().max() > 0.0) {
             let com = at.then(&link.com);
             let ic = com.rot * link.inertia * com.rot.transpose();
             let lump = Inertia::from_com(link.mass, &com.pos, &ic);

@@ -1,5 +1,7 @@
 //! The joint-space inertia matrix by the composite-rigid-body algorithm (RBDA Table 6.2), and
 //! the Cholesky solve of M q̈ = τ − h that is the alternative to the ABA.
+// The loops index several per-body arrays by body number, as RBDA's tables do.
+#![allow(clippy::needless_range_loop)]
 
 use crate::spatial::Force;
 use crate::{Robot, Workspace, MAX_JOINTS};
@@ -13,7 +15,7 @@ pub(crate) fn cholesky_in_place(a: &mut [f64], n: usize) -> Result<(), usize> {
             d -= a[j * n + k] * a[j * n + k];
         }
         // Relative to the diagonal entry: a massless chain end leaves round-off, not zero.
-        if !(d > 1e-12 * a[j * n + j].abs().max(f64::MIN_POSITIVE)) {
+        if d.is_nan() || d <= 1e-12 * a[j * n + j].abs().max(f64::MIN_POSITIVE) {
             return Err(j);
         }
         let d = d.sqrt();
@@ -58,7 +60,7 @@ impl Robot {
             ws.ic[i] = self.bodies[i].inertia;
         }
         for i in (1..n).rev() {
-            let up = ws.ic[i].to_parent(&ws.x[i]);
+            let up = ws.ic[i].in_parent(&ws.x[i]);
             ws.ic[i - 1] = ws.ic[i - 1].add(&up);
         }
         for i in 0..n {

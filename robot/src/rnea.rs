@@ -1,5 +1,7 @@
 //! Inverse dynamics by the recursive Newton–Euler algorithm (Featherstone, RBDA Table 5.1),
 //! in body coordinates, gravity as a fictitious upward acceleration of the base.
+// The loops index several per-body arrays by body number, as RBDA's tables do.
+#![allow(clippy::needless_range_loop)]
 
 use crate::spatial::{Motion, V3};
 use crate::{Robot, Workspace};

@@ -241,7 +241,7 @@ impl Inertia {
     }
 
     /// This inertia, given in child coordinates, expressed in the parent's: Xᵀ I X.
-    pub fn to_parent(&self, x: &Xform) -> Inertia {
+    pub fn in_parent(&self, x: &Xform) -> Inertia {
         let hh = x.e.tr_mul(&self.h);
         let ii = x.e.tr_mul(&(self.i * x.e));
         let rx = skew(&x.r);
@@ -287,7 +287,7 @@ mod tests {
             r: V3::new(0.4, 0.1, -0.7),
         };
         let want = x.to_mat6().transpose() * body.to_mat6() * x.to_mat6();
-        let got = body.to_parent(&x).to_mat6();
+        let got = body.in_parent(&x).to_mat6();
         assert!((want - got).abs().max() < 1e-14, "{want} vs {got}");
     }
 

@@ -23,7 +23,7 @@ fn state(
         let (lo, hi) = if j.lower.is_finite() {
             (j.lower, j.upper)
         } else {
-            (-3.14, 3.14)
+            (-std::f64::consts::PI, std::f64::consts::PI)
         };
         q[i] = rng.random_range(lo..=hi);
         qd[i] = rng.random_range(-2.0..2.0);
