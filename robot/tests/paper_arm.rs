@@ -48,6 +48,47 @@ fn urdf_path_equals_the_closed_forms() {
     assert!(worst_g <= 1e-12, "G {worst_g:e}");
 }
 
+/// What switching the plant to the URDF path would change: q̈ from `forward_dynamics` against
+/// `ArmParams::forward` (the plant's eq. 6 with k = 1), and how many entries are bit-equal.
+#[test]
+fn forward_dynamics_equal_the_plants_closed_form() {
+    let r = Robot::shipped("paper-2link", &Options::default()).unwrap();
+    let p = ArmParams::default();
+    let mut ws = Workspace::new();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(24);
+    let (mut worst_aba, mut worst_chol, mut same, mut total) = (0.0f64, 0.0f64, 0usize, 0usize);
+    for _ in 0..10_000 {
+        let q = [rng.random_range(-4.0..4.0), rng.random_range(-4.0..4.0)];
+        let qd = [rng.random_range(-5.0..5.0), rng.random_range(-5.0..5.0)];
+        let tau = [rng.random_range(-60.0..60.0), rng.random_range(-30.0..30.0)];
+        let want = p.forward(
+            &Vector2::from(q),
+            &Vector2::from(qd),
+            &Vector2::from(tau),
+            &[1.0; 3],
+        );
+        let (mut a, mut c) = ([0.0; 2], [0.0; 2]);
+        r.forward_dynamics(&mut ws, &q, &qd, &tau, &mut a);
+        r.forward_dynamics_cholesky(&mut ws, &q, &qd, &tau, &mut c);
+        for i in 0..2 {
+            worst_aba = worst_aba.max(rel(a[i], want[i]));
+            worst_chol = worst_chol.max(rel(c[i], want[i]));
+            same += (a[i] == want[i]) as usize;
+            total += 1;
+        }
+    }
+    eprintln!(
+        "paper arm q̈, URDF vs ArmParams::forward: max rel ABA {worst_aba:.3e}, Cholesky \
+         {worst_chol:.3e}; ABA bit-equal in {same} of {total} entries"
+    );
+    // Measured 2.9e-13 (ABA) and 2.1e-13 (Cholesky) near M's singular pose (q2 ≈ 0, where the
+    // closed form's 2×2 inverse and the recursions round differently); 1e-11 leaves 35×.
+    assert!(
+        worst_aba <= 1e-11 && worst_chol <= 1e-11,
+        "{worst_aba:e} {worst_chol:e}"
+    );
+}
+
 #[test]
 fn tip_is_at_the_end_of_the_second_link() {
     let r = Robot::shipped("paper-2link", &Options::default()).unwrap();
