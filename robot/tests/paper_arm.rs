@@ -81,10 +81,10 @@ fn forward_dynamics_equal_the_plants_closed_form() {
         "paper arm q̈, URDF vs ArmParams::forward: max rel ABA {worst_aba:.3e}, Cholesky \
          {worst_chol:.3e}; ABA bit-equal in {same} of {total} entries"
     );
-    // Measured 2.9e-13 (ABA) and 2.1e-13 (Cholesky) near M's singular pose (q2 ≈ 0, where the
-    // closed form's 2×2 inverse and the recursions round differently); 1e-11 leaves 35×.
+    // Measured 1.7e-14 (ABA) and 2.5e-14 (Cholesky): the recursions and the closed form's
+    // 2×2 inverse round differently, so 29 % of the entries are bit-equal. Bound: 40×.
     assert!(
-        worst_aba <= 1e-11 && worst_chol <= 1e-11,
+        worst_aba <= 1e-12 && worst_chol <= 1e-12,
         "{worst_aba:e} {worst_chol:e}"
     );
 }
