@@ -28,9 +28,10 @@ TICK_TOPICS = ("/state", "/torque", "/fdi", "/gains")
 
 
 def read_mcap(path):
-    """All messages in file order, the metadata records, the attachments' names, and whether the
-    file is complete (has its footer)."""
-    schemas, channels, messages, metadata, attachments = {}, {}, [], {}, []
+    """The JSON messages in file order, the metadata records, the attachments' names, whether the
+    file is complete (has its footer), the JSON Schemas by topic and the count of each ROS 2
+    (CDR) channel's messages."""
+    schemas, channels, messages, metadata, attachments, ros2 = {}, {}, [], {}, [], {}
     complete = True
     with open(path, "rb") as f:
         try:
@@ -41,6 +42,10 @@ def read_mcap(path):
                     channels[r.id] = r
                 elif isinstance(r, Message):
                     ch = channels[r.channel_id]
+                    if ch.message_encoding != "json":
+                        # The ROS 2 channels (CDR): scripts/ros2_bag_check.py reads those.
+                        ros2[ch.topic] = ros2.get(ch.topic, 0) + 1
+                        continue
                     messages.append(
                         (ch.topic, r.log_time, r.publish_time, json.loads(r.data))
                     )
@@ -50,10 +55,17 @@ def read_mcap(path):
                     attachments.append(r.name)
         except EndOfFile:
             complete = False
+    # The JSON channels have no schema record (a ROS 2 reader would refuse a jsonschema one):
+    # their JSON Schemas are the `json_schemas` metadata.
+    in_meta = metadata.get("json_schemas", {})
     schema_of = {
-        ch.topic: json.loads(schemas[ch.schema_id].data) for ch in channels.values()
+        ch.topic: json.loads(
+            schemas[ch.schema_id].data if ch.schema_id else in_meta[ch.topic]
+        )
+        for ch in channels.values()
+        if ch.message_encoding == "json"
     }
-    return messages, metadata, attachments, complete, schema_of
+    return messages, metadata, attachments, complete, schema_of, ros2
 
 
 def lookup(msg, path):
@@ -203,11 +215,12 @@ def main():
         help="with --compare: the MCAP may hold only the CSV's first ticks (a killed run)",
     )
     a = ap.parse_args()
-    messages, metadata, attachments, complete, schema_of = read_mcap(a.mcap)
+    messages, metadata, attachments, complete, schema_of, ros2 = read_mcap(a.mcap)
     table = to_table(messages, metadata)
     topics = {}
     for topic, *_ in messages:
         topics[topic] = topics.get(topic, 0) + 1
+    topics.update(ros2)
     ticks = table["tick"]
     print(
         json.dumps(

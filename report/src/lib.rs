@@ -8,3 +8,4 @@ pub mod mcap;
 pub mod metrics;
 pub mod plots;
 pub mod record;
+pub mod ros2;

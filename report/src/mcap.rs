@@ -15,6 +15,7 @@
 
 use crate::channels::{self, Bands, Event, EventTracker};
 use crate::record::Recording;
+use crate::ros2;
 use ipc_types::FaultCommand;
 use sim::TickRecord;
 use std::collections::BTreeMap;
@@ -105,6 +106,8 @@ pub enum McapError {
     },
     #[error("writing the MCAP recording")]
     Write(#[from] ::mcap::McapError),
+    #[error("encoding a ROS 2 message")]
+    Ros2(#[from] crate::ros2::Ros2Error),
     #[error("{path}: message {index} on {topic} is not the JSON of its schema: {detail}")]
     Message {
         path: String,
@@ -143,6 +146,8 @@ struct Ids {
     timing: u16,
     bands: u16,
     events: u16,
+    joint_states: u16,
+    effort_command: u16,
 }
 
 /// Writes `recording.mcap` as the run goes.
@@ -182,17 +187,44 @@ impl McapRecorder {
             // would leave a chunk of length u64::MAX at the tail of a killed writer's file,
             // which readers refuse, instead of a tail they can drop.
             .disable_seeking(true)
-            .profile("");
+            // A ROS 2 bag (rosbags refuses any other profile) with two standard channels.
+            .profile("ros2");
         let mut w = opts.create(BufWriter::with_capacity(256 * 1024, file))?;
-        let mut add = |topic: &str, name: &str, schema: &str| -> Result<u16, McapError> {
-            let sid = w.add_schema(name, "jsonschema", schema.as_bytes())?;
-            Ok(w.add_channel(sid, topic, "json", &BTreeMap::new())?)
-        };
+        // The stack's own channels are JSON without a schema record (schema id 0, which the
+        // MCAP spec allows for JSON and Foxglove plots as any JSON): ROS 2 readers know only
+        // ros2msg/ros2idl schemas and refuse a file that has a jsonschema one, while they skip a
+        // schemaless channel. The JSON Schemas travel in the `json_schemas` metadata instead.
         let ch = channels::all();
         let mut ids = [0u16; 8];
-        for (i, (topic, name, schema)) in ch.iter().enumerate() {
-            ids[i] = add(topic, name, schema)?;
+        for (i, (topic, _, _)) in ch.iter().enumerate() {
+            ids[i] = w.add_channel(0, topic, "json", &BTreeMap::new())?;
         }
+        let ros = |w: &mut ::mcap::Writer<_>, topic, ty, def: &str| -> Result<u16, McapError> {
+            let sid = w.add_schema(ty, "ros2msg", def.as_bytes())?;
+            // rosbag2 tells the QoS a topic was offered with; an empty list is "unknown".
+            let meta = BTreeMap::from([("offered_qos_profiles".to_string(), String::new())]);
+            Ok(w.add_channel(sid, topic, "cdr", &meta)?)
+        };
+        let joint_states = ros(
+            &mut w,
+            ros2::JOINT_STATES,
+            ros2::JOINT_STATE_TYPE,
+            ros2::JOINT_STATE_MSGDEF,
+        )?;
+        let effort_command = ros(
+            &mut w,
+            ros2::EFFORT_COMMAND,
+            ros2::FLOAT64_MULTI_ARRAY_TYPE,
+            ros2::FLOAT64_MULTI_ARRAY_MSGDEF,
+        )?;
+        let schemas: BTreeMap<String, String> = ch
+            .iter()
+            .map(|(topic, _, schema)| (topic.to_string(), schema.clone()))
+            .collect();
+        w.write_metadata(&::mcap::records::Metadata {
+            name: "json_schemas".into(),
+            metadata: schemas,
+        })?;
         let ids = Ids {
             state: ids[0],
             torque: ids[1],
@@ -202,6 +234,8 @@ impl McapRecorder {
             timing: ids[5],
             bands: ids[6],
             events: ids[7],
+            joint_states,
+            effort_command,
         };
         let wall = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
@@ -292,6 +326,23 @@ impl McapRecorder {
         let g = r.gains.header.stamp_ns;
         channels::GAINS.encode(&r.gains, &mut self.buf);
         self.put(self.ids.gains, g, g)?;
+        // The same tick as the ROS 2 messages a ROS user's tools read (crate::ros2).
+        ros2::encode_joint_state(
+            self.wall(stamp),
+            &s.q,
+            &s.qd,
+            &s.tau_applied_prev,
+            &mut self.buf,
+        )?;
+        self.put(self.ids.joint_states, stamp, seen.state_ns)?;
+        if torque_present {
+            ros2::encode_effort_command(&r.torque.tau, &mut self.buf)?;
+            self.put(
+                self.ids.effort_command,
+                r.torque.header.stamp_ns,
+                seen.torque_ns,
+            )?;
+        }
         channels::TIMING.encode(s, &mut self.buf);
         self.put(self.ids.timing, stamp, seen.state_ns)?;
         if s.header.tick.checked_rem(channels::BANDS_EVERY) == Some(0) && self.bands.is_some() {
