@@ -56,9 +56,12 @@ def main():
         problems.append(f"{len(states)} joint states for {len(rows)} CSV rows")
     if len(commands) != len(with_torque):
         problems.append(f"{len(commands)} commands for {len(with_torque)} rows with a torque")
+    # header.stamp is the tick's time on the stack's grid: the first stamp plus the simulated time.
+    ns = lambda t: round(float(t) * 1e9)
     for (t, stamp, m), row in zip(states, rows):
-        if stamp != t:
-            problems.append(f"tick {row['tick']}: header.stamp {stamp} != log time {t}")
+        want = states[0][1] - ns(rows[0]["t"]) + ns(row["t"])
+        if stamp != want:
+            problems.append(f"tick {row['tick']}: header.stamp {stamp} != {want} (t = {row['t']} s)")
         for j in (0, 1):
             for field, col in (
                 ("position", "q"),

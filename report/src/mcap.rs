@@ -164,6 +164,10 @@ pub struct McapRecorder {
     pending: Vec<Event>,
     bands: Option<fdi::detect::Thresholds>,
     ticks: u64,
+    /// Wall ns of the first tick's deadline, and that tick's simulated time: the origin of the
+    /// ROS 2 stamps.
+    sim_origin_ns: Option<u64>,
+    first_t: Option<f64>,
 }
 
 impl McapRecorder {
@@ -284,6 +288,8 @@ impl McapRecorder {
             pending: Vec::with_capacity(8),
             bands,
             ticks: 0,
+            sim_origin_ns: None,
+            first_t: None,
         })
     }
 
@@ -327,8 +333,17 @@ impl McapRecorder {
         channels::GAINS.encode(&r.gains, &mut self.buf);
         self.put(self.ids.gains, g, g)?;
         // The same tick as the ROS 2 messages a ROS user's tools read (crate::ros2).
+        // The ROS stamp is the tick's time on the stack's 10 ms grid, from the first tick's
+        // deadline: in realtime the deadline itself, in lockstep the simulated time (the log time
+        // stays when the sample was published, as on every channel).
+        let ns = |t: f64| (t * 1e9).round() as u64;
+        let origin = *self
+            .sim_origin_ns
+            .get_or_insert_with(|| (s.deadline_ns as i64 + self.wall_offset_ns).max(0) as u64)
+            - ns(self.first_t.unwrap_or(s.t));
+        self.first_t.get_or_insert(s.t);
         ros2::encode_joint_state(
-            self.wall(stamp),
+            origin + ns(s.t),
             &s.q,
             &s.qd,
             &s.tau_applied_prev,

@@ -5,5 +5,6 @@
 pub mod config;
 pub mod ctl;
 pub mod role;
+pub mod replay;
 pub mod run;
 pub mod soak;

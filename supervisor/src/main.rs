@@ -91,6 +91,9 @@ enum Cmd {
         #[arg(long, value_enum, default_value = "auto")]
         from: Source,
     },
+    /// Feed a recording (a stack's recording.mcap or a ROS 2 bag) through an fdi and the FTC
+    /// rule in open loop, and compare the new fdi's outputs with the recorded ones.
+    Replay(supervisor::replay::ReplayArgs),
     /// Print the embedded default config.
     Config,
     /// A long run with seeded random joint faults, fdi swaps and process kills.
@@ -183,6 +186,7 @@ fn real_main() -> anyhow::Result<()> {
     match Cli::parse().cmd {
         Cmd::Run(a) => run_cmd(&a),
         Cmd::Report { dir, from } => report_cmd(&dir, from),
+        Cmd::Replay(a) => supervisor::replay::cli(&a),
         Cmd::Soak {
             run: a,
             fault_every,

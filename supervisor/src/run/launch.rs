@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 /// One fdi process and the variant it runs.
-pub(super) struct FdiProc {
+pub(crate) struct FdiProc {
     pub variant: String,
     pub instance: u32,
     pub proc: ChildProc,
@@ -18,7 +18,7 @@ pub(super) struct FdiProc {
 
 /// The process set.
 #[derive(Default)]
-pub(super) struct Children {
+pub(crate) struct Children {
     pub plant: Option<ChildProc>,
     pub controller: Option<ChildProc>,
     /// The selected fdi.
@@ -68,7 +68,7 @@ impl Children {
 }
 
 /// Starts the stack's processes with command lines from the config.
-pub(super) struct Launcher {
+pub(crate) struct Launcher {
     pub cfg: Config,
     pub namespace: String,
     pub clock: Clock,

@@ -5,8 +5,8 @@
 //! and finalization), [`swap`] (fdi swaps and control requests), [`watch`] (hangs, deaths,
 //! restarts) and [`measure`] (meters, the report and the summary).
 
-mod finalize;
-mod launch;
+pub(crate) mod finalize;
+pub(crate) mod launch;
 mod measure;
 mod swap;
 mod watch;
