@@ -197,7 +197,9 @@ pub fn table(c: &serde_json::Value) -> String {
     s += head.trim_end();
     s += "\n";
     s += &row("first alarm", &|v| opt_s(&v["first_alarm_t"]));
-    s += &row("detection delay", &|v| opt_s(&v["detection_delay_s"]));
+    if c["fault"].is_object() {
+        s += &row("detection delay", &|v| opt_s(&v["detection_delay_s"]));
+    }
     s += &row("isolated joint", &|v| match v["isolated_joint"].as_u64() {
         Some(0) | None => "–".into(),
         Some(j) => format!("{j} at {}", opt_s(&v["isolation_t"])),
@@ -205,7 +207,13 @@ pub fn table(c: &serde_json::Value) -> String {
     s += &row("alpha_hat at the end", &|v| {
         format!("{:.3}", v["alpha_hat_last"].as_f64().unwrap_or(0.0))
     });
-    s += &row("alarm ticks before fault", &|v| {
+    let known = c["fault"].is_object();
+    let label = if known {
+        "alarm ticks before fault"
+    } else {
+        "alarm ticks (no truth)"
+    };
+    s += &row(label, &|v| {
         format!(
             "{} ({:.2} s)",
             v["alarm_ticks_before_fault"],
