@@ -59,8 +59,14 @@ fn main() {
             json_ns.push(t0.elapsed().as_nanos() as u64);
             let t0 = Instant::now();
             let s = &r.state;
-            ros2::encode_joint_state(s.header.stamp_ns, &s.q, &s.qd, &s.tau_applied_prev, &mut buf)
-                .unwrap();
+            ros2::encode_joint_state(
+                s.header.stamp_ns,
+                &s.q,
+                &s.qd,
+                &s.tau_applied_prev,
+                &mut buf,
+            )
+            .unwrap();
             cdr_b += buf.len();
             ros2::encode_effort_command(&r.torque.tau, &mut buf).unwrap();
             cdr_b += buf.len();

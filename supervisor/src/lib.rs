@@ -4,7 +4,7 @@
 
 pub mod config;
 pub mod ctl;
-pub mod role;
 pub mod replay;
+pub mod role;
 pub mod run;
 pub mod soak;

@@ -45,10 +45,7 @@ fn script(name: &str) -> std::path::PathBuf {
 }
 
 fn run_py(py: &str, args: &[&std::ffi::OsStr]) -> (bool, String) {
-    let o = Command::new(py)
-        .args(args)
-        .output()
-        .expect("run python");
+    let o = Command::new(py).args(args).output().expect("run python");
     (
         o.status.success(),
         format!(
@@ -173,10 +170,16 @@ fn a_lockstep_recording_replayed_through_the_same_fdi_reproduces_its_outputs_bit
     assert_eq!(c["recorded"]["isolated_joint"], 1, "{c}");
     let iso = c["replayed"]["isolation_t"].as_f64().unwrap();
     assert!((24.0..24.5).contains(&iso), "{c}");
-    assert!((c["replayed"]["alpha_hat_last"].as_f64().unwrap() - 0.5).abs() < 0.05, "{c}");
+    assert!(
+        (c["replayed"]["alpha_hat_last"].as_f64().unwrap() - 0.5).abs() < 0.05,
+        "{c}"
+    );
     assert_eq!(c["replayed"]["alarm_ticks_before_fault"], 0, "{c}");
     let text = String::from_utf8_lossy(&o.stdout).to_string();
-    assert!(text.contains("recorded (manfis)") && text.contains("replayed (cusum)"), "{text}");
+    assert!(
+        text.contains("recorded (manfis)") && text.contains("replayed (cusum)"),
+        "{text}"
+    );
     // The plots of a run, rendered from the replay's recording.
     for png in ["fig3_trajectories.png", "fig5_residuals.png", "gains.png"] {
         assert!(out.join(png).is_file(), "{png}");
@@ -243,7 +246,10 @@ fn bad_recordings_are_refused_with_one_line_naming_the_problem() {
     );
     let text = run.join("report.json");
     refused(&[text.to_str().unwrap()], "not an MCAP file");
-    refused(&[b, "--fdi", "nope"], "fdi.active = 'nope' is not among fdi.variants");
+    refused(
+        &[b, "--fdi", "nope"],
+        "fdi.active = 'nope' is not among fdi.variants",
+    );
     refused(&[b, "--speed", "0"], "neither max nor a positive factor");
 }
 
@@ -252,7 +258,9 @@ fn example_bag(py: &str, name: &str, extra: &[&str]) -> std::path::PathBuf {
     let bag = dir.join("bag");
     let _ = std::fs::remove_dir_all(&bag);
     let mut args: Vec<std::ffi::OsString> = vec![
-        bin_dir().join("../../docs/examples/rosbag_two_link.py").into(),
+        bin_dir()
+            .join("../../docs/examples/rosbag_two_link.py")
+            .into(),
         "--out".into(),
         bag.clone().into(),
     ];
@@ -306,11 +314,64 @@ fn a_bag_rosbags_wrote_from_another_simulation_is_diagnosed_by_two_fdi_variants(
         let first = s["first_alarm_t"].as_f64().unwrap();
         assert!((10.0..10.5).contains(&first), "{fdi}: {s}");
         assert_eq!(s["isolated_joint"], 2, "{fdi}: {s}");
-        assert!((s["alpha_hat_last"].as_f64().unwrap() - 0.4).abs() < 0.05, "{fdi}: {s}");
+        assert!(
+            (s["alpha_hat_last"].as_f64().unwrap() - 0.4).abs() < 0.05,
+            "{fdi}: {s}"
+        );
     }
     // A bag at another rate is refused: the fdi's models are discrete at the stack's 10 ms.
-    let fast = example_bag(&py, "replay-foreign-250", &["--rate", "250", "--duration", "2"]);
+    let fast = example_bag(
+        &py,
+        "replay-foreign-250",
+        &["--rate", "250", "--duration", "2"],
+    );
     let mut a = vec![fast.to_str().unwrap()];
     a.extend_from_slice(&ARM_TOPICS);
-    refused(&a, "/arm/joint_states comes at 250.0 Hz (median step 4.000 ms); the stack runs at 100 Hz");
+    refused(
+        &a,
+        "/arm/joint_states comes at 250.0 Hz (median step 4.000 ms); the stack runs at 100 Hz",
+    );
+}
+
+/// The goal of `--speed max`: ≥ 50× real time for the paper's arm with the cusum fdi. Measured
+/// 50.7×, 73.4× and 77.8× (three replays of the paper's 48 s scenario, load average 13.6 from
+/// other builds on this 2-core VM); the bound, 25×, is half the slowest, for a loaded machine.
+/// Timing: it runs in the realtime phase, alone.
+#[test]
+#[ignore = "realtime: the replay's wall time"]
+fn a_replay_at_max_speed_runs_the_paper_scenario_through_cusum_many_times_faster_than_real_time() {
+    let run = lockstep_run("replay-speed", "48");
+    let out = out_dir("replay-speed-out");
+    let o = replay(&[
+        run.join("recording.mcap").to_str().unwrap(),
+        "--fdi",
+        "cusum",
+        "--speed",
+        "max",
+        "--out",
+        out.to_str().unwrap(),
+        "--namespace",
+        &namespace("rs-speed"),
+        "--no-plots",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = replay_report(&out);
+    assert_eq!(r["ticks"], 4800);
+    let x = r["speed_x"].as_f64().unwrap();
+    assert!(x >= 25.0, "{x:.1}x real time; {}", host_context(&run));
+    // --speed 1 paces the recording at its own rate: 1 s of it takes about 1 s.
+    let short = lockstep_run("replay-speed-1", "1");
+    let o = replay(&[
+        short.join("recording.mcap").to_str().unwrap(),
+        "--speed",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+        "--namespace",
+        &namespace("rs-speed1"),
+        "--no-plots",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let wall = replay_report(&out)["wall_s"].as_f64().unwrap();
+    assert!((0.98..1.5).contains(&wall), "{wall} s for 1 s of recording");
 }

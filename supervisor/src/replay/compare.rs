@@ -77,7 +77,9 @@ impl Track {
 
 /// What the comparison looks at, in the order a difference is named.
 fn differs(a: &FdiSample, b: &FdiSample) -> Option<&'static str> {
-    let bits = |x: &[f64; 2], y: &[f64; 2]| x[0].to_bits() != y[0].to_bits() || x[1].to_bits() != y[1].to_bits();
+    let bits = |x: &[f64; 2], y: &[f64; 2]| {
+        x[0].to_bits() != y[0].to_bits() || x[1].to_bits() != y[1].to_bits()
+    };
     if bits(&a.r_q, &b.r_q) {
         return Some("r_q");
     }
@@ -177,11 +179,17 @@ pub fn table(c: &serde_json::Value) -> String {
     if let Some(f) = c["fault"].as_object() {
         s += &format!(
             "recorded fault: joint {} alpha {:.2} at t = {:.2} s\n",
-            f["joint"], f["alpha"].as_f64().unwrap_or(0.0), f["t"].as_f64().unwrap_or(0.0)
+            f["joint"],
+            f["alpha"].as_f64().unwrap_or(0.0),
+            f["t"].as_f64().unwrap_or(0.0)
         );
     }
     if let Some(d) = c["first_difference"].as_array() {
-        s += &format!("first difference: tick {} field {}\n", d[0], d[1].as_str().unwrap_or("?"));
+        s += &format!(
+            "first difference: tick {} field {}\n",
+            d[0],
+            d[1].as_str().unwrap_or("?")
+        );
     }
     let row = |label: &str, f: &dyn Fn(&serde_json::Value) -> String| {
         let mut line = format!("{label:<26}");
@@ -192,7 +200,10 @@ pub fn table(c: &serde_json::Value) -> String {
     };
     let mut head = format!("{:<26}", "");
     for (name, v) in &sides {
-        head += &format!("{:<22}", format!("{name} ({})", v["fdi"].as_str().unwrap_or("?")));
+        head += &format!(
+            "{:<22}",
+            format!("{name} ({})", v["fdi"].as_str().unwrap_or("?"))
+        );
     }
     s += head.trim_end();
     s += "\n";

@@ -141,7 +141,11 @@ pub fn cli(a: &ReplayArgs) -> anyhow::Result<()> {
         let thr = crate::run::residual_thresholds(&cfg);
         let set = report::plots::render_with(&table, Some(&report.run), thr.as_ref(), &a.out)
             .context("rendering plots")?;
-        println!("plots: {} PNG files in {}", set.files.len(), a.out.display());
+        println!(
+            "plots: {} PNG files in {}",
+            set.files.len(),
+            a.out.display()
+        );
     }
     println!("report: {}", a.out.join("report.json").display());
     Ok(())
@@ -158,12 +162,16 @@ pub struct ReplayReport {
 fn replay(cfg: &Config, rec: &source::Recorded, a: &ReplayArgs) -> anyhow::Result<ReplayReport> {
     let out = &a.out;
     ipc_types::services::validate_namespace(&a.namespace).map_err(anyhow::Error::msg)?;
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create --out {}", out.display()))?;
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("cannot create --out {}", out.display()))?;
     let logs = out.join("logs");
     let _ = std::fs::remove_dir_all(&logs);
     std::fs::create_dir_all(&logs)?;
     if let Some(t) = crate::run::residual_thresholds(cfg) {
-        std::fs::write(out.join("thresholds.json"), serde_json::to_string_pretty(&t)?)?;
+        std::fs::write(
+            out.join("thresholds.json"),
+            serde_json::to_string_pretty(&t)?,
+        )?;
     }
     signals::install_termination_handler();
     let bus = Bus::with_wake(&a.namespace, "replay", cfg.run.wake)?;
@@ -299,7 +307,11 @@ fn replay(cfg: &Config, rec: &source::Recorded, a: &ReplayArgs) -> anyhow::Resul
             fdi_outputs_compared: comparison.compared,
             fdi_outputs_identical: comparison.identical,
             wall_s,
-            speed_x: if wall_s > 0.0 { replayed_s / wall_s } else { 0.0 },
+            speed_x: if wall_s > 0.0 {
+                replayed_s / wall_s
+            } else {
+                0.0
+            },
             comparison,
         },
         run,
@@ -328,7 +340,10 @@ fn await_output(
                 continue;
             }
             validate::fdi(&f).map_err(|e| {
-                anyhow::anyhow!("the fdi '{}' published an invalid sample at tick {k}: {e}", fdi.variant)
+                anyhow::anyhow!(
+                    "the fdi '{}' published an invalid sample at tick {k}: {e}",
+                    fdi.variant
+                )
             })?;
             return Ok(f);
         }
@@ -342,7 +357,10 @@ fn await_output(
             );
         }
         if t0.elapsed() > Duration::from_secs(5) {
-            bail!("the fdi '{}' gave no output for tick {k} within 5 s", fdi.variant);
+            bail!(
+                "the fdi '{}' gave no output for tick {k} within 5 s",
+                fdi.variant
+            );
         }
         if signals::termination_requested() {
             bail!("interrupted at tick {k}");

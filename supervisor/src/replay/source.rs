@@ -83,9 +83,7 @@ pub fn read(path: &Path, from: From, topics: &Ros2Topics) -> anyhow::Result<Reco
             .as_ref()
             .map(|s| s.name.clone())
             .unwrap_or_default();
-        topics_seen
-            .entry(m.channel.topic.clone())
-            .or_insert(schema);
+        topics_seen.entry(m.channel.topic.clone()).or_insert(schema);
         msgs.push(Msg {
             topic: m.channel.topic.clone(),
             encoding: m.channel.message_encoding.clone(),
@@ -296,13 +294,19 @@ fn stack_ticks(name: &str, msgs: &[Msg]) -> anyhow::Result<Vec<Tick>> {
             }),
             "/torque" => {
                 let t = torque_of(&j)?;
-                if let Some(last) = ticks.last_mut().filter(|l| l.state.header.tick == t.header.tick) {
+                if let Some(last) = ticks
+                    .last_mut()
+                    .filter(|l| l.state.header.tick == t.header.tick)
+                {
                     last.torque = Some(t);
                 }
             }
             _ => {
                 let f = fdi_of(&j)?;
-                if let Some(last) = ticks.last_mut().filter(|l| l.state.header.tick == f.header.tick) {
+                if let Some(last) = ticks
+                    .last_mut()
+                    .filter(|l| l.state.header.tick == f.header.tick)
+                {
                     last.fdi = Some(f);
                 }
             }
@@ -324,7 +328,11 @@ fn ros2_ticks(
 ) -> anyhow::Result<Vec<Tick>> {
     for (topic, ty, flag) in [
         (&t.joint_states, ros2::JOINT_STATE_TYPE, "--joint-states"),
-        (&t.effort_command, ros2::FLOAT64_MULTI_ARRAY_TYPE, "--effort-command"),
+        (
+            &t.effort_command,
+            ros2::FLOAT64_MULTI_ARRAY_TYPE,
+            "--effort-command",
+        ),
     ] {
         match seen.get(topic) {
             None => bail!(

@@ -399,7 +399,12 @@ impl Session<'_> {
     }
 }
 
-pub(crate) fn track_detection(dets: &mut Vec<Detection>, last_alarm: &mut bool, f: &FdiSample, fdi: &str) {
+pub(crate) fn track_detection(
+    dets: &mut Vec<Detection>,
+    last_alarm: &mut bool,
+    f: &FdiSample,
+    fdi: &str,
+) {
     let alarm = f.alarm == 1;
     if alarm && !*last_alarm {
         dets.push(Detection {
