@@ -207,7 +207,10 @@ fn a_torn_recording_replays_up_to_its_last_complete_chunk() {
     assert_eq!(r["complete"], false);
     let ticks = r["ticks"].as_u64().unwrap();
     // Chunks hold whole seconds (100 ticks): the replay ends at a chunk boundary.
-    assert!(ticks > 0 && ticks < 1200 && ticks % 100 == 0, "{r}");
+    assert!(
+        ticks > 0 && ticks < 1200 && ticks.is_multiple_of(100),
+        "{r}"
+    );
     assert_eq!(r["fdi_outputs_identical"], ticks);
     assert!(String::from_utf8_lossy(&o.stdout).contains("torn: read up to its last complete chunk"));
 }

@@ -237,6 +237,9 @@ fn replay(cfg: &Config, rec: &source::Recorded, a: &ReplayArgs) -> anyhow::Resul
                 }
             }
             let k = tick.state.header.tick;
+            // The fdi would drop a state it refuses and never answer: say why here instead.
+            validate::state(&tick.state)
+                .map_err(|e| anyhow::anyhow!("{}: tick {k}: {e}", a.file.display()))?;
             let seen_state = monotonic_ns();
             state_out.send(tick.state).map_err(anyhow::Error::msg)?;
             let f = await_output(&fdi_in, &inbox, &mut fdi, k)?;
@@ -245,12 +248,12 @@ fn replay(cfg: &Config, rec: &source::Recorded, a: &ReplayArgs) -> anyhow::Resul
             fdi_hist.record_ns(f.compute_ns);
             let gains = ftc.on_tick(&tick.state, Some(&f));
             track_detection(&mut run.detections, &mut last_alarm, &f, &fdi.variant);
-            for j in 0..2 {
-                if tick.state.fault_alpha[j] != alpha_true[j] {
+            for (j, (&now, &before)) in tick.state.fault_alpha.iter().zip(&alpha_true).enumerate() {
+                if now != before {
                     run.faults.push(FaultRecord {
                         tick: k,
                         joint: j as u32 + 1,
-                        alpha: tick.state.fault_alpha[j],
+                        alpha: now,
                     });
                 }
             }
