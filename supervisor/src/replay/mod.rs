@@ -48,8 +48,8 @@ pub struct ReplayArgs {
     #[arg(long, default_value = "out/replay")]
     pub out: PathBuf,
     /// Times real time (1: the recording's own pace), or max: as fast as the fdi answers.
-    #[arg(long, default_value = "max", value_parser = parse_speed)]
-    pub speed: Speed,
+    #[arg(long, default_value = "max")]
+    pub speed: String,
     /// Which streams to replay: auto (the stack's channels if the file has them), stack, ros2.
     #[arg(long, value_enum, default_value = "auto")]
     pub from: source::From,
@@ -63,8 +63,10 @@ pub struct ReplayArgs {
     /// taken in this order.
     #[arg(long, default_value = "joint1,joint2", value_delimiter = ',')]
     pub joints: Vec<String>,
+    /// Prefix of the replay's iceoryx2 services (concurrent replays need different ones).
     #[arg(long, default_value = "ftc-replay")]
     pub namespace: String,
+    /// Do not render the PNG plots.
     #[arg(long)]
     pub no_plots: bool,
 }
@@ -81,7 +83,9 @@ fn parse_speed(s: &str) -> Result<Speed, String> {
     }
     match s.parse::<f64>() {
         Ok(x) if x > 0.0 && x.is_finite() => Ok(Speed::Times(x)),
-        _ => Err(format!("'{s}' is neither max nor a positive factor")),
+        _ => Err(format!(
+            "--speed '{s}' is neither max nor a positive factor"
+        )),
     }
 }
 
@@ -132,8 +136,10 @@ pub fn cli(a: &ReplayArgs) -> anyhow::Result<()> {
         effort_command: a.effort_command.clone(),
         joints: a.joints.clone(),
     };
+    // Parsed here rather than by clap, whose errors take three lines.
+    let speed = parse_speed(&a.speed).map_err(anyhow::Error::msg)?;
     let rec = source::read(&a.file, a.from, &topics)?;
-    let report = replay(&cfg, &rec, a)?;
+    let report = replay(&cfg, &rec, a, speed)?;
     let info = serde_json::to_value(&report)?;
     print!("{}", summary(&info["replay"]));
     if !a.no_plots {
@@ -159,7 +165,12 @@ pub struct ReplayReport {
     pub replay: ReplayInfo,
 }
 
-fn replay(cfg: &Config, rec: &source::Recorded, a: &ReplayArgs) -> anyhow::Result<ReplayReport> {
+fn replay(
+    cfg: &Config,
+    rec: &source::Recorded,
+    a: &ReplayArgs,
+    speed: Speed,
+) -> anyhow::Result<ReplayReport> {
     let out = &a.out;
     ipc_types::services::validate_namespace(&a.namespace).map_err(anyhow::Error::msg)?;
     std::fs::create_dir_all(out)
@@ -230,7 +241,7 @@ fn replay(cfg: &Config, rec: &source::Recorded, a: &ReplayArgs) -> anyhow::Resul
                 run.ended_by = "signal".into();
                 break;
             }
-            if let Speed::Times(x) = a.speed {
+            if let Speed::Times(x) = speed {
                 let due = started + Duration::from_secs_f64(i as f64 * DT / x);
                 if let Some(d) = due.checked_duration_since(Instant::now()) {
                     std::thread::sleep(d);
