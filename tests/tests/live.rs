@@ -282,6 +282,6 @@ fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
     );
 }
 
-/// Bytes of recording.mcap per minute of the default run, measured: 2 738 914 bytes in 60 s
-/// (docs/PERFORMANCE.md).
-const MCAP_BYTES_PER_MIN: f64 = 2.74e6;
+/// Bytes of recording.mcap per minute of the default run, measured: 3 405 964 bytes in 60 s
+/// with the ROS 2 channels (2 738 914 before them; docs/PERFORMANCE.md).
+const MCAP_BYTES_PER_MIN: f64 = 3.41e6;
