@@ -171,13 +171,13 @@ def bench(urdf_text, joints, states, reps):
         qdp, qddp, taup = (np.zeros(model.nv) for _ in range(3))
         qdp[idx], qddp[idx], taup[idx] = qd, qdd, tau
         cols.append((qp, qdp, qddp, taup))
-    reps_batch = max(1, 4096 // len(cols))
+    reps_batch = max(1, 2048 // len(cols))
     Q, V, A, T = (np.asfortranarray(np.tile(np.stack([c[k] for c in cols], axis=1), reps_batch))
                   for k in range(4))
     batch = Q.shape[1]
     pool = pin.ModelPool(model, 1)
 
-    def best_batch(fn, rounds=40):
+    def best_batch(fn, rounds=200):
         best = float("inf")
         for _ in range(rounds):
             t0 = time.perf_counter_ns()

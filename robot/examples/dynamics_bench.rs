@@ -4,7 +4,7 @@
 //!
 //!     cargo run --release -p robot --example dynamics_bench [-- --no-pinocchio]
 //!
-//! Each figure is the best of 60 rounds of 16 384 calls cycling over 64 random states within
+//! Each figure is the best of 200 rounds of 4 096 calls cycling over 64 random states within
 //! the joint limits: short rounds, so that some run undisturbed on a machine shared with other
 //! work, and the best is the code's speed. `$FTC_PYTHON` (default python3) runs Pinocchio: RNEA
 //! and ABA in its own C++ batch loops, CRBA through the binding minus the binding's overhead.
@@ -16,8 +16,8 @@ use std::hint::black_box;
 use std::process::Command;
 use std::time::Instant;
 
-const ROUNDS: usize = 60;
-const CALLS: usize = 16_384;
+const ROUNDS: usize = 200;
+const CALLS: usize = 4_096;
 
 type State = [f64; 4 * MAX_JOINTS];
 
