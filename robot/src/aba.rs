@@ -1,9 +1,9 @@
 //! Forward dynamics by the articulated-body algorithm (RBDA Table 7.1), O(n), in body
-//! coordinates with 6×6 articulated inertias on the stack.
+//! coordinates, the articulated inertias as 3×3 blocks on the stack.
 // The loops index several per-body arrays by body number, as RBDA's tables do.
 #![allow(clippy::needless_range_loop)]
 
-use crate::spatial::{Force, Motion, V3};
+use crate::spatial::{ArtInertia, Force, Motion, V3};
 use crate::{Robot, Workspace};
 
 impl Robot {
@@ -32,28 +32,31 @@ impl Robot {
             let v = x.apply_motion(&v_prev) + vj;
             let inertia = &self.bodies[i].inertia;
             ws.x[i] = x;
-            ws.v[i] = v;
             ws.c[i] = v.cross_motion(&vj);
-            ws.ia[i] = inertia.to_mat6();
-            ws.pa[i] = v.cross_force(&inertia.mul_motion(&v)).to_vec6();
+            ws.ia[i] = ArtInertia::from_rigid(inertia);
+            ws.pa[i] = v.cross_force(&inertia.mul_motion(&v));
             v_prev = v;
         }
         for i in (0..n).rev() {
-            let s = self.subspace(i).to_vec6();
-            let u = ws.ia[i] * s;
-            let d = s.dot(&u);
-            let uu = tau[i] - s.dot(&ws.pa[i]);
+            let s = self.subspace(i);
+            let u = ws.ia[i].mul_motion(&s);
+            let d = self.project(i, &u);
+            let uu = tau[i] - self.project(i, &ws.pa[i]);
             ws.u[i] = u;
             ws.d[i] = d;
             ws.uu[i] = uu;
             if i > 0 {
-                let ia = ws.ia[i] - u * (u.transpose() / d);
-                let pa = ws.pa[i] + ia * ws.c[i].to_vec6() + u * (uu / d);
-                let x6 = ws.x[i].to_mat6();
-                let up = x6.transpose() * ia * x6;
-                ws.ia[i - 1] += up;
-                let fp = ws.x[i].apply_force_transpose(&Force::from_vec6(&pa));
-                ws.pa[i - 1] += fp.to_vec6();
+                let ia = ws.ia[i].minus_outer(&u, d);
+                let mut pa = ws.pa[i];
+                pa += ia.mul_motion(&ws.c[i]);
+                pa += Force {
+                    n: u.n * (uu / d),
+                    f: u.f * (uu / d),
+                };
+                let up = ia.in_parent(&ws.x[i]);
+                ws.ia[i - 1].add_assign(&up);
+                let fp = ws.x[i].apply_force_transpose(&pa);
+                ws.pa[i - 1] += fp;
             }
         }
         let mut a_prev = Motion {
@@ -62,7 +65,8 @@ impl Robot {
         };
         for i in 0..n {
             let a = ws.x[i].apply_motion(&a_prev) + ws.c[i];
-            let qddi = (ws.uu[i] - ws.u[i].dot(&a.to_vec6())) / ws.d[i];
+            let u = &ws.u[i];
+            let qddi = (ws.uu[i] - (u.n.dot(&a.w) + u.f.dot(&a.v))) / ws.d[i];
             qdd[i] = qddi;
             let s = self.subspace(i);
             a_prev = a + Motion {

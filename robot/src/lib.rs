@@ -30,8 +30,7 @@ mod urdf;
 pub use error::RobotError;
 
 use chain::Body;
-use nalgebra::{Matrix6, Vector6};
-use spatial::{Force, Inertia, Iso, Motion, Xform, V3};
+use spatial::{ArtInertia, Force, Inertia, Iso, Motion, Xform, V3};
 
 /// The most movable joints a chain may have. Every per-joint buffer of the stack is sized by
 /// it (the wire samples too), so it is a small constant: a 7-joint arm plus a gripper or a rail.
@@ -132,13 +131,12 @@ pub struct Robot {
 #[derive(Debug, Clone)]
 pub struct Workspace {
     x: [Xform; MAX_JOINTS],
-    v: [Motion; MAX_JOINTS],
     c: [Motion; MAX_JOINTS],
     f: [Force; MAX_JOINTS],
     ic: [Inertia; MAX_JOINTS],
-    ia: [Matrix6<f64>; MAX_JOINTS],
-    pa: [Vector6<f64>; MAX_JOINTS],
-    u: [Vector6<f64>; MAX_JOINTS],
+    ia: [ArtInertia; MAX_JOINTS],
+    pa: [Force; MAX_JOINTS],
+    u: [Force; MAX_JOINTS],
     d: [f64; MAX_JOINTS],
     uu: [f64; MAX_JOINTS],
 }
@@ -147,13 +145,12 @@ impl Default for Workspace {
     fn default() -> Self {
         Self {
             x: [Xform::IDENTITY; MAX_JOINTS],
-            v: [Motion::ZERO; MAX_JOINTS],
             c: [Motion::ZERO; MAX_JOINTS],
             f: [Force::ZERO; MAX_JOINTS],
             ic: [Inertia::ZERO; MAX_JOINTS],
-            ia: [Matrix6::zeros(); MAX_JOINTS],
-            pa: [Vector6::zeros(); MAX_JOINTS],
-            u: [Vector6::zeros(); MAX_JOINTS],
+            ia: [ArtInertia::ZERO; MAX_JOINTS],
+            pa: [Force::ZERO; MAX_JOINTS],
+            u: [Force::ZERO; MAX_JOINTS],
             d: [0.0; MAX_JOINTS],
             uu: [0.0; MAX_JOINTS],
         }

@@ -8,7 +8,9 @@
 //!
 //! Everything here is a fixed-size nalgebra value on the stack: nothing allocates.
 
-use nalgebra::{Matrix3, Matrix6, Vector3, Vector6};
+use nalgebra::{Matrix3, Vector3};
+#[cfg(test)]
+use nalgebra::{Matrix6, Vector6};
 
 pub type V3 = Vector3<f64>;
 pub type M3 = Matrix3<f64>;
@@ -120,10 +122,6 @@ impl Motion {
     pub fn dot(&self, f: &Force) -> f64 {
         self.w.dot(&f.n) + self.v.dot(&f.f)
     }
-
-    pub fn to_vec6(self) -> Vector6<f64> {
-        Vector6::new(self.w.x, self.w.y, self.w.z, self.v.x, self.v.y, self.v.z)
-    }
 }
 
 impl std::ops::Add for Motion {
@@ -143,15 +141,9 @@ impl Force {
         f: V3::new(0.0, 0.0, 0.0),
     };
 
+    #[cfg(test)]
     pub fn to_vec6(self) -> Vector6<f64> {
         Vector6::new(self.n.x, self.n.y, self.n.z, self.f.x, self.f.y, self.f.z)
-    }
-
-    pub fn from_vec6(x: &Vector6<f64>) -> Self {
-        Force {
-            n: V3::new(x[0], x[1], x[2]),
-            f: V3::new(x[3], x[4], x[5]),
-        }
     }
 }
 
@@ -195,7 +187,8 @@ impl Xform {
         }
     }
 
-    /// The 6×6 motion transform [E 0; −E[r]ₓ E].
+    /// The 6×6 motion transform [E 0; −E[r]ₓ E] (the tests' reference for the block forms).
+    #[cfg(test)]
     pub fn to_mat6(self) -> Matrix6<f64> {
         let mut x = Matrix6::zeros();
         let erx = -self.e * skew(&self.r);
@@ -261,7 +254,8 @@ impl Inertia {
         }
     }
 
-    /// The 6×6 matrix [Ī [h]ₓ; [h]ₓᵀ m·1] acting on (ω, v).
+    /// The 6×6 matrix [Ī [h]ₓ; [h]ₓᵀ m·1] acting on (ω, v) (the tests' reference).
+    #[cfg(test)]
     pub fn to_mat6(self) -> Matrix6<f64> {
         let mut a = Matrix6::zeros();
         let hx = skew(&self.h);
@@ -315,5 +309,104 @@ mod tests {
         let r = axis_angle(&V3::z(), 0.3);
         let want = rpy(0.0, 0.0, 0.3);
         assert!((r - want).abs().max() < 1e-15);
+    }
+}
+
+/// An articulated-body inertia [A B; Bᵀ C] (A, C symmetric) acting on (ω, v): unlike a rigid
+/// inertia it is not determined by (m, h, Ī), so it is kept as three 3×3 blocks, which is
+/// cheaper to move to the parent than the 6×6 product Xᵀ I X.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ArtInertia {
+    pub a: M3,
+    pub b: M3,
+    pub c: M3,
+}
+
+impl ArtInertia {
+    pub const ZERO: ArtInertia = ArtInertia {
+        a: M3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        b: M3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+        c: M3::new(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
+    };
+
+    pub fn from_rigid(i: &Inertia) -> Self {
+        ArtInertia {
+            a: i.i,
+            b: skew(&i.h),
+            c: M3::identity() * i.m,
+        }
+    }
+
+    #[inline]
+    pub fn mul_motion(&self, v: &Motion) -> Force {
+        Force {
+            n: self.a * v.w + self.b * v.v,
+            f: self.b.tr_mul(&v.w) + self.c * v.v,
+        }
+    }
+
+    /// `self − u·uᵀ/d` for a force-like u = (n, f).
+    #[inline]
+    pub fn minus_outer(&self, u: &Force, d: f64) -> ArtInertia {
+        let (n, f) = (u.n / d, u.f / d);
+        ArtInertia {
+            a: self.a - n * u.n.transpose(),
+            b: self.b - n * u.f.transpose(),
+            c: self.c - f * u.f.transpose(),
+        }
+    }
+
+    /// Xᵀ I X: rotate the blocks into the parent's axes, then shift them by r.
+    pub fn in_parent(&self, x: &Xform) -> ArtInertia {
+        let e = &x.e;
+        let a = e.tr_mul(&(self.a * e));
+        let b = e.tr_mul(&(self.b * e));
+        let c = e.tr_mul(&(self.c * e));
+        let rx = skew(&x.r);
+        let p = b * rx;
+        let q = c * rx;
+        ArtInertia {
+            a: a - p - p.transpose() - rx * q,
+            b: b - q.transpose(),
+            c,
+        }
+    }
+
+    pub fn add_assign(&mut self, o: &ArtInertia) {
+        self.a += o.a;
+        self.b += o.b;
+        self.c += o.c;
+    }
+}
+
+#[cfg(test)]
+mod art_tests {
+    use super::*;
+
+    #[test]
+    fn articulated_transform_agrees_with_the_6x6_product() {
+        let ic = M3::new(0.3, 0.01, -0.02, 0.01, 0.2, 0.03, -0.02, 0.03, 0.25);
+        let body = Inertia::from_com(2.5, &V3::new(0.1, -0.2, 0.3), &ic);
+        let u = Force {
+            n: V3::new(0.2, -0.1, 0.05),
+            f: V3::new(0.3, 0.1, -0.2),
+        };
+        let art = ArtInertia::from_rigid(&body).minus_outer(&u, 0.7);
+        let x = Xform {
+            e: rpy(0.3, -0.5, 1.1).transpose(),
+            r: V3::new(0.4, 0.1, -0.7),
+        };
+        let mut m6 = body.to_mat6();
+        let u6 = u.to_vec6();
+        m6 -= u6 * u6.transpose() / 0.7;
+        let want = x.to_mat6().transpose() * m6 * x.to_mat6();
+        let got = art.in_parent(&x);
+        let mut g6 = Matrix6::zeros();
+        g6.fixed_view_mut::<3, 3>(0, 0).copy_from(&got.a);
+        g6.fixed_view_mut::<3, 3>(0, 3).copy_from(&got.b);
+        g6.fixed_view_mut::<3, 3>(3, 0)
+            .copy_from(&got.b.transpose());
+        g6.fixed_view_mut::<3, 3>(3, 3).copy_from(&got.c);
+        assert!((want - g6).abs().max() < 1e-13, "{want} vs {g6}");
     }
 }

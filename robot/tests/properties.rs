@@ -172,8 +172,8 @@ fn unforced_undamped_arm_conserves_energy_under_rk4() {
             r.name()
         );
         assert!(q.iter().chain(&qd).all(|x| x.is_finite()));
-        // Measured 4.0e-9 (paper arm), 1.9e-7 (Panda), 6.3e-10 (UR5): RK4's own O(h⁴)
-        // error. The bound is 5× the Panda's; a missing Coriolis term drifts by O(1).
+        // Measured 4.0e-9 (paper arm), 3.0e-7 (Panda), 6.3e-10 (UR5): RK4's own O(h⁴)
+        // error. The bound is 3× the Panda's; a missing Coriolis term drifts by O(1).
         assert!(worst < 1e-6, "{}: energy drift {worst:e}", r.name());
     }
 }
