@@ -206,3 +206,164 @@ pub fn run_bench(args: &[&str], out: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(out.join("bench.json")).expect("bench.json");
     serde_json::from_str(&text).expect("bench.json parses")
 }
+
+/// The `--duration` of a run that a test stops itself ([`spawn_until_stopped`]): far longer than
+/// any peer needs, so the run's end never races the peer; it only bounds a test that dies
+/// without stopping its stack (its guard stops it even then, see [`Running`]).
+pub const UNTIL_STOPPED_S: &str = "600";
+
+/// A stack started by a test that ends it by condition: once its peer has what it needs, the
+/// test calls [`Running::stop`]. Dropping it without that (a failed assertion) stops the stack
+/// too, so a failing test does not leave a ten-minute run loading the machine for the next one.
+pub struct Running {
+    child: Option<std::process::Child>,
+}
+
+impl Running {
+    pub fn id(&self) -> u32 {
+        self.child.as_ref().expect("running").id()
+    }
+
+    /// The clean stop: SIGTERM, the way an operator ends a run, and the supervisor's output.
+    /// Asserts what a clean stop is: the supervisor's handler ends the loop, shuts the set down
+    /// (plant first), writes report.json (`ended_by` "signal 15") and the MCAP's summary, and
+    /// exits 130 (128 + SIGINT's number, the shell's "interrupted" code it uses for any signal).
+    pub fn stop(mut self, out: &Path) -> Output {
+        let mut child = self.child.take().expect("running");
+        // SAFETY: signalling our own child, not yet reaped (the guard owns it).
+        unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+        // The pipe is read to its end: a child blocked on a full stderr pipe would never exit.
+        let err = child.stderr.take().map(|mut e| {
+            let mut s = String::new();
+            let _ = std::io::Read::read_to_string(&mut e, &mut s);
+            s
+        });
+        let status = child.wait().expect("wait for the supervisor");
+        let o = Output {
+            status,
+            stdout: vec![],
+            stderr: err.unwrap_or_default().into_bytes(),
+        };
+        assert_eq!(
+            o.status.code(),
+            Some(130),
+            "the supervisor did not end cleanly on SIGTERM: {}",
+            stderr(&o)
+        );
+        let r = report(out);
+        assert_eq!(r["ended_by"], "signal 15", "{}", stderr(&o));
+        o
+    }
+}
+
+/// A supervisor a test spawned its own way (e.g. inside a network namespace), with a long
+/// `--duration` of [`UNTIL_STOPPED_S`], stopped by the test.
+impl From<std::process::Child> for Running {
+    fn from(c: std::process::Child) -> Self {
+        Self { child: Some(c) }
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        let Some(mut c) = self.child.take() else {
+            return;
+        };
+        // SAFETY: as in `stop`.
+        unsafe { libc::kill(c.id() as i32, libc::SIGTERM) };
+        let t0 = std::time::Instant::now();
+        while t0.elapsed() < std::time::Duration::from_secs(10) {
+            if let Ok(Some(_)) = c.try_wait() {
+                return;
+            }
+            std::thread::sleep(std::time::Duration::from_millis(20));
+        }
+        let _ = c.kill();
+        let _ = c.wait();
+    }
+}
+
+/// [`spawn_run`] with a run that lasts until the test stops it ([`Running::stop`]): `extra` must
+/// not hold a `--duration`.
+pub fn spawn_until_stopped(ns: &str, out: &Path, extra: &[&str]) -> Running {
+    assert!(
+        !extra.contains(&"--duration"),
+        "a run stopped by its test has no --duration of its own"
+    );
+    let mut args = vec!["--duration", UNTIL_STOPPED_S];
+    args.extend_from_slice(extra);
+    Running {
+        child: Some(spawn_run(ns, out, &args)),
+    }
+}
+
+/// One column of the rows the run writing into `out` has recorded so far (none before the
+/// file exists). Only complete lines count: the recording is written through in whole
+/// buffers, so its last line may be half a row while the run goes on.
+pub fn recorded_column(out: &Path, column: &str) -> Vec<f64> {
+    let Ok(text) = std::fs::read_to_string(out.join("recording.csv")) else {
+        return vec![];
+    };
+    let complete = &text[..text.rfind('\n').map_or(0, |i| i + 1)];
+    let mut lines = complete.lines();
+    let Some(i) = lines
+        .next()
+        .and_then(|h| h.split(',').position(|c| c == column))
+    else {
+        return vec![];
+    };
+    lines
+        .filter_map(|l| l.split(',').nth(i).and_then(|v| v.parse().ok()))
+        .collect()
+}
+
+/// Polls `probe` every 20 ms until it gives a value, up to `timeout`; panics naming `what` and
+/// what the host did (see [`host_context`]) if it never does. The realtime tests' conditions:
+/// a slow machine makes them wait longer, not fail.
+pub fn wait_until<T>(
+    what: &str,
+    out: &Path,
+    timeout: std::time::Duration,
+    mut probe: impl FnMut() -> Option<T>,
+) -> T {
+    let t0 = std::time::Instant::now();
+    loop {
+        if let Some(v) = probe() {
+            return v;
+        }
+        assert!(
+            t0.elapsed() < timeout,
+            "{what}: not after {timeout:?}; {}",
+            host_context(out)
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+}
+
+/// Waits until the run writing into `out` has recorded tick `tick` (realtime runs record every
+/// tick in order, so every tick before it too).
+pub fn wait_for_tick_recorded(out: &Path, tick: u64, timeout: std::time::Duration) {
+    wait_until(&format!("tick {tick} recorded"), out, timeout, || {
+        recorded_column(out, "tick")
+            .last()
+            .filter(|&&k| k >= tick as f64)
+            .map(|_| ())
+    });
+}
+
+/// The pids of the running children of `pid` (from /proc).
+pub fn children_of(pid: u32) -> Vec<u32> {
+    let Ok(dir) = std::fs::read_dir("/proc") else {
+        return vec![];
+    };
+    dir.filter_map(|e| e.ok()?.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|&p| {
+            std::fs::read_to_string(format!("/proc/{p}/stat")).is_ok_and(|stat| {
+                stat.rfind(')')
+                    .and_then(|i| stat[i + 1..].split_whitespace().nth(1))
+                    .is_some_and(|ppid| ppid == pid.to_string())
+            })
+        })
+        .filter(|&p| pid_exists(p))
+        .collect()
+}

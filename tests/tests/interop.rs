@@ -82,18 +82,15 @@ fn python_example_reads_live_state_samples() {
         &out,
         "[fdi]\nactive = \"none\"\n[scenario]\nfaults = [{ time = 0.05, joint = 2, alpha = 0.5 }]\n",
     );
-    let sup = spawn_run(
-        &ns,
-        &out,
-        &["--duration", "5", "--config", cfg.to_str().unwrap()],
-    );
+    // The stack runs until the listener has its samples and the recording has their ticks:
+    // a slow interpreter start delays the test, it does not outlast the run.
+    let sup = spawn_until_stopped(&ns, &out, &["--config", cfg.to_str().unwrap()]);
     let script = bin_dir().join("../../scripts/state_listener.py");
     let listener = Command::new(&py)
         .arg(&script)
-        .args(["--namespace", &ns, "--count", "10", "--timeout", "20"])
+        .args(["--namespace", &ns, "--count", "10", "--timeout", "60"])
         .output()
         .unwrap();
-    let run = sup.wait_with_output().unwrap();
     let text = String::from_utf8_lossy(&listener.stdout);
     eprintln!("samples the Python listener read:\n{text}");
     assert!(
@@ -101,13 +98,14 @@ fn python_example_reads_live_state_samples() {
         "python failed: {text}{}",
         String::from_utf8_lossy(&listener.stderr)
     );
-    assert!(run.status.success(), "supervisor: {}", stderr(&run));
-
     let lines: Vec<Line> = text
         .lines()
         .map(|l| parse(l).unwrap_or_else(|| panic!("unexpected listener line '{l}'")))
         .collect();
     assert_eq!(lines.len(), 10, "{text}");
+    let newest = lines.iter().map(|l| l.tick).max().unwrap();
+    wait_for_tick_recorded(&out, newest, std::time::Duration::from_secs(30));
+    sup.stop(&out);
     assert!(
         lines.iter().any(|l| l.alpha == [0.0, 0.5]),
         "the fault on joint 2 at 0.05 s is not among the samples read: {text}"

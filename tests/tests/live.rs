@@ -60,8 +60,10 @@ fn a_foxglove_client_receives_every_state_tick_at_100_hz() {
     let out = out_dir("live");
     let ns = namespace("live");
     let addr = format!("127.0.0.1:{}", free_port());
-    let sup = spawn_run(&ns, &out, &["--duration", "14", "--live", &addr]);
-    let mut ws = connect(&addr, Duration::from_secs(20));
+    // No fixed end: the stack runs until the client has its window of samples, then the test
+    // stops it, so a slow start-up delays the test instead of eating into the window.
+    let sup = spawn_until_stopped(&ns, &out, &["--live", &addr]);
+    let mut ws = connect(&addr, Duration::from_secs(60));
 
     let info = text(&mut ws);
     assert_eq!(info["op"], "serverInfo", "{info}");
@@ -107,8 +109,7 @@ fn a_foxglove_client_receives_every_state_tick_at_100_hz() {
     }
     let elapsed = (last - first.unwrap()).as_secs_f64();
     drop(ws);
-    let run = sup.wait_with_output().unwrap();
-    assert!(run.status.success(), "supervisor: {}", stderr(&run));
+    sup.stop(&out);
 
     let gaps: Vec<(u64, u64)> = ticks
         .windows(2)
@@ -142,26 +143,61 @@ fn a_foxglove_client_receives_every_state_tick_at_100_hz() {
     assert!(log.contains("foxglove.websocket.v1"), "{log}");
 }
 
-/// A client that subscribes to every channel and reads until the server goes away; returns the
-/// messages it received.
-fn subscribe_all(addr: String) -> std::thread::JoinHandle<u64> {
+/// What a client subscribed to every channel received, until the server went away.
+#[derive(Debug, Default)]
+struct Received {
+    /// Messages per channel topic.
+    per_topic: std::collections::BTreeMap<String, u64>,
+    /// The tick of every /state message, in the order received.
+    state_ticks: Vec<u64>,
+}
+
+impl Received {
+    fn total(&self) -> u64 {
+        self.per_topic.values().sum()
+    }
+}
+
+/// A client that subscribes to every channel and reads until the server goes away; `states`
+/// counts the /state messages as they come, for the test to wait on.
+fn subscribe_all(
+    addr: String,
+    states: std::sync::Arc<std::sync::atomic::AtomicU64>,
+) -> std::thread::JoinHandle<Received> {
     std::thread::spawn(move || {
-        let mut ws = connect(&addr, Duration::from_secs(30));
+        let mut ws = connect(&addr, Duration::from_secs(60));
         let _info = text(&mut ws);
         let adv = text(&mut ws);
-        let subs: Vec<serde_json::Value> = adv["channels"]
-            .as_array()
-            .unwrap()
+        let channels = adv["channels"].as_array().unwrap();
+        // Each subscription's id is its channel's id.
+        let topic_of: std::collections::BTreeMap<u32, String> = channels
+            .iter()
+            .map(|c| {
+                let id = c["id"].as_u64().unwrap() as u32;
+                (id, c["topic"].as_str().unwrap().to_string())
+            })
+            .collect();
+        let subs: Vec<serde_json::Value> = channels
             .iter()
             .map(|c| serde_json::json!({"id": c["id"], "channelId": c["id"]}))
             .collect();
         let sub = serde_json::json!({"op": "subscribe", "subscriptions": subs});
         ws.send(Message::text(sub.to_string())).unwrap();
-        let mut n = 0;
+        let mut got = Received::default();
         while let Ok(m) = ws.read() {
-            n += u64::from(matches!(m, Message::Binary(_)));
+            let Message::Binary(frame) = m else { continue };
+            assert!(frame.len() > 13 && frame[0] == 0x01, "not messageData");
+            let sub = u32::from_le_bytes(frame[1..5].try_into().unwrap());
+            let topic = topic_of.get(&sub).expect("a subscribed channel").clone();
+            if topic == "/state" {
+                let msg: serde_json::Value = serde_json::from_slice(&frame[13..]).unwrap();
+                got.state_ticks
+                    .push(msg["header"]["tick"].as_u64().unwrap());
+                states.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            }
+            *got.per_topic.entry(topic).or_default() += 1;
         }
-        n
+        got
     })
 }
 
@@ -174,9 +210,26 @@ struct Cost {
     supervisor_p99_us: f64,
     mcap_bytes: u64,
     csv_bytes: u64,
+    ticks: u64,
 }
 
-fn rt_run(test: &str, duration_s: u32, extra: &[&str]) -> (Cost, std::path::PathBuf) {
+fn cost_of(out: &std::path::Path) -> Cost {
+    let r = report(out);
+    let size = |f: &str| std::fs::metadata(out.join(f)).map(|m| m.len()).unwrap_or(0);
+    let sup_us = &r["processes"]["supervisor"]["compute_us"];
+    Cost {
+        state_to_torque_p99_us: r["latency_us"]["state_to_torque"]["p99"].as_f64().unwrap(),
+        deadline_misses: r["deadline_misses"].as_u64().unwrap(),
+        supervisor_p50_us: sup_us["p50"].as_f64().unwrap(),
+        supervisor_p99_us: sup_us["p99"].as_f64().unwrap(),
+        mcap_bytes: size("recording.mcap"),
+        csv_bytes: size("recording.csv"),
+        ticks: r["ticks"].as_u64().unwrap(),
+    }
+}
+
+/// A fixed-length `--rt` run with no peer (nothing in it can race the run's end).
+fn rt_run(test: &str, duration_s: u32, extra: &[&str]) -> Cost {
     let out = out_dir(test);
     let ns = namespace(test);
     let d = duration_s.to_string();
@@ -185,24 +238,34 @@ fn rt_run(test: &str, duration_s: u32, extra: &[&str]) -> (Cost, std::path::Path
     let sup = spawn_run(&ns, &out, &args);
     let o = sup.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", stderr(&o));
-    let r = report(&out);
-    let size = |f: &str| std::fs::metadata(out.join(f)).map(|m| m.len()).unwrap_or(0);
-    let sup_us = &r["processes"]["supervisor"]["compute_us"];
-    (
-        Cost {
-            state_to_torque_p99_us: r["latency_us"]["state_to_torque"]["p99"].as_f64().unwrap(),
-            deadline_misses: r["deadline_misses"].as_u64().unwrap(),
-            supervisor_p50_us: sup_us["p50"].as_f64().unwrap(),
-            supervisor_p99_us: sup_us["p99"].as_f64().unwrap(),
-            mcap_bytes: size("recording.mcap"),
-            csv_bytes: size("recording.csv"),
-        },
-        out,
-    )
+    cost_of(&out)
 }
 
-/// docs/PERFORMANCE.md ("The live view and the MCAP recording"): one 60 s `--rt` run each with
-/// the live view and a client subscribed to every channel, without it, and without the MCAP.
+/// An `--rt` run with the live view and a client subscribed to every channel: it runs until
+/// the client has received `secs` seconds of state samples, then the test stops it, so the
+/// client's connection time never shortens what it receives.
+fn rt_run_with_client(test: &str, secs: u32) -> (Cost, Received, std::path::PathBuf) {
+    let out = out_dir(test);
+    let ns = namespace(test);
+    let addr = format!("127.0.0.1:{}", free_port());
+    let sup = spawn_until_stopped(&ns, &out, &["--rt", "--live", &addr]);
+    let states = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let client = subscribe_all(addr, states.clone());
+    let want = 100 * secs as u64;
+    wait_until(
+        &format!("{want} state samples at the client"),
+        &out,
+        Duration::from_secs(secs as u64 * 3 + 60),
+        || (states.load(std::sync::atomic::Ordering::Relaxed) >= want).then_some(()),
+    );
+    sup.stop(&out);
+    let received = client.join().unwrap();
+    (cost_of(&out), received, out)
+}
+
+/// docs/PERFORMANCE.md ("The live view and the MCAP recording"): one `--rt` run each without
+/// the live view, with it and a client subscribed to every channel, and without the MCAP. The
+/// test holds what holds on any machine; the comparison of the three is a printed figure.
 #[test]
 #[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests (1 minute)"]
 fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
@@ -215,21 +278,19 @@ fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
                 .expect("LIVE_COST_SECS: a whole number of seconds")
         })
         .unwrap_or(20);
-    assert!(
-        secs >= 15,
-        "LIVE_COST_SECS={secs}: the client check needs more than 10 s"
-    );
+    assert!(secs >= 5, "LIVE_COST_SECS={secs}: at least 5 s");
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    let (plain, _) = rt_run("cost-plain", secs, &[]);
-    let addr = format!("127.0.0.1:{}", free_port());
-    let client = subscribe_all(addr.clone());
-    let (live, out) = rt_run("cost-live", secs, &["--live", &addr]);
-    let received = client.join().unwrap();
-    let (nomcap, _) = rt_run("cost-nomcap", secs, &["--no-mcap"]);
+    let plain = rt_run("cost-plain", secs, &[]);
+    let (live, received, out) = rt_run_with_client("cost-live", secs);
+    let nomcap = rt_run("cost-nomcap", secs, &["--no-mcap"]);
     let load2 = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     eprintln!("loadavg before {} after {}", load.trim(), load2.trim());
     eprintln!("without the live view: {plain:?}");
-    eprintln!("with the live view and a client ({received} messages received): {live:?}");
+    eprintln!(
+        "with the live view and a client ({} messages received: {:?}): {live:?}",
+        received.total(),
+        received.per_topic
+    );
     eprintln!("without the MCAP: {nomcap:?}");
     let mcap_per_min = plain.mcap_bytes as f64 * 60.0 / secs as f64;
     eprintln!(
@@ -237,49 +298,81 @@ fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
         mcap_per_min / 1e3,
         plain.csv_bytes as f64 * 60.0 / secs as f64 / 1e3
     );
-    // Every tick's state, torque, fdi, gains and timing went to the client: 5 per tick at least.
-    assert!(
-        received >= 5 * 100 * (secs as u64 - 10),
-        "the client received {received} messages; {}",
-        host_context(&out)
-    );
-    // Bounds from the measured figures (docs/PERFORMANCE.md) with room for a shared machine:
-    // the round trip's p99 with the view at most 1.5 times (or 100 µs more than) the runs
-    // without it; deadline misses at most 5 more; the MCAP at most 1.5 times its measured size.
-    // Two runs without the view (plain and without the MCAP) give the baseline its own spread:
-    // 20 s runs on this VM move by 3× from one to the next with nothing changed (67 and 202 µs
-    // beside two busy loops), so one baseline run alone made the bound a coin toss.
+    // The comparison is a figure, not a bound (a test never asserts that one set-up is faster
+    // than another: on a shared machine two runs differ by 3× with nothing changed, see
+    // docs/PERFORMANCE.md).
     let base = plain
         .state_to_torque_p99_us
         .max(nomcap.state_to_torque_p99_us);
-    let bound = (base * 1.5).max(base + 100.0);
-    assert!(
-        live.state_to_torque_p99_us <= bound,
-        "p99 {} µs with the view vs {} / {} µs without (plain / no MCAP); {}",
+    eprintln!(
+        "FIGURE state→torque p99: with the view {:.1} µs, without {:.1} / {:.1} µs (plain / no \
+         MCAP), {:.2} × the larger; supervisor compute p50 with the MCAP {:.1} µs, without \
+         {:.1} µs",
         live.state_to_torque_p99_us,
         plain.state_to_torque_p99_us,
         nomcap.state_to_torque_p99_us,
+        live.state_to_torque_p99_us / base,
+        plain.supervisor_p50_us,
+        nomcap.supervisor_p50_us
+    );
+
+    // Every message reached the client: every state tick from its first to its last, with no
+    // gap, each tick's torque, fdi and timing beside it, and the view dropped no frame for it.
+    let ticks = &received.state_ticks;
+    let gaps: Vec<(u64, u64)> = ticks
+        .windows(2)
+        .filter(|w| w[1] != w[0] + 1)
+        .map(|w| (w[0], w[1]))
+        .collect();
+    assert!(
+        gaps.is_empty(),
+        "state ticks missing at the client at {gaps:?}; {}",
         host_context(&out)
     );
-    assert!(live.deadline_misses <= plain.deadline_misses + 5);
+    let n_state = ticks.len() as u64;
+    assert!(n_state >= 100 * secs as u64, "{n_state} state messages");
+    for topic in ["/torque", "/fdi", "/timing"] {
+        let n = received.per_topic.get(topic).copied().unwrap_or(0);
+        // The subscription starts and the stop ends on a tick boundary of each channel in turn:
+        // one tick either side.
+        assert!(
+            n.abs_diff(n_state) <= 2,
+            "{topic}: {n} messages against {n_state} states: {:?}",
+            received.per_topic
+        );
+    }
+    let log = std::fs::read_to_string(out.join("logs").join("live.log")).unwrap();
+    assert!(
+        log.contains("stopped; 0 frames dropped for slow clients"),
+        "the view dropped frames for the client: {log}"
+    );
+    // No deadline-miss growth with the view: at most 5 more than without it (all three runs
+    // measured 0, docs/PERFORMANCE.md).
+    assert!(
+        live.deadline_misses <= plain.deadline_misses + 5,
+        "{} deadline misses with the view, {} without; {}",
+        live.deadline_misses,
+        plain.deadline_misses,
+        host_context(&out)
+    );
     assert!(
         mcap_per_min <= MCAP_BYTES_PER_MIN * 1.5,
         "{mcap_per_min} B/min"
     );
-    // The supervisor's own compute with the MCAP: measured p50 57 µs (28 µs without it) and
-    // p99 0.71 ms (the chunk's compression once every 100 ticks); bounds at +100 µs on the
-    // median and 2 ms on the p99 leave room for a shared machine and keep it a fifth of a tick.
-    assert!(
-        plain.supervisor_p50_us <= nomcap.supervisor_p50_us + 100.0,
-        "supervisor p50 {} µs with the MCAP, {} µs without",
-        plain.supervisor_p50_us,
-        nomcap.supervisor_p50_us
-    );
-    assert!(
-        plain.supervisor_p99_us <= 2000.0,
-        "supervisor p99 {} µs with the MCAP",
-        plain.supervisor_p99_us
-    );
+    // The supervisor's own compute with the MCAP, against the 10 ms tick: measured p50 57 µs
+    // and p99 0.71 ms (the chunk's compression once every 100 ticks). Bounds: the p50 within a
+    // tenth of a tick (1 ms, 17× the measured) and the p99 within a fifth (2 ms), with and
+    // without the view.
+    for (what, c) in [("without the view", &plain), ("with the view", &live)] {
+        assert!(
+            c.supervisor_p50_us <= 1000.0 && c.supervisor_p99_us <= 2000.0,
+            "supervisor compute {what}: p50 {} µs, p99 {} µs; {}",
+            c.supervisor_p50_us,
+            c.supervisor_p99_us,
+            host_context(&out)
+        );
+    }
+    assert!(live.ticks >= 100 * secs as u64, "{} ticks", live.ticks);
 }
 
 /// Bytes of recording.mcap per minute of the default run, measured: 2 738 914 bytes in 60 s

@@ -10,7 +10,7 @@
 use stack_tests::*;
 use std::path::Path;
 use std::process::Command;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 fn python() -> String {
     std::env::var("FTC_PYTHON").unwrap_or_else(|_| "python3".into())
@@ -143,13 +143,18 @@ fn a_sigkilled_supervisors_mcap_reads_up_to_its_last_complete_chunk() {
     // leaves it.
     let mut sup = spawn_run(&ns, &out, &["--clock", "lockstep", "--duration", "600"]);
     wait_for_ticks(&out, 1050, Duration::from_secs(60));
+    let children = children_of(sup.id());
+    assert!(children.len() >= 3, "plant, controller, fdi: {children:?}");
     sup.kill().unwrap(); // SIGKILL: no footer, no summary, the open chunk never written
     sup.wait().unwrap();
-    // The children follow their parent (PR_SET_PDEATHSIG); give them a moment.
-    let t0 = Instant::now();
-    while t0.elapsed() < Duration::from_millis(500) {
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    // The children follow their parent (PR_SET_PDEATHSIG): wait until they are gone, so that
+    // no orphan of this run goes on loading the machine for the tests after it.
+    wait_until(
+        "the killed supervisor's children gone",
+        &out,
+        Duration::from_secs(30),
+        || children.iter().all(|&p| !pid_exists(p)).then_some(()),
+    );
     let csv = out.join("recording.csv");
     let (s, text) = read_with_python(&py, &out, &["--compare", csv.to_str().unwrap(), "--prefix"]);
     eprintln!("{text}");

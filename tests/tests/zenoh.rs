@@ -50,6 +50,69 @@ fn latency(ep: &str, robot: &str, ns: &str, count: usize) -> serde_json::Value {
 
 const FAULT_CFG: &str = "[scenario]\nfaults = [{ time = 3.0, joint = 1, alpha = 0.5 }]\n";
 
+/// `supervisor monitor --zenoh EP --robot ROBOT` with no end of its own: read until `lines`
+/// status lines of `prefix` came (or `timeout`), then stopped with SIGTERM, as an operator ends
+/// it. Returns everything it printed and whether it exited cleanly.
+fn monitor_until(ep: &str, robot: &str, prefix: &str, lines: usize) -> (String, bool) {
+    use std::io::BufRead;
+    let mut mon = Command::new(bin("supervisor"))
+        .args(["monitor", "--zenoh", ep, "--robot", robot])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stdout = mon.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        for l in std::io::BufReader::new(stdout)
+            .lines()
+            .map_while(Result::ok)
+        {
+            let _ = tx.send(l);
+        }
+    });
+    let mut printed = vec![];
+    let timeout = Duration::from_secs(60);
+    let t0 = std::time::Instant::now();
+    while printed
+        .iter()
+        .filter(|l: &&String| l.starts_with(prefix))
+        .count()
+        < lines
+    {
+        let left = timeout.saturating_sub(t0.elapsed());
+        match rx.recv_timeout(left) {
+            Ok(l) => printed.push(l),
+            Err(_) => break, // timed out or ended: the caller's assertions say what was missing
+        }
+    }
+    // SAFETY: signalling a child this test spawned and has not reaped yet.
+    unsafe { libc::kill(mon.id() as i32, libc::SIGTERM) };
+    let o = mon.wait_with_output().unwrap();
+    reader.join().unwrap();
+    printed.extend(rx.try_iter());
+    let text = format!(
+        "{}\n{}",
+        printed.join("\n"),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    (text, o.status.success())
+}
+
+/// The first tick the recording shows an isolation at (the fdi's alarm with a joint named),
+/// once the run writing into `out` has recorded one.
+fn isolation_recorded(out: &std::path::Path) -> Option<u64> {
+    let (alarm, joint, tick) = (
+        recorded_column(out, "alarm"),
+        recorded_column(out, "isolated_joint"),
+        recorded_column(out, "tick"),
+    );
+    let n = alarm.len().min(joint.len()).min(tick.len());
+    (0..n)
+        .find(|&i| alarm[i] == 1.0 && joint[i] != 0.0)
+        .map(|i| tick[i] as u64)
+}
+
 #[test]
 #[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
 fn a_live_stack_reaches_zenoh_peers_on_loopback() {
@@ -58,12 +121,12 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
     let ep = endpoint();
     let cfg = config(&out, FAULT_CFG);
     let listen = format!("--bridge-arg=--listen={ep}");
-    let sup = spawn_run(
+    // No fixed end: the stack runs until every peer below had what it needs and the fault at
+    // 3 s is isolated, then the test stops it.
+    let sup = spawn_until_stopped(
         &ns,
         &out,
         &[
-            "--duration",
-            "9",
             "--config",
             cfg.to_str().unwrap(),
             "--bridge",
@@ -75,7 +138,7 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
             "--rt",
         ],
     );
-    wait_for_ticks(&out, 20, Duration::from_secs(20));
+    wait_for_ticks(&out, 20, Duration::from_secs(60));
 
     // Peer 2: every state sample of 3 s, in order, from publication to receipt.
     let lat = latency(&ep, "r1", &ns, 300);
@@ -88,22 +151,18 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
     // (75 ms across the namespaces on one loaded CI run), a benchmark figure, not a test bound.
     assert!(lat["p50_us"].as_f64().unwrap() < 5_000.0, "{lat}");
 
-    // Peer 3: the remote monitor, through the supervisor's own command.
-    let mon = supervisor(&[
-        "monitor",
-        "--zenoh",
-        &ep,
-        "--robot",
-        "r1",
-        "--duration",
-        "3.5",
-    ]);
-    let mon_text = text(&mon);
+    // Peer 3: the remote monitor, through the supervisor's own command, until it printed three
+    // status lines (a partial window, then two whole ones).
+    let prefix = format!("robot r1 ns {ns}:");
+    let (mon_text, mon_ok) = monitor_until(&ep, "r1", &prefix, 3);
     eprintln!("supervisor monitor:\n{mon_text}");
-    assert!(mon.status.success(), "{mon_text}");
+    assert!(
+        mon_ok,
+        "the monitor did not end cleanly on SIGTERM: {mon_text}"
+    );
     let lines: Vec<&str> = mon_text
         .lines()
-        .filter(|l| l.starts_with(&format!("robot r1 ns {ns}:")))
+        .filter(|l| l.starts_with(&prefix))
         .collect();
     assert!(lines.len() >= 2, "{mon_text}");
     let rate = |l: &str| -> f64 {
@@ -117,8 +176,14 @@ fn a_live_stack_reaches_zenoh_peers_on_loopback() {
         assert!(l.contains(" misses ") && l.contains(" alpha_hat "), "{l}");
     }
 
-    let run = sup.wait_with_output().unwrap();
-    assert!(run.status.success(), "supervisor: {}", stderr(&run));
+    let iso = wait_until(
+        "the fault at 3 s isolated",
+        &out,
+        Duration::from_secs(60),
+        || isolation_recorded(&out),
+    );
+    eprintln!("isolation recorded at tick {iso}");
+    sup.stop(&out);
     let r = report(&out);
     // The monitor saw what the supervisor recorded: each line's alarm and isolation are those
     // of the fdi output it names.
@@ -218,12 +283,12 @@ fn a_python_zenoh_client_decodes_the_state_key() {
         "[fdi]\nactive = \"none\"\n[scenario]\nfaults = [{ time = 0.5, joint = 2, alpha = 0.5 }]\n",
     );
     let listen = format!("--bridge-arg=--listen={ep}");
-    let sup = spawn_run(
+    // The stack runs until the client has its samples and the recording has their ticks: the
+    // interpreter's start and the Zenoh session's opening take what the machine gives them.
+    let sup = spawn_until_stopped(
         &ns,
         &out,
         &[
-            "--duration",
-            "5",
             "--config",
             cfg.to_str().unwrap(),
             "--bridge",
@@ -235,14 +300,12 @@ fn a_python_zenoh_client_decodes_the_state_key() {
     let client = Command::new(&py)
         .arg(&script)
         .args(["--connect", &ep, "--robot", "pyarm", "--namespace", &ns])
-        .args(["--count", "150", "--timeout", "20"])
+        .args(["--count", "150", "--timeout", "60"])
         .stdin(Stdio::null())
         .output()
         .unwrap();
-    let run = sup.wait_with_output().unwrap();
     let printed = String::from_utf8_lossy(&client.stdout);
     assert!(client.status.success(), "python: {}", text(&client));
-    assert!(run.status.success(), "supervisor: {}", stderr(&run));
     let lines: Vec<Vec<&str>> = printed
         .lines()
         .map(|l| l.split_whitespace().collect::<Vec<_>>())
@@ -253,6 +316,13 @@ fn a_python_zenoh_client_decodes_the_state_key() {
         printed.lines().last().unwrap_or("")
     );
     assert_eq!(lines.len(), 150, "{printed}");
+    let newest = lines
+        .iter()
+        .filter_map(|w| w.get(1).and_then(|k| k.parse::<u64>().ok()))
+        .max()
+        .expect("ticks in the client's lines");
+    wait_for_tick_recorded(&out, newest, Duration::from_secs(30));
+    sup.stop(&out);
     let rec = report::record::Recording::read(&out.join("recording.csv")).unwrap();
     let col = |name| rec.col(name).unwrap();
     let (tick, q1, q2, a2) = (col("tick"), col("q1"), col("q2"), col("alpha2_true"));
@@ -456,11 +526,13 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
     );
     // The robot: the stack with its bridge; the remote fdi is the variant "remote", a relay
     // that connects to the bridge; swapped in at 2 s, the fault at 4 s (isolated about 4 s
-    // later), the link cut at 12 s for 3 s.
+    // later). The link is cut once the isolation is recorded and 12 s have run, and stays cut
+    // until the supervisor has killed the silent relay; the run has no fixed end: the test
+    // stops it 7 s after the link is back.
     let cfg = config(
         &out,
         &format!(
-            "[run]\nduration = 22.0\n[fdi]\nactive = \"observer\"\n\
+            "[fdi]\nactive = \"observer\"\n\
              [fdi.variants.remote]\ncommand = [\"{}\", \"fdi-relay\", \"--robot\", \"r1\", \
              \"--connect\", \"{robot_ep}\"]\n\
              [scenario]\nfaults = [{{ time = 4.0, joint = 1, alpha = 0.5 }}]\n\
@@ -468,17 +540,21 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
             bin("bridge").display()
         ),
     );
-    let sup = NetPair::exec(&net.robot, &bin("supervisor"))
-        .args(["run", "--namespace", &ns, "--out"])
-        .arg(&out)
-        .args(["--no-plots", "--quiet", "--config", cfg.to_str().unwrap()])
-        .args(["--bridge", &format!("--bridge-arg=--listen={robot_ep}")])
-        .arg("--bridge-arg=--robot=r1")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    wait_for_ticks(&out, 300, Duration::from_secs(40));
+    // `ip netns exec` execs the supervisor: the child's pid is the supervisor's.
+    let sup = Running::from(
+        NetPair::exec(&net.robot, &bin("supervisor"))
+            .args(["run", "--namespace", &ns, "--out"])
+            .arg(&out)
+            .args(["--no-plots", "--quiet", "--config", cfg.to_str().unwrap()])
+            .args(["--duration", UNTIL_STOPPED_S])
+            .args(["--bridge", &format!("--bridge-arg=--listen={robot_ep}")])
+            .arg("--bridge-arg=--robot=r1")
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+    );
+    wait_for_ticks(&out, 300, Duration::from_secs(60));
     // Across the veth pair, from the remote namespace: the state's publication → receipt.
     let lat = {
         let o = NetPair::exec(&net.remote, &bin("bridge"))
@@ -504,16 +580,46 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
     // put 75 ms there (max 87 ms) with the p50 at 0.66 ms, so the tail is printed, not asserted
     // (latency is a benchmark figure, not a test bound).
     assert!(lat["p50_us"].as_f64().unwrap() < 5_000.0, "{lat}");
-    wait_for_ticks(&out, 1200, Duration::from_secs(40));
+    wait_for_ticks(&out, 1200, Duration::from_secs(60));
+    let iso_seen = wait_until(
+        "the remote fdi's isolation",
+        &out,
+        Duration::from_secs(60),
+        || isolation_recorded(&out),
+    );
+    let relay = wait_until(
+        "the relay among the supervisor's children",
+        &out,
+        Duration::from_secs(10),
+        || {
+            children_of(sup.id()).into_iter().find(|&p| {
+                std::fs::read(format!("/proc/{p}/cmdline"))
+                    .is_ok_and(|c| String::from_utf8_lossy(&c).contains("fdi-relay"))
+            })
+        },
+    );
+    let cut_tick = *recorded_column(&out, "tick").last().unwrap() as u64;
     net.link(false);
-    std::thread::sleep(Duration::from_secs(3));
+    // Cut until the supervisor noticed the silence and killed the relay (hang_ticks of no
+    // answer while the states kept coming).
+    wait_until(
+        "the silent relay killed",
+        &out,
+        Duration::from_secs(60),
+        || (!pid_exists(relay)).then_some(()),
+    );
     net.link(true);
-    let run = sup.wait_with_output().unwrap();
+    let back_tick = *recorded_column(&out, "tick").last().unwrap() as u64;
+    eprintln!(
+        "isolation recorded at tick {iso_seen}; link cut at tick {cut_tick}, relay {relay} \
+         killed, link back at tick {back_tick}"
+    );
+    wait_for_tick_recorded(&out, back_tick + 700, Duration::from_secs(60));
+    let run = sup.stop(&out);
     drop(remote_bridge);
     drop(fdi);
     let run_err = stderr(&run);
     eprintln!("supervisor stderr:\n{run_err}");
-    assert!(run.status.success(), "supervisor: {run_err}");
     let r = report(&out);
     eprintln!(
         "swaps {} refusals {} detections {} restarts {} lost {}",
@@ -524,8 +630,8 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
     let d = &r["detections"][0];
     assert_eq!(d["fdi"], "remote", "{d}");
     assert_eq!(d["joint"], 1, "{d}");
-    // The cut: the silent relay was killed as hung and restarted, and the run went on to its end
-    // with every tick recorded.
+    // The cut: the silent relay was killed as hung and restarted, and the run went on to its
+    // stop with every tick recorded.
     let restarts = r["restarts"].as_array().unwrap();
     assert!(
         restarts
@@ -533,17 +639,25 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
             .any(|x| x["reason"].as_str().unwrap_or("").contains("hung")),
         "{restarts:?}"
     );
-    assert_eq!(r["ticks"], 2200, "{}", r["ticks"]);
     let rec = report::record::Recording::read(&out.join("recording.csv")).unwrap();
     let (tick, comp1) = (rec.col("tick").unwrap(), rec.col("comp1").unwrap());
-    assert_eq!(tick.len(), 2200, "every tick recorded");
+    assert_eq!(r["ticks"], tick.len(), "every tick recorded");
+    assert!(
+        tick.iter().enumerate().all(|(i, &k)| k == i as f64),
+        "the recording's ticks are not 0, 1, 2, …"
+    );
+    assert!(
+        tick.len() as u64 > back_tick + 700,
+        "{} ticks: the run did not go on after the link was back",
+        tick.len()
+    );
     // The fallback: through the silence and the relay's restarts the compensation that the
     // remote fdi's isolation put in force stays (a silent fdi is no cleared fault).
-    let cut = tick.iter().position(|&k| k == 1200.0).unwrap();
+    let cut = tick.iter().position(|&k| k == cut_tick as f64).unwrap();
     let iso = d["isolation_tick"].as_u64().unwrap();
     assert!(
-        iso < 1150,
-        "isolated at tick {iso}, too late to see the fallback at the cut"
+        iso + 50 < cut_tick,
+        "isolated at tick {iso}, too late to see the fallback at the cut (tick {cut_tick})"
     );
     let held = comp1[cut..].iter().cloned().fold(f64::INFINITY, f64::min);
     assert!(
