@@ -317,7 +317,8 @@ fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
     );
 
     // Every message reached the client: every state tick from its first to its last, with no
-    // gap, each tick's torque, fdi and timing beside it, and the view dropped no frame for it.
+    // gap, each tick's torque, fdi, gains and timing beside it (the supervisor publishes the
+    // gains in force every tick), and the view dropped no frame for it.
     let ticks = &received.state_ticks;
     let gaps: Vec<(u64, u64)> = ticks
         .windows(2)
@@ -331,7 +332,7 @@ fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
     );
     let n_state = ticks.len() as u64;
     assert!(n_state >= 100 * secs as u64, "{n_state} state messages");
-    for topic in ["/torque", "/fdi", "/timing"] {
+    for topic in ["/torque", "/fdi", "/gains", "/timing"] {
         let n = received.per_topic.get(topic).copied().unwrap_or(0);
         // The subscription starts and the stop ends on a tick boundary of each channel in turn:
         // one tick either side.

@@ -527,8 +527,8 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
     // The robot: the stack with its bridge; the remote fdi is the variant "remote", a relay
     // that connects to the bridge; swapped in at 2 s, the fault at 4 s (isolated about 4 s
     // later). The link is cut once the isolation is recorded and 12 s have run, and stays cut
-    // until the supervisor has killed the silent relay; the run has no fixed end: the test
-    // stops it 7 s after the link is back.
+    // until the supervisor has killed the silent relay, 3 s at least; the run has no fixed
+    // end: the test stops it 7 s after the link is back.
     let cfg = config(
         &out,
         &format!(
@@ -600,14 +600,17 @@ fn a_remote_fdi_across_network_namespaces_survives_a_cut_link() {
     );
     let cut_tick = *recorded_column(&out, "tick").last().unwrap() as u64;
     net.link(false);
+    let cut_at = std::time::Instant::now();
     // Cut until the supervisor noticed the silence and killed the relay (hang_ticks of no
-    // answer while the states kept coming).
+    // answer while the states kept coming), and for 3 s at least, so that the restarted relay
+    // meets the cut link too.
     wait_until(
         "the silent relay killed",
         &out,
         Duration::from_secs(60),
         || (!pid_exists(relay)).then_some(()),
     );
+    std::thread::sleep(Duration::from_secs(3).saturating_sub(cut_at.elapsed()));
     net.link(true);
     let back_tick = *recorded_column(&out, "tick").last().unwrap() as u64;
     eprintln!(
