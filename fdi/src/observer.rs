@@ -269,3 +269,245 @@ impl Diagnoser for Observer {
         out
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ipc_types::Header;
+
+    const Q: [f64; 2] = [0.4, -0.7];
+    const WIDE: (f64, f64) = (-1e3, 1e3);
+
+    /// Momentum bands of ±0.5 N·m, state-residual bands too wide to alarm: the momentum
+    /// residual alone decides.
+    fn model() -> ObserverModel {
+        ObserverModel {
+            residuals: Thresholds {
+                r_q: [WIDE; 2],
+                r_qd: [WIDE; 2],
+                r_q_dot: [WIDE; 2],
+            },
+            momentum: [(-0.5, 0.5); 2],
+            ..ObserverModel::uncalibrated()
+        }
+    }
+
+    fn state(k: u64) -> StateSample {
+        StateSample {
+            header: Header::new(k, 0),
+            t: k as f64 * DT,
+            q: Q,
+            ..Default::default()
+        }
+    }
+
+    /// The arm held at rest at `Q`: it applies the gravity torque, so a joint that lost α of its
+    /// torque is commanded G/(1 − α) (the signature a real arm shows, with no dynamics to
+    /// simulate).
+    fn holding(k: u64, alpha: [f64; 2]) -> TorqueSample {
+        let g = ArmParams::default().gravity(&Vector2::new(Q[0], Q[1]));
+        TorqueSample {
+            header: Header::new(k, 0),
+            tau: [g[0] / (1.0 - alpha[0]), g[1] / (1.0 - alpha[1])],
+            ..Default::default()
+        }
+    }
+
+    /// Runs ticks `from..to` with the losses `alpha`; returns every output.
+    fn run(o: &mut Observer, from: u64, to: u64, alpha: [f64; 2]) -> Vec<FdiSample> {
+        (from..to)
+            .map(|k| o.step(&state(k), &holding(k.wrapping_sub(1), alpha)))
+            .collect()
+    }
+
+    fn lost(alpha: f64, j: usize) -> f64 {
+        let g = ArmParams::default().gravity(&Vector2::new(Q[0], Q[1]));
+        g[j] / (1.0 - alpha) - g[j]
+    }
+
+    #[test]
+    fn a_healthy_arm_gives_zero_residuals_and_no_alarm() {
+        let mut o = Observer::new(model(), 3);
+        let out = run(&mut o, 0, 400, [0.0; 2]);
+        // The first tick has no predecessor: a restart, no valid output.
+        assert_eq!(out[0].valid, 0);
+        assert_eq!((out[0].header.instance, out[0].method), (3, METHOD_ID));
+        for f in &out[1..] {
+            assert_eq!((f.valid, f.alarm, f.isolated_joint), (1, 0, 0), "{f:?}");
+            assert_eq!(f.detection_tick, NO_TICK);
+            for v in f.r_q.iter().chain(&f.r_qd).chain(&f.f_hat) {
+                assert!(v.abs() < 1e-9, "{f:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_momentum_residual_estimates_the_lost_torque_per_joint() {
+        let mut o = Observer::new(ObserverModel::uncalibrated(), 0);
+        let out = run(&mut o, 0, 100, [0.3, 0.0]);
+        // After 1 s (20 time constants of 1/K_O) f̂ is the torque lost on joint 1 and none on
+        // joint 2; the nominal one-step prediction under the commanded torque runs ahead of the
+        // arm that did not move, so the state residuals are negative on joint 1.
+        let last = out.last().unwrap();
+        assert!((last.f_hat[0] - lost(0.3, 0)).abs() < 1e-6, "{last:?}");
+        assert!(last.f_hat[1].abs() < 1e-6, "{last:?}");
+        assert!(last.r_qd[0] * lost(0.3, 0).signum() < 0.0, "{last:?}");
+        // A first-order lag: halfway to the loss after ln 2 / K_O, not at once.
+        let early = &out[2];
+        assert!(early.f_hat[0].abs() < lost(0.3, 0).abs() * 0.5, "{early:?}");
+        // Uncalibrated bands never alarm.
+        assert!(out.iter().all(|f| f.alarm == 0));
+    }
+
+    #[test]
+    fn a_loss_is_detected_isolated_estimated_and_cleared_then_the_other_joint_isolated() {
+        let m = model();
+        let mut o = Observer::new(m, 0);
+        run(&mut o, 0, 300, [0.0; 2]);
+        // Joint 1 loses 30 % at tick 300: the alarm within a few ticks, the isolation after the
+        // window (0.3 s), α̂ near 0.3 once the forgetting (1 s) has seen enough of it.
+        let out = run(&mut o, 300, 500, [0.3, 0.0]);
+        let det = out.iter().position(|f| f.alarm == 1).expect("an alarm");
+        assert!(det < 5, "alarm {det} ticks after the fault");
+        assert_eq!(out[det].detection_tick, 300 + det as u64);
+        assert_eq!(out[det].isolated_joint, 0, "isolated before its window");
+        let iso = out.iter().position(|f| f.isolated_joint != 0).unwrap();
+        assert_eq!(out[iso].isolated_joint, 1);
+        let window = (m.isolation_window_s / DT).round() as usize;
+        assert!(
+            iso.abs_diff(det + window) <= 1,
+            "isolated at {iso}, alarm at {det}"
+        );
+        assert!(out[det..]
+            .iter()
+            .all(|f| f.alarm == 1 && f.detection_tick == out[det].detection_tick));
+        let last = out.last().unwrap();
+        assert!((last.alpha_hat[0] - 0.3).abs() < 0.05, "{last:?}");
+        assert_eq!(last.alpha_hat[1], 0.0);
+        // The fault clears: after clear_after_s of the residual inside its band, no alarm.
+        let out = run(&mut o, 500, 900, [0.0; 2]);
+        // The residual first decays into its band (a lag of 1/K_O), then stays there for
+        // clear_after_s.
+        let clear = out.iter().position(|f| f.alarm == 0).expect("cleared");
+        let quiet = out.iter().position(|f| f.f_hat[0].abs() <= 0.5).unwrap();
+        let after = (m.clear_after_s / DT).round() as usize;
+        assert!(
+            clear.abs_diff(quiet + after) <= 1,
+            "cleared {clear} ticks after the fault ended, quiet from {quiet}"
+        );
+        assert_eq!(out[clear].isolated_joint, 0);
+        assert_eq!(out[clear].alpha_hat, [0.0; 2]);
+        assert_eq!(out[clear].detection_tick, NO_TICK);
+        assert!(out[clear..].iter().all(|f| f.alarm == 0));
+        // Re-armed: a loss on joint 2 now is isolated to joint 2.
+        let out = run(&mut o, 900, 1100, [0.0, 0.4]);
+        let last = out.last().unwrap();
+        assert_eq!((last.alarm, last.isolated_joint), (1, 2), "{last:?}");
+        assert!(last.detection_tick >= 900, "{last:?}");
+        assert!((last.alpha_hat[1] - 0.4).abs() < 0.05, "{last:?}");
+        assert_eq!(last.alpha_hat[0], 0.0);
+    }
+
+    #[test]
+    fn a_fault_that_comes_back_before_the_clearing_time_keeps_the_alarm() {
+        let m = model();
+        let mut o = Observer::new(m, 0);
+        run(&mut o, 0, 300, [0.0; 2]);
+        run(&mut o, 300, 500, [0.3, 0.0]);
+        // Healthy for less than clear_after_s, then the loss again, then healthy again: the
+        // quiet time starts over, so the alarm holds until clear_after_s after the last loss.
+        let short = (m.clear_after_s / DT) as u64 - 50;
+        let out = run(&mut o, 500, 500 + short, [0.0; 2]);
+        assert!(out.iter().all(|f| f.alarm == 1));
+        run(&mut o, 500 + short, 520 + short, [0.3, 0.0]);
+        let out = run(&mut o, 520 + short, 520 + 2 * short, [0.0; 2]);
+        assert!(out.iter().all(|f| f.alarm == 1 && f.isolated_joint == 1));
+    }
+
+    #[test]
+    fn nothing_alarms_before_arming_and_a_gap_restarts_the_observer() {
+        let mut o = Observer::new(model(), 0);
+        let arm = (ARM_AFTER_S / DT).round() as u64;
+        let out = run(&mut o, 0, arm - 1, [0.5, 0.0]);
+        assert!(out.iter().all(|f| f.alarm == 0), "armed before ARM_AFTER_S");
+        let out = run(&mut o, arm - 1, arm + 5, [0.5, 0.0]);
+        assert!(out.iter().any(|f| f.alarm == 1), "not armed at ARM_AFTER_S");
+        // A gap of a tick: the output at the gap is not valid, and the observer starts over.
+        let mut o = Observer::new(ObserverModel::uncalibrated(), 0);
+        run(&mut o, 0, 100, [0.3, 0.0]);
+        let f = o.step(&state(101), &holding(100, [0.3, 0.0]));
+        assert_eq!(f.valid, 0);
+        let f = o.step(&state(102), &holding(101, [0.3, 0.0]));
+        assert_eq!(f.valid, 1);
+        assert!(
+            f.f_hat[0].abs() < lost(0.3, 0).abs() * 0.5,
+            "not restarted: {f:?}"
+        );
+        // A torque of another tick than the previous one is a gap too.
+        let f = o.step(&state(103), &holding(101, [0.3, 0.0]));
+        assert_eq!(f.valid, 0);
+    }
+
+    #[test]
+    fn a_state_residual_alarm_the_momentum_never_confirms_isolates_nothing() {
+        let mut m = model();
+        m.momentum = [(f64::NEG_INFINITY, f64::INFINITY); 2];
+        m.residuals.r_qd = [(-1e-6, 1e-6); 2];
+        let mut o = Observer::new(m, 0);
+        run(&mut o, 0, 300, [0.0; 2]);
+        let out = run(&mut o, 300, 400, [0.3, 0.0]);
+        assert!(out[5..]
+            .iter()
+            .all(|f| f.alarm == 1 && f.isolated_joint == 0));
+        assert_eq!(out.last().unwrap().alpha_hat, [0.0; 2]);
+    }
+
+    #[test]
+    fn calibration_bands_enclose_the_healthy_extremes_with_the_margin() {
+        let mut c = ObserverCalibration::default();
+        for (k, fh) in [[0.2, -0.1], [-0.4, 0.3], [0.0, 0.0]]
+            .into_iter()
+            .enumerate()
+        {
+            let f = FdiSample {
+                header: Header::new(k as u64, 0),
+                f_hat: fh,
+                r_q: [0.01 * k as f64, 0.0],
+                ..Default::default()
+            };
+            c.add(&f);
+        }
+        let m = c.model(0.5);
+        // The momentum residual is −f̂: joint 1 from −0.2 to 0.4 (width 0.6), joint 2 from −0.3
+        // to 0.1 (width 0.4); the margin widens each side by margin·width/2.
+        let close =
+            |a: (f64, f64), b: (f64, f64)| (a.0 - b.0).abs() < 1e-12 && (a.1 - b.1).abs() < 1e-12;
+        assert!(close(m.momentum[0], (-0.35, 0.55)), "{:?}", m.momentum);
+        assert!(close(m.momentum[1], (-0.4, 0.2)), "{:?}", m.momentum);
+        assert!(
+            close(m.residuals.r_q[0], (-0.005, 0.025)),
+            "{:?}",
+            m.residuals.r_q
+        );
+        m.validate().unwrap();
+    }
+
+    #[test]
+    fn validation_names_the_bad_value() {
+        model().validate().unwrap();
+        ObserverModel::uncalibrated().validate().unwrap();
+        for k_o in [0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let e = ObserverModel { k_o, ..model() }.validate().unwrap_err();
+            assert!(e.contains("gain"), "{e}");
+        }
+        let mut bad = model();
+        bad.momentum[1] = (0.5, 0.5);
+        assert!(bad.validate().unwrap_err().contains("ordered"));
+        let mut bad = model();
+        bad.residuals.r_q_dot[0] = (f64::NAN, 1.0);
+        assert!(bad.validate().unwrap_err().contains("ordered"));
+        let mut bad = model();
+        bad.residuals.r_qd[1] = (0.0, f64::NAN);
+        assert!(bad.validate().is_err());
+    }
+}
