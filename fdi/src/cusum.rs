@@ -501,6 +501,36 @@ mod tests {
         assert_eq!([x[12], x[13]], [1.5, -2.0]);
         assert!((x[14] - Q[1].cos() * 1.5).abs() < 1e-15);
         assert!((x[15] + Q[1].cos() * 2.0).abs() < 1e-15);
+        // Every state term by hand, each the mean over the two ticks (the friction terms of
+        // both joints at both scales, the three Coriolis products).
+        let mean = |f: &dyn Fn(&StateSample) -> f64| 0.5 * (f(&a) + f(&b));
+        let want: [f64; 11] = [
+            mean(&|s| s.qd[0]),
+            mean(&|s| s.qd[1]),
+            mean(&|s| (s.qd[0] / 0.1).tanh()),
+            mean(&|s| (s.qd[1] / 0.1).tanh()),
+            mean(&|s| (s.qd[0] / 0.4).tanh()),
+            mean(&|s| (s.qd[1] / 0.4).tanh()),
+            mean(&|s| s.q[0].cos()),
+            mean(&|s| (s.q[0] + s.q[1]).cos()),
+            mean(&|s| s.q[1].sin() * s.qd[1] * s.qd[1]),
+            mean(&|s| s.q[1].sin() * s.qd[0] * s.qd[1]),
+            mean(&|s| s.q[1].sin() * s.qd[0] * s.qd[0]),
+        ];
+        for (i, w) in want.iter().enumerate() {
+            assert!(
+                (x[1 + i] - w).abs() < 1e-15,
+                "x[{}] = {} ≠ {w}",
+                1 + i,
+                x[1 + i]
+            );
+        }
+        // The inertia terms use the mean of cos q₂ over the two ticks.
+        let mut c = state(1);
+        c.q[1] = Q[1] + 0.3;
+        let y = features(&a, &c, [1.5, -2.0]);
+        let c2 = 0.5 * (Q[1].cos() + (Q[1] + 0.3).cos());
+        assert!((y[14] - c2 * 1.5).abs() < 1e-15 && (y[15] + c2 * 2.0).abs() < 1e-15);
     }
 
     #[test]
