@@ -648,5 +648,91 @@ mod tests {
             let e = m.validate().unwrap_err();
             assert!(e.contains(word), "{e}");
         }
+        // Each rule's other edge: σ₁ negative or NaN (σ₁ = 0 is the torque-free noise model),
+        // a bank value of 0, a threshold of 0 or below, h_clear, arm_after_s.
+        let more: [(CusumModel, &str); 9] = [
+            (
+                CusumModel {
+                    sigma: [[0.1, -0.1], [0.1, 0.0]],
+                    ..ok
+                },
+                "σ",
+            ),
+            (
+                CusumModel {
+                    sigma: [[0.1, 0.0], [0.1, f64::NAN]],
+                    ..ok
+                },
+                "σ",
+            ),
+            (
+                CusumModel {
+                    bank: [0.0, 0.1, 0.2, 0.4],
+                    ..ok
+                },
+                "bank",
+            ),
+            (
+                CusumModel {
+                    h: [1.0, 0.0, 1.0, 1.0],
+                    ..ok
+                },
+                "thresholds",
+            ),
+            (
+                CusumModel {
+                    h: [1.0, 1.0, 1.0, -2.0],
+                    ..ok
+                },
+                "thresholds",
+            ),
+            (CusumModel { h_clear: 0.0, ..ok }, "h_clear"),
+            (
+                CusumModel {
+                    h_clear: f64::INFINITY,
+                    ..ok
+                },
+                "h_clear",
+            ),
+            (
+                CusumModel {
+                    arm_after_s: -0.1,
+                    ..ok
+                },
+                "arm_after_s",
+            ),
+            (
+                CusumModel {
+                    arm_after_s: f64::NAN,
+                    ..ok
+                },
+                "arm_after_s",
+            ),
+        ];
+        for (m, word) in more {
+            let e = m.validate().unwrap_err();
+            assert!(e.contains(word), "{e}");
+        }
+        // And the edges that are valid: σ₁ = 0, arm_after_s = 0, a gain just below 1/Δt.
+        for m in [
+            CusumModel {
+                sigma: [[0.1, 0.0]; 2],
+                arm_after_s: 0.0,
+                ..ok
+            },
+            CusumModel { k_o: 99.0, ..ok },
+        ] {
+            m.validate().unwrap();
+        }
+    }
+
+    #[test]
+    fn alpha_is_the_least_squares_ratio_within_what_the_rule_acts_on() {
+        assert!((ls_alpha(3.0, 10.0) - 0.3).abs() < 1e-15);
+        assert_eq!(ls_alpha(20.0, 10.0), 0.95);
+        assert_eq!(ls_alpha(-1.0, 10.0), 0.0);
+        // No excitation yet: no estimate.
+        assert_eq!(ls_alpha(1e-10, 1e-9), 0.0);
+        assert!((ls_alpha(1e-9, 2e-9) - 0.5).abs() < 1e-12);
     }
 }
