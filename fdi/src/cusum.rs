@@ -727,6 +727,45 @@ mod tests {
     }
 
     #[test]
+    fn a_joint_bank_lags_the_torque_from_its_change_point_and_estimates_alpha() {
+        let m = model();
+        let a = m.k_o * DT; // 0.2
+        let mut b = JointBank::default();
+        // No residual: every statistic stays at zero, and the lagged torque restarts from zero
+        // (no change point yet).
+        assert!(!b.step(&m, 0, 0.0, 10.0, 10.0));
+        assert_eq!((b.g, b.y, b.num, b.den), ([0.0; BANK], 0.0, 0.0, 0.0));
+        // The exact signature of a loss of 0.3 from here on: e = −0.3·y, y the commanded 10 N·m
+        // through the lag, y_k = y_(k−1) + a·(τ − y_(k−1)).
+        let (mut y, mut g) = (0.0, [0.0; BANK]);
+        for k in 0..3 {
+            y += a * (10.0 - y);
+            let e = -0.3 * y;
+            for (gi, ai) in g.iter_mut().zip(m.bank) {
+                *gi += (0.3 * ai * y * y - 0.5 * ai * ai * y * y) / 0.01;
+            }
+            let crossed = b.step(&m, 0, e, 10.0, 10.0);
+            assert!((b.y - y).abs() < 1e-12, "tick {k}: y {} ≠ {y}", b.y);
+            for i in 0..BANK {
+                assert!(
+                    (b.g[i] - g[i]).abs() < 1e-9 * g[i].max(1.0),
+                    "tick {k}: {:?} ≠ {g:?}",
+                    b.g
+                );
+            }
+            // The α₁ = 0.2 test gains 16 on the first tick, over h = 10.
+            assert!(crossed, "tick {k}: {:?}", b.g);
+            assert!(
+                (b.alpha_mle() - 0.3).abs() < 1e-12,
+                "tick {k}: α̂ {}",
+                b.alpha_mle()
+            );
+        }
+        // 2, 3.6, 4.88: the lag by hand.
+        assert!((b.y - 4.88).abs() < 1e-12);
+    }
+
+    #[test]
     fn alpha_is_the_least_squares_ratio_within_what_the_rule_acts_on() {
         assert!((ls_alpha(3.0, 10.0) - 0.3).abs() < 1e-15);
         assert_eq!(ls_alpha(20.0, 10.0), 0.95);
