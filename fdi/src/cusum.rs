@@ -766,6 +766,57 @@ mod tests {
     }
 
     #[test]
+    fn the_signals_are_the_residual_with_the_regressors_and_torque_through_the_lag() {
+        let m = CusumModel {
+            beta: [
+                std::array::from_fn(|i| 0.1 * i as f64),
+                std::array::from_fn(|i| -0.05 * i as f64),
+            ],
+            ..model()
+        };
+        let a = m.k_o * DT;
+        // The reference velocity ramps by (0.01, −0.02) rad/s a tick: q̈_d = (1, −2) rad/s².
+        let torque = |k: u64, i: f64| TorqueSample {
+            header: Header::new(k, 0),
+            tau: [3.0 + i, -1.0 - i],
+            qd_ref: [0.01 * i, -0.02 * i],
+            ..Default::default()
+        };
+        let mut d = CusumDiagnoser::new(m, 0);
+        let mut twin = d.clone();
+        assert!(d.step_signals(&state(0), &torque(u64::MAX, 0.0)).is_none());
+        twin.step(&state(0), &torque(u64::MAX, 0.0));
+        let (mut x_f, mut tau_f) = ([0.0; FEATURES], [0.0; 2]);
+        for k in 1..5u64 {
+            let i = (k - 1) as f64;
+            let prev = torque(k - 1, i);
+            // No earlier reference at tick 1: no acceleration yet; then the ramp's.
+            let qdd = if k == 1 { [0.0, 0.0] } else { [1.0, -2.0] };
+            let x = features(&state(k - 1), &state(k), qdd);
+            for (f, v) in x_f.iter_mut().zip(x) {
+                *f += a * (v - *f);
+            }
+            for j in 0..2 {
+                tau_f[j] += a * (prev.tau[j] - tau_f[j]);
+            }
+            let (r, xf, tf) = d.step_signals(&state(k), &prev).expect("signals");
+            for (got, want) in xf.iter().zip(&x_f).chain(tf.iter().zip(&tau_f)) {
+                assert!((got - want).abs() < 1e-9, "tick {k}: {xf:?} / {tf:?}");
+            }
+            // The corrected residual subtracts the healthy model β·x_f, and the output's f̂ is
+            // minus it.
+            let out = twin.step(&state(k), &prev);
+            for j in 0..2 {
+                let bx: f64 = m.beta[j].iter().zip(&x_f).map(|(b, x)| b * x).sum();
+                let e = CusumDiagnoser::corrected(&m, j, r, &xf);
+                assert!((e - (r[j] - bx)).abs() < 1e-9, "tick {k} joint {j}");
+                assert!(bx.abs() > 1e-3, "the model term is not negligible");
+                assert!((out.f_hat[j] + e).abs() < 1e-9, "tick {k}: {out:?}");
+            }
+        }
+    }
+
+    #[test]
     fn alpha_is_the_least_squares_ratio_within_what_the_rule_acts_on() {
         assert!((ls_alpha(3.0, 10.0) - 0.3).abs() < 1e-15);
         assert_eq!(ls_alpha(20.0, 10.0), 0.95);
