@@ -373,8 +373,8 @@ fn the_signals_are_the_residual_with_the_regressors_and_torque_through_the_lag()
         for (f, v) in x_f.iter_mut().zip(x) {
             *f += a * (v - *f);
         }
-        for j in 0..2 {
-            tau_f[j] += a * (prev.tau[j] - tau_f[j]);
+        for (f, t) in tau_f.iter_mut().zip(prev.tau) {
+            *f += a * (t - *f);
         }
         let (r, xf, tf) = d.step_signals(&state(k), &prev).expect("signals");
         for (got, want) in xf.iter().zip(&x_f).chain(tf.iter().zip(&tau_f)) {
