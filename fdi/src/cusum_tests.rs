@@ -402,3 +402,29 @@ fn alpha_is_the_least_squares_ratio_within_what_the_rule_acts_on() {
     assert_eq!(ls_alpha(1e-10, 1e-9), 0.0);
     assert!((ls_alpha(1e-9, 2e-9) - 0.5).abs() < 1e-12);
 }
+
+#[test]
+fn an_output_that_overflows_is_marked_invalid() {
+    // A model the file accepts (finite coefficients) can still overflow on an input far
+    // outside its data: the output says so instead of publishing a finite-looking number.
+    let m = CusumModel {
+        beta: [[f64::MAX; FEATURES]; 2],
+        ..model()
+    };
+    let mut d = CusumDiagnoser::new(m, 0);
+    let out = run_raw(&mut d, 0, 3, [0.0; 2]);
+    assert_eq!(out.valid, 0, "{out:?}");
+    assert!(out.f_hat.iter().any(|v| !v.is_finite()), "{out:?}");
+    // The same run with the healthy model is valid.
+    let mut d = CusumDiagnoser::new(model(), 0);
+    assert_eq!(run_raw(&mut d, 0, 3, [0.0; 2]).valid, 1);
+}
+
+/// As `run`, without its check that every output after the first is valid.
+fn run_raw(d: &mut CusumDiagnoser, from: u64, to: u64, alpha: [f64; 2]) -> FdiSample {
+    let mut out = FdiSample::default();
+    for k in from..to {
+        out = d.step(&state(k), &holding(k.wrapping_sub(1), alpha));
+    }
+    out
+}
