@@ -428,3 +428,26 @@ fn run_raw(d: &mut CusumDiagnoser, from: u64, to: u64, alpha: [f64; 2]) -> FdiSa
     }
     out
 }
+
+#[test]
+fn a_gap_in_the_states_or_the_torques_restarts_the_signals() {
+    let mut d = CusumDiagnoser::new(model(), 0);
+    run_raw(&mut d, 0, 50, [0.3, 0.0]);
+    assert!(d
+        .step_signals(&state(50), &holding(49, [0.3, 0.0]))
+        .is_some());
+    // A state gap (tick 52 after 50): no signals, and the lag starts over.
+    assert!(d
+        .step_signals(&state(52), &holding(51, [0.3, 0.0]))
+        .is_none());
+    let (_, x_f, tau_f) = d
+        .step_signals(&state(53), &holding(52, [0.3, 0.0]))
+        .unwrap();
+    let a = model().k_o * DT;
+    assert!((x_f[0] - a).abs() < 1e-15, "not restarted: {x_f:?}");
+    assert!((tau_f[0] - a * holding(52, [0.3, 0.0]).tau[0]).abs() < 1e-12);
+    // The torque of another tick than the previous one, the states consecutive: a gap too.
+    assert!(d
+        .step_signals(&state(54), &holding(52, [0.3, 0.0]))
+        .is_none());
+}
