@@ -330,9 +330,9 @@ fn soak_cmd(mut a: RunArgs, plan: supervisor::soak::SoakPlan) -> anyhow::Result<
     }
     let mut cfg = build_config(&a)?;
     if a.config.is_none() {
-        // The paper's M-ANFIS latches its alarm (a partial fault is taken as permanent),
-        // so a soak of faults that come and go starts on the observer, which re-arms.
-        cfg.fdi.active = "observer".into();
+        // The paper's M-ANFIS latches its alarm (a partial fault is taken as permanent): a soak
+        // of faults that come and go runs on an fdi that clears and re-arms.
+        supervisor::soak::default_fdi(&mut cfg);
     }
     let duration = a.duration.unwrap_or(600.0);
     let s = supervisor::soak::soak(

@@ -205,8 +205,17 @@ fn short_lockstep_soak_keeps_its_invariants() {
     assert_eq!(s["invariants_ok"], true, "{s}");
     assert_eq!(s["lost_samples"], 0);
     assert_eq!(s["ticks_recorded"], 4000);
-    assert!(s["faults_injected"].as_u64().unwrap() >= 4);
+    // Lockstep is deterministic, so the fdi's figures are pinned exactly (measured with the
+    // soak's default fdi, the re-arming cusum): every one of the 5 faults detected afresh after
+    // its onset, none only covered by an alarm latched from the episode before, none missed.
+    assert_eq!(s["faults_injected"], 5, "{s}");
+    assert_eq!(s["faults_detected"], 5, "{s}");
+    assert_eq!(s["faults_isolated"], 5, "{s}");
+    assert_eq!(s["latched_carry_overs"], 0, "{s}");
+    assert_eq!(s["carried_over_alpha_ge_0_3"], 0, "{s}");
+    assert_eq!(s["faults_missed"].as_array().map(Vec::len), Some(0), "{s}");
     assert_eq!(s["missed_alpha_ge_0_3"], 0, "{s}");
+    assert_eq!(s["false_alarms"], 0, "{s}");
     assert!(s["restarts"].as_u64().unwrap() >= 2, "{s}");
     assert_eq!(s["restarts"], s["restarts_recovered"]);
 }

@@ -117,6 +117,10 @@ pub struct SoakSummary {
     /// fresh one: neither detected nor missed (see [`score`]).
     #[serde(default)]
     pub latched_carry_overs: usize,
+    /// Carry-overs with α ≥ 0.3: faults the fdi never showed it saw, held to the same bar as
+    /// misses (none), since an alarm latched from an earlier episode proves nothing about them.
+    #[serde(default)]
+    pub carried_over_alpha_ge_0_3: usize,
     pub faults_missed: Vec<FaultSpec>,
     /// Missed faults with α ≥ 0.3 (the bar: none).
     pub missed_alpha_ge_0_3: usize,
@@ -136,6 +140,27 @@ pub struct SoakSummary {
     pub safe_state_ticks: u64,
     pub invariants_ok: bool,
     pub violations: Vec<String>,
+}
+
+/// The fdi a soak runs on unless a config file says otherwise: two instances of the `cusum`
+/// method, `cusum` active and `cusum-b` the swap partner. The soak's faults come and go 2–4 s
+/// apart, so its fdi must clear and re-arm within that gap, or a fault begins under the last
+/// one's alarm and the soak learns nothing about it. Measured in lockstep (600 s, seed 1, `comp`,
+/// 65 faults; docs/TESTING.md "The soak's fdi"): `manfis` never clears; the observer clears 3 s
+/// after the residual is back in its band and left 13 carry-overs; the cusum left none and
+/// detected 64 afresh. The partner is a second cusum, not the observer: with the observer in the
+/// swaps (seed 7, 40 s) the observer took over a joint the cusum had over-compensated (α̂ 0.95 at
+/// a late isolation of an α = 0.46 fault, `comp` 9.9) and never cleared it, and the arm diverged.
+pub fn default_fdi(cfg: &mut Config) {
+    use crate::config::FdiVariant;
+    use fdi::methods::Method;
+    cfg.fdi.active = "cusum".into();
+    cfg.fdi.variants = [
+        ("cusum".to_string(), FdiVariant::method(Method::Cusum)),
+        ("cusum-b".to_string(), FdiVariant::method(Method::Cusum)),
+    ]
+    .into_iter()
+    .collect();
 }
 
 /// Runs a soak and writes `report.json`, `soak.json` and the recording into `out`.
@@ -199,6 +224,15 @@ pub fn soak(
         .max()
         .unwrap_or(0);
     let expected_ticks = (duration / ipc_types::DT).round() as u64;
+    let v = violations(&s, expected_ticks, &report.ended_by);
+    s.invariants_ok = v.is_empty();
+    s.violations = v;
+    std::fs::write(out.join("soak.json"), serde_json::to_string_pretty(&s)?)?;
+    Ok(s)
+}
+
+/// The soak's verdict: every broken invariant, one line each (none: the soak passed).
+pub fn violations(s: &SoakSummary, expected_ticks: u64, ended_by: &str) -> Vec<String> {
     let mut v = vec![];
     if s.ticks != expected_ticks || s.ticks_recorded != expected_ticks {
         v.push(format!(
@@ -222,13 +256,16 @@ pub fn soak(
             s.missed_alpha_ge_0_3
         ));
     }
-    if report.ended_by != "duration" {
-        v.push(format!("run ended by {}", report.ended_by));
+    if s.carried_over_alpha_ge_0_3 > 0 {
+        v.push(format!(
+            "{} faults with α ≥ 0.3 only ever covered by an alarm latched from an earlier episode",
+            s.carried_over_alpha_ge_0_3
+        ));
     }
-    s.invariants_ok = v.is_empty();
-    s.violations = v;
-    std::fs::write(out.join("soak.json"), serde_json::to_string_pretty(&s)?)?;
-    Ok(s)
+    if ended_by != "duration" {
+        v.push(format!("run ended by {ended_by}"));
+    }
+    v
 }
 
 /// Scores the fdi against the injected faults from a recording.
@@ -248,7 +285,12 @@ pub fn evaluate(rec: &Recording, faults: &[FaultSpec]) -> anyhow::Result<SoakSum
         faults_injected: sc.injected,
         faults_detected: sc.detected,
         faults_isolated: sc.isolated,
-        latched_carry_overs: sc.latched_carry_overs,
+        latched_carry_overs: sc.latched_carry_overs.len(),
+        carried_over_alpha_ge_0_3: sc
+            .latched_carry_overs
+            .iter()
+            .filter(|f| f.alpha >= 0.3)
+            .count(),
         missed_alpha_ge_0_3: sc.missed.iter().filter(|f| f.alpha >= 0.3).count(),
         faults_missed: sc.missed,
         false_alarms: sc.false_alarms,
@@ -265,7 +307,7 @@ pub fn summary_text(s: &SoakSummary) -> String {
     };
     let mut t = format!(
         "soak: {:.0} s, seed {}: {} ticks ({} recorded), {} deadline misses, {} lost samples\n\
-         joint faults: {} injected, {} detected after onset, {} isolated, {} latched carry-overs, {} missed ({} with α ≥ 0.3), {} false alarms\n\
+         joint faults: {} injected, {} detected after onset, {} isolated, {} latched carry-overs ({} with α ≥ 0.3), {} missed ({} with α ≥ 0.3), {} false alarms\n\
          detection delay: mean {}, max {}\n\
          restarts: {} ({} recovered, slowest {}), swaps: {} done, {} refused\n\
          safe-state ticks: {}, largest RSS growth: {} kB\n",
@@ -279,6 +321,7 @@ pub fn summary_text(s: &SoakSummary) -> String {
         s.faults_detected,
         s.faults_isolated,
         s.latched_carry_overs,
+        s.carried_over_alpha_ge_0_3,
         s.faults_missed.len(),
         s.missed_alpha_ge_0_3,
         s.false_alarms,
@@ -305,6 +348,59 @@ pub fn summary_text(s: &SoakSummary) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    /// A recording of `secs` seconds whose alarm is on (joint 1 isolated) over `alarm`.
+    fn recording(secs: f64, alarm: (f64, f64)) -> Recording {
+        let n = (secs / ipc_types::DT).round() as usize;
+        let t: Vec<f64> = (0..n).map(|i| i as f64 * ipc_types::DT).collect();
+        let on: Vec<f64> = t
+            .iter()
+            .map(|&x| f64::from(x + 1e-9 >= alarm.0 && x + 1e-9 < alarm.1))
+            .collect();
+        let cols = [
+            ("t", t.clone()),
+            ("fdi_present", vec![1.0; n]),
+            ("alarm", on.clone()),
+            ("isolated_joint", on),
+            ("safety_mode", vec![0.0; n]),
+        ];
+        Recording {
+            columns: cols.iter().map(|c| c.0.to_string()).collect(),
+            data: cols.into_iter().map(|c| c.1).collect(),
+        }
+    }
+
+    #[test]
+    fn a_fault_only_covered_by_a_latched_alarm_fails_the_verdict_as_a_miss_would() {
+        // Joint 1 at α 0.5 from 2 s to 5 s, detected at 2.01 s; the alarm stays latched through
+        // the joint-2 fault from 7 s to 10 s, which never gets an alarm of its own.
+        let faults = |alpha2: f64| {
+            vec![
+                FaultSpec::abrupt(2.0, 1, 0.5),
+                FaultSpec::abrupt(5.0, 1, 0.0),
+                FaultSpec::abrupt(7.0, 2, alpha2),
+                FaultSpec::abrupt(10.0, 2, 0.0),
+            ]
+        };
+        let rec = recording(14.0, (2.01, 13.0));
+        let verdict = |s: &mut SoakSummary| {
+            s.ticks = 1400;
+            violations(s, 1400, "duration")
+        };
+        let mut s = evaluate(&rec, &faults(0.5)).unwrap();
+        assert_eq!((s.faults_injected, s.faults_detected), (2, 1));
+        assert_eq!((s.latched_carry_overs, s.carried_over_alpha_ge_0_3), (1, 1));
+        assert!(s.faults_missed.is_empty());
+        assert_eq!(
+            verdict(&mut s),
+            ["1 faults with α ≥ 0.3 only ever covered by an alarm latched from an earlier episode"]
+        );
+        // Below the bar a carry-over is reported but, like a miss, does not fail the soak.
+        let mut s = evaluate(&rec, &faults(0.25)).unwrap();
+        assert_eq!((s.latched_carry_overs, s.carried_over_alpha_ge_0_3), (1, 0));
+        assert!(verdict(&mut s).is_empty(), "{:?}", verdict(&mut s));
+        assert!(summary_text(&s).contains("1 latched carry-overs (0 with α ≥ 0.3)"));
+    }
+
     #[test]
     fn schedule_is_seeded_one_fault_at_a_time_and_in_range() {
         let v = vec!["manfis".to_string(), "observer".to_string()];

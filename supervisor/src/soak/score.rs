@@ -25,8 +25,9 @@ pub struct Score {
     /// Detected faults whose joint was isolated within the episode.
     pub isolated: usize,
     /// Faults that began while an earlier episode's alarm was still on and kept it on to the
-    /// fault's end without a fresh edge: the fdi never showed it saw this fault.
-    pub latched_carry_overs: usize,
+    /// fault's end without a fresh edge: the fdi never showed it saw this fault, so the soak's
+    /// verdict counts these as it counts misses.
+    pub latched_carry_overs: Vec<FaultSpec>,
     pub missed: Vec<FaultSpec>,
     /// Rising alarm edges with no fault in force (nor cleared within the fdi's clear time).
     pub false_alarms: usize,
@@ -101,7 +102,7 @@ pub fn score(c: &Columns, faults: &[FaultSpec]) -> Score {
                         .take_while(|&&i| t[i] < *end)
                         .all(|&i| on(alarm[i]));
                 if latched {
-                    s.latched_carry_overs += 1;
+                    s.latched_carry_overs.push(*f);
                 } else {
                     s.missed.push(*f);
                 }
@@ -195,7 +196,8 @@ mod tests {
         );
         assert_eq!(s.injected, 2);
         assert_eq!(s.detected, 1, "{s:?}");
-        assert_eq!(s.latched_carry_overs, 1, "{s:?}");
+        let carried: Vec<_> = s.latched_carry_overs.iter().map(|f| (f.time, f.joint)).collect();
+        assert_eq!(carried, vec![(7.0, 2)], "{s:?}");
         assert_eq!(s.isolated, 1);
         assert!(s.missed.is_empty(), "{s:?}");
         assert_eq!(s.delays, vec![0.01]);
@@ -212,7 +214,7 @@ mod tests {
             &[(2.0, 1, 0.5), (5.0, 1, 0.0), (6.0, 1, 0.4), (9.0, 1, 0.0)],
         );
         assert_eq!((s.injected, s.detected, s.isolated), (2, 2, 2), "{s:?}");
-        assert_eq!(s.latched_carry_overs, 0);
+        assert!(s.latched_carry_overs.is_empty());
         assert_eq!(s.delays, vec![0.01, 0.8]);
     }
 
@@ -231,7 +233,7 @@ mod tests {
             &[(2.0, 1, 0.5), (5.0, 1, 0.0), (6.0, 2, 0.5), (9.0, 2, 0.0)],
         );
         assert_eq!((s.injected, s.detected, s.isolated), (2, 2, 2), "{s:?}");
-        assert_eq!(s.latched_carry_overs, 0);
+        assert!(s.latched_carry_overs.is_empty());
         assert_eq!(s.delays, vec![0.01, 0.3]);
     }
 
@@ -252,7 +254,7 @@ mod tests {
             ],
         );
         assert_eq!((s.injected, s.detected), (3, 1), "{s:?}");
-        assert_eq!(s.latched_carry_overs, 0);
+        assert!(s.latched_carry_overs.is_empty());
         let missed: Vec<_> = s.missed.iter().map(|f| (f.time, f.joint)).collect();
         assert_eq!(missed, vec![(5.0, 2), (10.0, 1)]);
     }
