@@ -294,4 +294,133 @@ mod tests {
         assert_eq!(o.accept(0), Ok(()));
         assert_eq!(o.last(), Some(0));
     }
+
+    /// One field's check, driven directly: each element at ±limit is accepted, one ulp beyond
+    /// is `Absurd` and NaN / ±∞ are `NotFinite`, every error naming this field (in the variant
+    /// and in its message), so a dropped check, a wrong limit or a swapped name fails here.
+    fn field_is_checked<S: Copy>(
+        base: S,
+        check: fn(&S) -> Result<(), SampleError>,
+        field: &'static str,
+        limit: f64,
+        set: fn(&mut S, usize, f64),
+    ) {
+        assert_eq!(check(&base), Ok(()), "{field}: the base sample is valid");
+        let beyond = |x: f64| f64::from_bits(x.to_bits() + 1); // one ulp further from 0
+        for i in 0..2 {
+            for v in [limit, -limit, 0.0] {
+                let mut s = base;
+                set(&mut s, i, v);
+                assert_eq!(check(&s), Ok(()), "{field}[{i}] = {v} is in range");
+            }
+            for v in [beyond(limit), beyond(-limit)] {
+                let mut s = base;
+                set(&mut s, i, v);
+                let e = check(&s).unwrap_err();
+                assert_eq!(
+                    e,
+                    SampleError::Absurd {
+                        field,
+                        value: v,
+                        limit
+                    },
+                    "{field}[{i}] = {v}"
+                );
+                assert!(e.to_string().contains(&format!("'{field}'")), "{e}");
+            }
+            for v in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let mut s = base;
+                set(&mut s, i, v);
+                let e = check(&s).unwrap_err();
+                assert!(
+                    matches!(e, SampleError::NotFinite { field: f, .. } if f == field),
+                    "{field}[{i}] = {v}: {e:?}"
+                );
+                assert!(e.to_string().contains(&format!("'{field}'")), "{e}");
+            }
+        }
+    }
+
+    #[test]
+    fn every_state_field_is_checked_against_its_own_limit_and_named() {
+        let base = StateSample {
+            header: Header::new(1, 0),
+            ..Default::default()
+        };
+        let c = state;
+        field_is_checked(base, c, "t", 1e9, |s, _, v| s.t = v);
+        field_is_checked(base, c, "q", MAX_ANGLE, |s, i, v| s.q[i] = v);
+        field_is_checked(base, c, "qd", MAX_RATE, |s, i, v| s.qd[i] = v);
+        field_is_checked(base, c, "tau_cmd_prev", MAX_TORQUE, |s, i, v| {
+            s.tau_cmd_prev[i] = v
+        });
+        field_is_checked(base, c, "tau_applied_prev", MAX_TORQUE, |s, i, v| {
+            s.tau_applied_prev[i] = v
+        });
+        field_is_checked(base, c, "fault_alpha", 1.0, |s, i, v| s.fault_alpha[i] = v);
+        field_is_checked(base, c, "q_true", MAX_ANGLE, |s, i, v| s.q_true[i] = v);
+        field_is_checked(base, c, "qd_true", MAX_RATE, |s, i, v| s.qd_true[i] = v);
+    }
+
+    #[test]
+    fn every_torque_field_is_checked_against_its_own_limit_and_named() {
+        let base = TorqueSample {
+            header: Header::new(1, 0),
+            ..Default::default()
+        };
+        let c = torque;
+        field_is_checked(base, c, "tau", MAX_TORQUE, |s, i, v| s.tau[i] = v);
+        field_is_checked(base, c, "q_ref", MAX_ANGLE, |s, i, v| s.q_ref[i] = v);
+        field_is_checked(base, c, "qd_ref", MAX_RATE, |s, i, v| s.qd_ref[i] = v);
+    }
+
+    #[test]
+    fn every_fdi_field_is_checked_against_its_own_limit_and_named() {
+        let base = FdiSample {
+            header: Header::new(1, 0),
+            ..Default::default()
+        };
+        let c = fdi;
+        field_is_checked(base, c, "r_q", MAX_ANGLE, |s, i, v| s.r_q[i] = v);
+        field_is_checked(base, c, "r_qd", MAX_RATE, |s, i, v| s.r_qd[i] = v);
+        field_is_checked(base, c, "r_q_dot", MAX_RATE, |s, i, v| s.r_q_dot[i] = v);
+        field_is_checked(base, c, "f_hat", MAX_TORQUE, |s, i, v| s.f_hat[i] = v);
+        field_is_checked(base, c, "alpha_hat", 10.0, |s, i, v| s.alpha_hat[i] = v);
+    }
+
+    #[test]
+    fn every_gains_field_is_checked_against_its_own_limit_and_named() {
+        // comp is also bounded below by 1 (no compensation weakens a joint), so its base is 1
+        // and its negative side is covered by `gains_compensation_below_one_is_refused`.
+        let base = GainsSample {
+            header: Header::new(1, 0),
+            comp: [1.0; 2],
+            ..Default::default()
+        };
+        let c = gains;
+        field_is_checked(base, c, "kp", MAX_GAIN, |s, i, v| s.kp[i] = v);
+        field_is_checked(base, c, "ki", MAX_GAIN, |s, i, v| s.ki[i] = v);
+        field_is_checked(base, c, "kv", MAX_GAIN, |s, i, v| s.kv[i] = v);
+        for i in 0..2 {
+            let mut s = base;
+            s.comp[i] = 100.0;
+            assert_eq!(gains(&s), Ok(()));
+            s.comp[i] = f64::from_bits(100f64.to_bits() + 1);
+            assert!(
+                matches!(gains(&s), Err(SampleError::Absurd { field: "comp", limit, .. }) if limit == 100.0)
+            );
+            s.comp[i] = f64::NAN;
+            assert!(matches!(
+                gains(&s),
+                Err(SampleError::NotFinite { field: "comp", .. })
+            ));
+            s.comp[i] = f64::from_bits(1f64.to_bits() - 1);
+            let e = gains(&s).unwrap_err();
+            assert!(
+                matches!(e, SampleError::Absurd { field: "comp", limit, .. } if limit == 1.0),
+                "{e:?}"
+            );
+            assert!(e.to_string().contains("'comp'"), "{e}");
+        }
+    }
 }

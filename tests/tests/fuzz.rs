@@ -34,11 +34,45 @@ use supervisor::config::Config;
 const SAMPLE_CASES: u32 = 20_000;
 const MODEL_CASES: u32 = 3_000;
 
-/// No regression files: a failure prints its minimal case, which a test can then pin.
+/// The environment variable that replays a run: its value seeds every property test.
+const SEED_VAR: &str = "FTC_PROPTEST_SEED";
+
+/// Where a failing case's seed is kept: replayed first by every later run, and committed
+/// (docs/TESTING.md, "Replaying a property-test failure").
+const REGRESSIONS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/proptest-regressions/fuzz.txt");
+
+/// The seed of this run: `FTC_PROPTEST_SEED` if set, else a fresh one. A bad value is an error,
+/// not a silent fresh seed, so that a replay cannot quietly test something else.
+fn seed(var: Option<&str>) -> u64 {
+    match var {
+        Some(v) => v
+            .trim()
+            .parse()
+            .unwrap_or_else(|_| panic!("{SEED_VAR}={v:?} is not an unsigned 64-bit integer")),
+        None => {
+            use std::hash::{BuildHasher, Hasher};
+            std::collections::hash_map::RandomState::new()
+                .build_hasher()
+                .finish()
+        }
+    }
+}
+
+/// Seeded from `FTC_PROPTEST_SEED` (printed here: the test harness shows it beside a failure),
+/// failing cases saved to `tests/proptest-regressions/fuzz.txt`.
 fn config(cases: u32) -> RunnerConfig {
+    let seed = seed(std::env::var(SEED_VAR).ok().as_deref());
+    eprintln!("proptest seed {seed}: replay with {SEED_VAR}={seed}");
+    seeded(cases, seed)
+}
+
+fn seeded(cases: u32, seed: u64) -> RunnerConfig {
     RunnerConfig {
         cases,
-        failure_persistence: None,
+        rng_seed: proptest::test_runner::RngSeed::Fixed(seed),
+        failure_persistence: Some(Box::new(
+            proptest::test_runner::FileFailurePersistence::Direct(REGRESSIONS),
+        )),
         ..RunnerConfig::default()
     }
 }
@@ -802,6 +836,37 @@ fn model_invariants(m: &ModelFile) -> Result<(), String> {
             return Err(format!("an observer duration is {v}"));
         }
     }
+    cusum_invariants(&m.cusum)
+}
+
+/// The `cusum` section's rules (`CusumModel::validate`, restated): a lag gain K_O with
+/// 0 < K_O·Δt < 1 (the discrete lag is stable and does not overshoot), finite residual-model
+/// coefficients, σ₀ > 0 and σ₁ ≥ 0 finite (a positive variance), design losses strictly
+/// between 0 and 1, thresholds positive (h = +∞ is allowed: the uncalibrated model never alarms;
+/// NaN is not), a finite positive clearing threshold and a finite non-negative arming time.
+fn cusum_invariants(c: &fdi::cusum::CusumModel) -> Result<(), String> {
+    if !(finite(c.k_o) && c.k_o > 0.0 && c.k_o * DT < 1.0) {
+        return Err(format!("cusum gain {}", c.k_o));
+    }
+    if !c.beta.iter().flatten().all(|b| finite(*b)) {
+        return Err("cusum coefficient".into());
+    }
+    if !c
+        .sigma
+        .iter()
+        .all(|[s0, s1]| finite(*s0) && *s0 > 0.0 && finite(*s1) && *s1 >= 0.0)
+    {
+        return Err("cusum σ".into());
+    }
+    if !c.bank.iter().all(|a| 0.0 < *a && *a < 1.0) {
+        return Err("cusum bank".into());
+    }
+    if !c.h.iter().all(|h| *h > 0.0) || !(finite(c.h_clear) && c.h_clear > 0.0) {
+        return Err("cusum thresholds".into());
+    }
+    if !(finite(c.arm_after_s) && c.arm_after_s >= 0.0) {
+        return Err(format!("cusum arm_after_s {}", c.arm_after_s));
+    }
     Ok(())
 }
 
@@ -1101,6 +1166,39 @@ fn edits() -> Vec<(&'static str, Edit)> {
             *field = v;
             finite(v) && v >= 0.0
         }),
+        ("cusum gain", |m, _, v| {
+            // Scaled so that the draws reach K_O·Δt = 1 (K_O = 100/s) from both sides.
+            m.cusum.k_o = v * 10.0;
+            cusum_invariants(&m.cusum).is_ok()
+        }),
+        ("cusum coefficient", |m, i, v| {
+            let b = &mut m.cusum.beta[i % 2];
+            let n = b.len();
+            b[(i / 2) % n] = v;
+            cusum_invariants(&m.cusum).is_ok()
+        }),
+        ("cusum σ", |m, i, v| {
+            m.cusum.sigma[i % 2][(i / 2) % 2] = v;
+            cusum_invariants(&m.cusum).is_ok()
+        }),
+        ("cusum bank", |m, i, v| {
+            let n = m.cusum.bank.len();
+            m.cusum.bank[i % n] = v / 10.0;
+            cusum_invariants(&m.cusum).is_ok()
+        }),
+        ("cusum threshold", |m, i, v| {
+            let n = m.cusum.h.len();
+            m.cusum.h[i % n] = v;
+            cusum_invariants(&m.cusum).is_ok()
+        }),
+        ("cusum clearing threshold", |m, _, v| {
+            m.cusum.h_clear = v;
+            cusum_invariants(&m.cusum).is_ok()
+        }),
+        ("cusum arm_after_s", |m, _, v| {
+            m.cusum.arm_after_s = v;
+            cusum_invariants(&m.cusum).is_ok()
+        }),
     ]
 }
 
@@ -1121,6 +1219,8 @@ fn model_parameters_are_accepted_exactly_by_the_documented_rules() {
         1 => Just(f64::NEG_INFINITY),
         1 => Just(1e300),
         1 => Just(-1e300),
+        1 => Just(10.0),
+        1 => Just(ulp_below(10.0)),
     ];
     let tally = RefCell::new(BTreeMap::<&'static str, [u64; 2]>::new());
     runner(MODEL_CASES)
@@ -1224,4 +1324,32 @@ fn the_oracle_draws_the_documented_edges() {
     };
     assert_eq!(fault_rules(&c).broken, ["alpha"]);
     assert_eq!(schedule(&c), Err("alpha"));
+}
+
+/// A run is replayable: the same seed draws the same cases, another seed others, and failures
+/// are written to the committed regressions file.
+#[test]
+fn a_seeded_run_draws_the_same_cases_again() {
+    use proptest::strategy::ValueTree;
+    let draw = |seed: u64| {
+        let mut r = TestRunner::new(seeded(50, seed));
+        let strategy = proptest::collection::vec(any::<u64>(), 4);
+        (0..50)
+            .map(|_| strategy.new_tree(&mut r).unwrap().current())
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(draw(42), draw(42));
+    assert_ne!(draw(42), draw(43));
+    assert_eq!(seed(Some("42")), 42);
+    assert_eq!(seed(Some(" 7\n")), 7);
+    let c = config(1);
+    let p = c.failure_persistence.expect("failures are persisted");
+    assert_eq!(format!("{p:?}"), format!("Direct({REGRESSIONS:?})"));
+    assert!(REGRESSIONS.ends_with("tests/proptest-regressions/fuzz.txt"));
+}
+
+#[test]
+#[should_panic(expected = "FTC_PROPTEST_SEED=\"x1\" is not an unsigned 64-bit integer")]
+fn a_malformed_seed_is_refused() {
+    seed(Some("x1"));
 }

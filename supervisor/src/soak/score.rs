@@ -196,7 +196,11 @@ mod tests {
         );
         assert_eq!(s.injected, 2);
         assert_eq!(s.detected, 1, "{s:?}");
-        let carried: Vec<_> = s.latched_carry_overs.iter().map(|f| (f.time, f.joint)).collect();
+        let carried: Vec<_> = s
+            .latched_carry_overs
+            .iter()
+            .map(|f| (f.time, f.joint))
+            .collect();
         assert_eq!(carried, vec![(7.0, 2)], "{s:?}");
         assert_eq!(s.isolated, 1);
         assert!(s.missed.is_empty(), "{s:?}");
