@@ -33,23 +33,18 @@ fn v2_ideal_plant_figures_hold() {
         assert_eq!(s.false_alarms, 0, "{m}");
         assert_eq!(s.min_detectable_alpha, Some(0.05), "{m}");
     }
-    // Documented: manfis 85.4 %, manfis-paper 94.8 %, observer 100 % of abrupt α ≥ 0.2 (96
-    // cases). The simulation is deterministic, so the bound is ±2 cases for other platforms'
-    // libm only.
+    // Documented: manfis 85.4 % (82 of 96), manfis-paper 94.8 % (91), observer and cusum
+    // 100 % (96) of abrupt α ≥ 0.2. Lockstep simulation is deterministic, so the counts are
+    // pinned exactly: a tolerance of even one case would let "100 %" pass at 95 of 96.
     let n = iso(&r, "observer").1;
-    for (m, pct) in [
-        ("manfis", 85.4),
-        ("manfis-paper", 94.8),
-        ("observer", 100.0),
-        ("cusum", 100.0),
+    assert_eq!(n, 96);
+    for (m, want) in [
+        ("manfis", 82),
+        ("manfis-paper", 91),
+        ("observer", 96),
+        ("cusum", 96),
     ] {
-        let (k, n_m) = iso(&r, m);
-        assert_eq!(n_m, n);
-        let want = (pct / 100.0 * n as f64).round() as i64;
-        assert!(
-            (k as i64 - want).abs() <= 2,
-            "{m}: {k}/{n}, documented {pct} %"
-        );
+        assert_eq!(iso(&r, m), (want, n), "{m}");
     }
     // Documented median isolation delay: observer 0.31 s, M-ANFIS 4.01 s (±10 %).
     let d = |m: &str| r.methods[m].families["abrupt"].isolation_delay_s.p50;
@@ -63,13 +58,28 @@ fn v2_ideal_plant_figures_hold() {
 #[ignore = "slow: the protocol-v2 figures on the realistic plant (about 2 min on 2 cores)"]
 fn v2_realistic_plant_defeats_every_shipped_method() {
     let r = run("realistic");
-    for m in ["manfis", "manfis-paper", "observer"] {
+    for m in ["manfis", "manfis-paper", "observer", "cusum"] {
         let s = &r.methods[m];
-        // Documented: every healthy run alarms (75 per hour), nothing is isolated.
+        eprintln!(
+            "{m}: {} of {} healthy runs alarm, {:.2}/h, isolated {:?}, min α {:?}",
+            s.healthy_runs_with_alarm,
+            r.healthy_runs,
+            s.far_per_hour,
+            iso(&r, m),
+            s.min_detectable_alpha
+        );
+        // Documented: every healthy run alarms (75 per hour), the cusum's included.
         assert_eq!(s.healthy_runs_with_alarm as usize, r.healthy_runs, "{m}");
         assert!(s.far_per_hour > 70.0, "{m}: {}", s.far_per_hour);
-        assert_eq!(iso(&r, m).0, 0, "{m}");
-        assert_eq!(s.min_detectable_alpha, None, "{m}");
+        if m == "cusum" {
+            // Measured 2026-12-18: the cusum still names the faulty joint in 10 of the 96
+            // abrupt α ≥ 0.2 cases (exact: lockstep is deterministic).
+            assert_eq!(iso(&r, m), (10, 96), "{m}");
+        } else {
+            // Nothing is isolated.
+            assert_eq!(iso(&r, m).0, 0, "{m}");
+            assert_eq!(s.min_detectable_alpha, None, "{m}");
+        }
     }
 }
 
