@@ -72,7 +72,8 @@ fn v2_realistic_plant_defeats_every_shipped_method() {
         assert_eq!(s.healthy_runs_with_alarm as usize, r.healthy_runs, "{m}");
         assert!(s.far_per_hour > 70.0, "{m}: {}", s.far_per_hour);
         if m == "cusum" {
-            // Measured 2026-12-18: the cusum still names the faulty joint in 10 of the 96
+            // Measured 2026-12-18: 353.7 alarms/h (it re-arms, so a run alarms again and again),
+            // and it still names the faulty joint in 10 of the 96
             // abrupt α ≥ 0.2 cases (exact: lockstep is deterministic).
             assert_eq!(iso(&r, m), (10, 96), "{m}");
         } else {
