@@ -59,6 +59,9 @@ fn futex_and_socket_wake_ups_both_deliver_every_tick_of_a_bench_run() {
         ("stack_socket", "state_to_torque_us"),
     ] {
         let p50 = pct(&v[key][what]["p50"], &format!("{key}.{what}.p50"));
-        assert!(p50 < 1000.0, "{key} {what} p50 {p50} µs: a wait ran to its timeout?");
+        assert!(
+            p50 < 1000.0,
+            "{key} {what} p50 {p50} µs: a wait ran to its timeout?"
+        );
     }
 }
