@@ -367,3 +367,40 @@ pub fn children_of(pid: u32) -> Vec<u32> {
         .filter(|&p| pid_exists(p))
         .collect()
 }
+
+/// The Python interpreter of the interop tests: `$FTC_PYTHON` (`.ci/run` points it at a venv
+/// holding the packages it installs), else `python3`.
+pub fn python() -> String {
+    std::env::var("FTC_PYTHON").unwrap_or_else(|_| "python3".into())
+}
+
+/// CI's run (`CI=true`), where a test that would skip for a missing package fails instead.
+pub fn in_ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
+}
+
+/// The interpreter, if `import` (Python statements, e.g. "import mcap, zstandard") runs in it;
+/// otherwise None after saying why and what to install (`pip`), and under `CI=true` a failure
+/// naming `what` must run.
+pub fn python_with(import: &str, pip: &str, what: &str) -> Option<String> {
+    let py = python();
+    let o = std::process::Command::new(&py)
+        .args(["-c", import])
+        .output();
+    let why = match o {
+        Ok(o) if o.status.success() => return Some(py),
+        Ok(o) => String::from_utf8_lossy(&o.stderr)
+            .lines()
+            .last()
+            .unwrap_or("import failed")
+            .to_string(),
+        Err(e) => format!("cannot run {py}: {e}"),
+    };
+    let msg = format!(
+        "{py} cannot `{import}` ({why}); pip install {pip} (.ci/run does so into a venv) and set \
+         FTC_PYTHON"
+    );
+    assert!(!in_ci(), "CI=true: {what} must run, but {msg}");
+    eprintln!("skipped: {msg}");
+    None
+}

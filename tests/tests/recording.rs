@@ -12,39 +12,9 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Duration;
 
-fn python() -> String {
-    std::env::var("FTC_PYTHON").unwrap_or_else(|_| "python3".into())
-}
-
-fn in_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
-}
-
 /// The interpreter, if it has the mcap package; None (after saying why) when the test skips.
 fn python_with_mcap() -> Option<String> {
-    let py = python();
-    let o = Command::new(&py)
-        .args(["-c", "import mcap, zstandard"])
-        .output();
-    let why = match o {
-        Ok(o) if o.status.success() => return Some(py),
-        Ok(o) => String::from_utf8_lossy(&o.stderr)
-            .lines()
-            .last()
-            .unwrap_or("import failed")
-            .to_string(),
-        Err(e) => format!("cannot run {py}: {e}"),
-    };
-    let msg = format!(
-        "{py} has no mcap package ({why}); pip install mcap==1.6.0 (.ci/run does so into a venv) \
-         and set FTC_PYTHON"
-    );
-    assert!(
-        !in_ci(),
-        "CI=true: the MCAP reader test must run, but {msg}"
-    );
-    eprintln!("skipped: {msg}");
-    None
+    python_with("import mcap, zstandard", "mcap==1.6.0", "the MCAP reader test")
 }
 
 /// Runs the reader; returns its summary line (JSON) and its whole output.

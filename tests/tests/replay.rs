@@ -8,36 +8,9 @@
 use stack_tests::*;
 use std::process::Command;
 
-fn python() -> String {
-    std::env::var("FTC_PYTHON").unwrap_or_else(|_| "python3".into())
-}
-
-fn in_ci() -> bool {
-    std::env::var("CI").is_ok_and(|v| v == "true" || v == "1")
-}
-
 /// The interpreter, if it has rosbags; None (after saying why) when the test skips.
 fn python_with_rosbags() -> Option<String> {
-    let py = python();
-    let o = Command::new(&py)
-        .args(["-c", "import rosbags.highlevel"])
-        .output();
-    let why = match o {
-        Ok(o) if o.status.success() => return Some(py),
-        Ok(o) => String::from_utf8_lossy(&o.stderr)
-            .lines()
-            .last()
-            .unwrap_or("import failed")
-            .to_string(),
-        Err(e) => format!("cannot run {py}: {e}"),
-    };
-    let msg = format!(
-        "{py} has no rosbags package ({why}); pip install rosbags==0.11.9 (.ci/run does so into \
-         a venv) and set FTC_PYTHON"
-    );
-    assert!(!in_ci(), "CI=true: the ROS 2 bag test must run, but {msg}");
-    eprintln!("skipped: {msg}");
-    None
+    python_with("import rosbags.highlevel", "rosbags==0.11.9", "the ROS 2 bag test")
 }
 
 fn script(name: &str) -> std::path::PathBuf {
