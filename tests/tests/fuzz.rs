@@ -861,7 +861,7 @@ fn cusum_invariants(c: &fdi::cusum::CusumModel) -> Result<(), String> {
     if !c.bank.iter().all(|a| 0.0 < *a && *a < 1.0) {
         return Err("cusum bank".into());
     }
-    if !c.h.iter().all(|h| *h > 0.0) || !(finite(c.h_clear) && c.h_clear > 0.0) {
+    if !(c.h.iter().all(|h| *h > 0.0) && finite(c.h_clear) && c.h_clear > 0.0) {
         return Err("cusum thresholds".into());
     }
     if !(finite(c.arm_after_s) && c.arm_after_s >= 0.0) {
