@@ -14,7 +14,11 @@ use std::time::Duration;
 
 /// The interpreter, if it has the mcap package; None (after saying why) when the test skips.
 fn python_with_mcap() -> Option<String> {
-    python_with("import mcap, zstandard", "mcap==1.6.0", "the MCAP reader test")
+    python_with(
+        "import mcap, zstandard",
+        "mcap==1.6.0",
+        "the MCAP reader test",
+    )
 }
 
 /// Runs the reader; returns its summary line (JSON) and its whole output.

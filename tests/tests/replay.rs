@@ -10,7 +10,11 @@ use std::process::Command;
 
 /// The interpreter, if it has rosbags; None (after saying why) when the test skips.
 fn python_with_rosbags() -> Option<String> {
-    python_with("import rosbags.highlevel", "rosbags==0.11.9", "the ROS 2 bag test")
+    python_with(
+        "import rosbags.highlevel",
+        "rosbags==0.11.9",
+        "the ROS 2 bag test",
+    )
 }
 
 fn script(name: &str) -> std::path::PathBuf {
