@@ -11,6 +11,8 @@ pub mod cusum_fit;
 pub mod dataset;
 pub mod eval;
 pub mod eval_plots;
+pub mod ftc_bench;
+pub mod oracle;
 pub mod protocol;
 pub mod protocol_v2;
 pub mod stats;

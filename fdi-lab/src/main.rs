@@ -1,6 +1,8 @@
 //! `fdi-lab`: the paper's protocol around M-ANFIS, offline: `train`, `eval`, `dataset`, and
 //! MATLAB-style `anfis fit` / `anfis predict` on CSV files. `fdi train …` forwards here.
 
+mod cli_v3;
+
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use fdi::anfis_file::AnfisFile;
@@ -151,8 +153,9 @@ struct EvalArgs {
     #[arg(long)]
     out: PathBuf,
     /// paper: the paper's protocol (146 trajectories, faults at 24 s, ideal plant); v2: disjoint
-    /// splits, 10 h of healthy runs, four fault families with α in bins (docs/FDI.md).
-    #[arg(long, default_value = "paper", value_parser = ["paper", "v2"])]
+    /// splits, 10 h of healthy runs, four fault families with α in bins (docs/FDI.md); v3: the
+    /// FTC benchmark under misdiagnosis, raw and guarded rules against the oracle (docs/FTC.md).
+    #[arg(long, default_value = "paper", value_parser = ["paper", "v2", "v3"])]
     protocol: String,
     /// Seed of the draw (default: 2024 for paper, 271828 for v2; another seed is a fresh draw).
     #[arg(long)]
@@ -207,6 +210,10 @@ struct EvalArgs {
     /// skips the FTC runs.
     #[arg(long, num_args = 0..=1, default_missing_value = "all")]
     ftc: Option<String>,
+    /// v3 only: the safety monitor's settings, key=value,… (keys of docs/FTC.md's guard table,
+    /// e.g. alpha_min=0.1,over=0.05).
+    #[arg(long)]
+    guard: Option<String>,
     #[arg(long, default_value_t = 2)]
     threads: usize,
     #[arg(long)]
@@ -509,6 +516,9 @@ fn parse_rules(s: &str) -> Result<Vec<FtcRule>> {
 fn cmd_eval(a: EvalArgs) -> Result<()> {
     if a.protocol == "v2" {
         return cmd_eval_v2(a);
+    }
+    if a.protocol == "v3" {
+        return cli_v3::cmd_eval_v3(a);
     }
     for (name, given) in [
         ("--profile", a.profile.is_some()),

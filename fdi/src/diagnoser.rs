@@ -9,6 +9,13 @@ pub trait Diagnoser {
     fn step(&mut self, state: &StateSample, prev_torque: &TorqueSample) -> FdiSample;
 }
 
+/// A boxed method is a method, so wrappers (`crate::lie::Lying`) take either.
+impl Diagnoser for Box<dyn Diagnoser + Send> {
+    fn step(&mut self, s: &StateSample, prev: &TorqueSample) -> FdiSample {
+        (**self).step(s, prev)
+    }
+}
+
 /// The torque sample before the first tick: zero torque, tick "none".
 pub fn no_torque() -> TorqueSample {
     TorqueSample {

@@ -12,6 +12,7 @@ pub mod anfis;
 pub mod anfis_file;
 pub mod cusum;
 pub mod detect;
+pub mod lie;
 pub mod diagnoser;
 pub mod manfis;
 pub mod methods;

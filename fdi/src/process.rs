@@ -32,6 +32,11 @@ pub struct ServeArgs {
     /// serving for S seconds after SIGTERM)).
     #[arg(long, hide = true)]
     pub misbehave: Option<String>,
+    /// Misdiagnose on purpose, over the method's real output (the FTC safety layer's test
+    /// fdi): wrong-joint, alpha-half, alpha-double, late[:S], flip[:S],
+    /// false-alarm[:T[:J[:A]]], false-flip[:T] (docs/FTC.md, "Misdiagnosis").
+    #[arg(long, value_parser = crate::lie::Lie::parse)]
+    pub lie: Option<crate::lie::Lie>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -82,6 +87,9 @@ pub fn serve(args: &ServeArgs) -> anyhow::Result<()> {
     let method = args.method;
     let misbehave = parse_misbehave(&args.misbehave)?;
     let mut diag = methods::build(method, args.model.as_deref(), args.instance)?;
+    if let Some(lie) = args.lie {
+        diag = Box::new(crate::lie::Lying::new(diag, lie));
+    }
 
     let bus = Bus::with_wake(
         &args.common.namespace,

@@ -7,8 +7,13 @@
 //! The supervisor process and the in-process closed loop (`sim`) call the same code.
 
 pub mod error_dynamics;
+pub mod guard;
+pub mod guard_log;
+pub mod retarget;
 pub mod rule;
 pub mod scenario;
 
+pub use guard::{Guard, GuardConfig};
+pub use guard_log::{GuardEvent, Reason, Verdict};
 pub use rule::*;
 pub use scenario::{FaultSpec, Scenario};

@@ -49,10 +49,16 @@ impl LoopConfig {
 }
 
 /// Runs `cfg` for its scenario's duration, calling `on_tick` with each tick's record.
-pub fn run(
+pub fn run(cfg: &LoopConfig, fdi: Option<&mut dyn Diagnoser>, mut on_tick: impl FnMut(&TickRecord)) {
+    run_observed(cfg, fdi, |r, _| on_tick(r))
+}
+
+/// As [`run`], with the supervisor's FTC state machine handed to `on_tick` after each tick (its
+/// safety monitor's decisions, the isolation it acts on).
+pub fn run_observed(
     cfg: &LoopConfig,
     mut fdi: Option<&mut dyn Diagnoser>,
-    mut on_tick: impl FnMut(&TickRecord),
+    mut on_tick: impl FnMut(&TickRecord, &mut FtcSupervisor),
 ) {
     let mut plant = PlantSim::new(cfg.plant);
     let mut ctrl = ControllerCore::new(cfg.plant.arm, cfg.scenario.trajectory, cfg.gains);
@@ -62,19 +68,22 @@ pub fn run(
         let state = plant.state_sample();
         let torque = ctrl.step(&state);
         let out = fdi.as_mut().map(|d| d.step(&state, &prev));
-        let gains = sup.on_tick(&state, out.as_ref());
+        let gains = sup.on_tick(&state, Some(&torque), out.as_ref());
         ctrl.offer_gains(&gains);
         // Commands go out after tick k is decided, before the plant integrates [t_k, t_{k+1}]:
         // the order the supervisor process keeps too.
         sup.due_faults(state.t + DT, |c| {
             let _ = plant.schedule_command(&c);
         });
-        on_tick(&TickRecord {
-            state,
-            torque,
-            fdi: out,
-            gains,
-        });
+        on_tick(
+            &TickRecord {
+                state,
+                torque,
+                fdi: out,
+                gains,
+            },
+            &mut sup,
+        );
         plant.advance(Some(torque.tau));
         prev = torque;
     }

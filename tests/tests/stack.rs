@@ -177,7 +177,7 @@ fn replay(cfg: &Config, fdis: &[FdiRun], sel: &Selection) -> Vec<TickRecord> {
             Selection::Recorded { used, .. } => used[k as usize].and_then(|i| outs[i]),
             Selection::Swap { .. } => outs[active],
         };
-        let gains = sup.on_tick(&state, fdi.as_ref());
+        let gains = sup.on_tick(&state, Some(&torque), fdi.as_ref());
         ctrl.offer_gains(&gains);
         sup.due_faults(state.t + ipc_types::DT, |c| {
             let _ = plant.schedule_fault(c.joint, c.alpha, c.start_time);

@@ -261,7 +261,7 @@ impl Session<'_> {
             self.fdi_missing(next);
         }
         let fdi = slot.fdi.active;
-        let gains = self.ftc.on_tick(&state, fdi.as_ref());
+        let gains = self.ftc.on_tick(&state, slot.torque.as_ref(), fdi.as_ref());
         let faults = &p.faults;
         let mcap = &mut self.mcap;
         let mut mcap_err = None;
