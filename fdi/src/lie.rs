@@ -67,7 +67,9 @@ impl Lie {
             _ => return Err(format!("unknown lie '{kind}' ({})", Self::KINDS)),
         };
         if args.len() > max_args {
-            return Err(format!("--lie '{s}': {kind} takes at most {max_args} values"));
+            return Err(format!(
+                "--lie '{s}': {kind} takes at most {max_args} values"
+            ));
         }
         let lie = match kind {
             "wrong-joint" => Lie::WrongJoint,
@@ -90,9 +92,9 @@ impl Lie {
             },
         };
         match lie {
-            Lie::Late { delay_s } if delay_s > MAX_DELAY_S => {
-                Err(format!("--lie '{s}': delay {delay_s} s exceeds {MAX_DELAY_S} s"))
-            }
+            Lie::Late { delay_s } if delay_s > MAX_DELAY_S => Err(format!(
+                "--lie '{s}': delay {delay_s} s exceeds {MAX_DELAY_S} s"
+            )),
             Lie::Flip { period_s } if period_s <= 0.0 => {
                 Err(format!("--lie '{s}': the period must be > 0"))
             }
@@ -260,16 +262,28 @@ mod tests {
         let late = run("late:1", 400);
         assert_eq!(late[150].alarm, 0, "not yet: 1 s late");
         assert_eq!((late[200].alarm, late[200].detection_tick), (1, 200));
-        assert_eq!(late[200].header.tick, 200, "stamped with the tick it answers");
+        assert_eq!(
+            late[200].header.tick, 200,
+            "stamped with the tick it answers"
+        );
         let flip = run("flip:0.5", 400);
-        let joints: Vec<u32> = [100, 149, 150, 199, 200].iter().map(|&k| flip[k].isolated_joint).collect();
+        let joints: Vec<u32> = [100, 149, 150, 199, 200]
+            .iter()
+            .map(|&k| flip[k].isolated_joint)
+            .collect();
         assert_eq!(joints, [1, 1, 2, 2, 1]);
         assert_eq!(flip[150].alpha_hat, [0.4, 0.4]);
         let fa = run("false-alarm:0.5:2:0.3", 100);
         assert_eq!(fa[49].alarm, 0);
-        assert_eq!((fa[50].alarm, fa[50].isolated_joint, fa[50].alpha_hat[1]), (1, 2, 0.3));
+        assert_eq!(
+            (fa[50].alarm, fa[50].isolated_joint, fa[50].alpha_hat[1]),
+            (1, 2, 0.3)
+        );
         let ff = run("false-flip:0.2", 400);
-        let joints: Vec<u32> = [19, 20, 219, 220].iter().map(|&k| ff[k].isolated_joint).collect();
+        let joints: Vec<u32> = [19, 20, 219, 220]
+            .iter()
+            .map(|&k| ff[k].isolated_joint)
+            .collect();
         assert_eq!(joints, [0, 1, 1, 2]);
         assert_eq!(ff[220].alpha_hat, [0.5; 2]);
     }

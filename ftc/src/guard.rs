@@ -22,9 +22,9 @@
 //! - **plausibility**: once a joint's compensation acts, its torque deficit by the supervisor's
 //!   estimate, 1 − comp·(1 − α̂_own), must within `verify_s` be `shrink` smaller than the
 //!   deficit without compensation (α̂_own);
-//!   and no joint's tracking error may grow past `error_growth` of its level when the rule
-//!   started acting (plus `error_floor`). Either failure reverts that joint to the baseline for
-//!   `lockout_s`;
+//!   and after that no joint's tracking error may grow past `error_growth` times its largest
+//!   level over those first `verify_s` (the fault's own transient), plus `error_floor`. Either
+//!   failure reverts that joint to the baseline for `lockout_s`;
 //! - **limits**: while a joint velocity is beyond `qd_margin` of its limit, or a braking
 //!   distance reaches a position limit, no joint's gain or compensation may grow: what is in
 //!   force is held (the baseline alone is no safer there; braking is the plant's safe state).
@@ -76,8 +76,8 @@ pub struct GuardConfig {
     /// deficit.
     pub verify_s: f64,
     pub shrink: f64,
-    /// A tracking error beyond `error_growth` × its level when the rule started acting, plus
-    /// `error_floor` (rad), reverts.
+    /// After verify_s, a tracking error beyond `error_growth` × its largest level over the first
+    /// verify_s of acting, plus `error_floor` (rad), reverts.
     pub error_growth: f64,
     pub error_floor: f64,
     /// How long a reverted joint stays on the baseline (s).
@@ -137,7 +137,10 @@ impl GuardConfig {
         };
         pos("k_o", self.k_o)?;
         if self.k_o * DT >= 1.0 {
-            return Err(format!("guard.k_o = {}: k_o·Δt must stay below 1", self.k_o));
+            return Err(format!(
+                "guard.k_o = {}: k_o·Δt must stay below 1",
+                self.k_o
+            ));
         }
         pos("window_s", self.window_s)?;
         nonneg("min_torque", self.min_torque)?;
@@ -178,7 +181,8 @@ enum JointMode {
     Idle,
     /// The rule asks, the monitor refuses (no deficit, no evidence): not latched.
     Vetoed,
-    /// Acting since `since`, with every joint's tracking error at that moment.
+    /// Acting since `since`; `e0` is every joint's largest tracking error over the first
+    /// verify_s (the reference of the growth check).
     Acting {
         since: f64,
         e0: [f64; 2],
@@ -235,7 +239,11 @@ impl OwnEstimate {
             .prev
             .as_ref()
             .is_some_and(|p| p.header.tick + 1 == s.header.tick);
-        let finite = s.q.iter().chain(&s.qd).chain(&s.tau_cmd_prev).all(|v| v.is_finite());
+        let finite =
+            s.q.iter()
+                .chain(&s.qd)
+                .chain(&s.tau_cmd_prev)
+                .all(|v| v.is_finite());
         if !finite {
             return;
         }
@@ -384,7 +392,13 @@ impl Guard {
 
     /// The share of the rule's targets that may act at time t: `k` are gain factors, `comp`
     /// compensation factors, both 1 for the baseline.
-    pub fn filter(&mut self, tick: u64, t: f64, k: [f64; 2], comp: [f64; 2]) -> ([f64; 2], [f64; 2]) {
+    pub fn filter(
+        &mut self,
+        tick: u64,
+        t: f64,
+        k: [f64; 2],
+        comp: [f64; 2],
+    ) -> ([f64; 2], [f64; 2]) {
         let mut out_k = [1.0; 2];
         let mut out_c = [1.0; 2];
         let e_rms = [self.e2[0].sqrt(), self.e2[1].sqrt()];
@@ -433,18 +447,38 @@ impl Guard {
             }
             let c_lo = ((1.0 - over) / (1.0 - own)).clamp(1.0, c_hi);
             let (k_lo, k_hi) = ((1.0 + own - over).max(1.0), 1.0 + own + over);
-            let kj = if k[j] > 1.0 { k[j].clamp(k_lo, k_hi) } else { 1.0 };
-            let cj = if comp[j] > 1.0 { comp[j].clamp(c_lo, c_hi) } else { 1.0 };
+            let kj = if k[j] > 1.0 {
+                k[j].clamp(k_lo, k_hi)
+            } else {
+                1.0
+            };
+            let cj = if comp[j] > 1.0 {
+                comp[j].clamp(c_lo, c_hi)
+            } else {
+                1.0
+            };
             let deficit = 1.0 - cj * (1.0 - own);
             match self.mode[j] {
                 JointMode::Acting {
                     since,
-                    e0,
+                    mut e0,
                     verified,
                 } => {
-                    if let Some(i) = (0..2).find(|&i| {
-                        e_rms[i] > self.cfg.error_growth * e0[i] + self.cfg.error_floor
-                    }) {
+                    // Over the first verify_s the fault's own transient sets each joint's
+                    // reference level; from then on an error beyond error_growth times it is the
+                    // rule's doing.
+                    if t - since < self.cfg.verify_s {
+                        for i in 0..2 {
+                            e0[i] = e0[i].max(e_rms[i]);
+                        }
+                        self.mode[j] = JointMode::Acting {
+                            since,
+                            e0,
+                            verified,
+                        };
+                    } else if let Some(i) = (0..2)
+                        .find(|&i| e_rms[i] > self.cfg.error_growth * e0[i] + self.cfg.error_floor)
+                    {
                         self.revert(tick, t, j, Reason::ErrorGrew(i as u8), e_rms[i]);
                         continue;
                     }

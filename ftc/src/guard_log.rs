@@ -42,9 +42,14 @@ impl Reason {
     pub fn text(self) -> String {
         match self {
             Reason::Plausible => "the supervisor's residual shows the deficit".into(),
-            Reason::Capped => "clamped to the band around the supervisor's estimate, or to the torque limit".into(),
+            Reason::Capped => {
+                "clamped to the band around the supervisor's estimate, or to the torque limit"
+                    .into()
+            }
             Reason::NoDeficit => "the supervisor's residual shows no deficit on this joint".into(),
-            Reason::DeficitStayed => "compensation did not remove its share of the deficit within verify_s".into(),
+            Reason::DeficitStayed => {
+                "compensation did not remove its share of the deficit within verify_s".into()
+            }
             Reason::ErrorGrew(i) => format!("joint {}'s tracking error grew", i + 1),
             Reason::NearLimit => "a joint is near a velocity or position limit".into(),
             Reason::RuleReleased => "the rule released the joint".into(),

@@ -38,7 +38,13 @@ impl MultiTarget {
         (0..2).find_map(|j| self.joints[j].map(|x| (j as u32 + 1, x.alpha)))
     }
 
-    pub fn update(&mut self, t: f64, fdi: Option<&FdiSample>, period_s: Option<f64>, alpha_max: f64) {
+    pub fn update(
+        &mut self,
+        t: f64,
+        fdi: Option<&FdiSample>,
+        period_s: Option<f64>,
+        alpha_max: f64,
+    ) {
         let Some(f) = fdi.filter(|f| f.valid == 1) else {
             return;
         };
@@ -55,7 +61,10 @@ impl MultiTarget {
             f.detection_tick as f64 * DT
         };
         self.t_det.get_or_insert(t_det);
-        let Some(j) = (f.isolated_joint as usize).checked_sub(1).filter(|j| *j < 2) else {
+        let Some(j) = (f.isolated_joint as usize)
+            .checked_sub(1)
+            .filter(|j| *j < 2)
+        else {
             return;
         };
         let a = f.alpha_hat[j];

@@ -234,7 +234,9 @@ fn compensation_survives_an_fdi_swap() {
     // The new fdi has not seen the fault yet: its silence is not a clear.
     let mut g = before;
     for k in 801..1500 {
-        g = s.on_tick(&state(k), None, Some(&fdi(k, false, 0, 0.0, 0))).comp[0];
+        g = s
+            .on_tick(&state(k), None, Some(&fdi(k, false, 0, 0.0, 0)))
+            .comp[0];
     }
     assert!(
         (g - before).abs() < 0.02,
@@ -243,7 +245,9 @@ fn compensation_survives_an_fdi_swap() {
     // Once it alarms and later clears, the clear counts again.
     s.on_tick(&state(1500), None, Some(&fdi(1500, true, 1, 0.5, 1500)));
     for k in 1501..3000 {
-        g = s.on_tick(&state(k), None, Some(&fdi(k, false, 0, 0.0, 0))).comp[0];
+        g = s
+            .on_tick(&state(k), None, Some(&fdi(k, false, 0, 0.0, 0)))
+            .comp[0];
     }
     assert!((g - 1.0).abs() < 1e-5, "comp {g} after the clear");
 }

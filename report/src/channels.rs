@@ -578,6 +578,8 @@ pub enum EventKind {
     Restart,
     /// The plant counted deadline misses since the previous tick.
     DeadlineMiss,
+    /// The FTC safety monitor allowed, vetoed, held, reverted or released a joint's rule.
+    Guard,
 }
 
 impl EventKind {
@@ -590,6 +592,7 @@ impl EventKind {
             EventKind::Swap => "swap",
             EventKind::Restart => "restart",
             EventKind::DeadlineMiss => "deadline_miss",
+            EventKind::Guard => "guard",
         }
     }
 }
@@ -619,7 +622,7 @@ pub const EVENTS: Channel<Event> = Channel {
         field!(
             "kind",
             |e| Val::S(e.kind.as_str()),
-            "fault_injected, fault_cleared, detection, isolation, swap, restart or deadline_miss"
+            "fault_injected, fault_cleared, detection, isolation, swap, restart, deadline_miss or guard"
         ),
         field!("joint", |e| Val::U(e.joint), "joint concerned (0: none)"),
         field!(

@@ -151,6 +151,22 @@ pub struct ProcessStats {
     pub samples: Vec<(f64, f64, u64)>,
 }
 
+/// One decision of the FTC safety monitor (docs/FTC.md, "The safety layer").
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GuardRecord {
+    pub tick: u64,
+    pub t: f64,
+    pub joint: u32,
+    /// allowed, vetoed, held, reverted or released.
+    pub verdict: String,
+    /// A stable code: plausible, capped, no-deficit, deficit-stayed, error-grew, near-limit,
+    /// released.
+    pub reason: String,
+    pub detail: String,
+    /// The figure behind it (own α̂, deficit, or tracking error in rad).
+    pub value: f64,
+}
+
 #[derive(Debug, Clone, Default, Serialize, Deserialize)]
 pub struct Report {
     pub ticks: u64,
@@ -167,6 +183,9 @@ pub struct Report {
     pub faults: Vec<FaultRecord>,
     pub detections: Vec<Detection>,
     pub restarts: Vec<Restart>,
+    /// The FTC safety monitor's decisions (empty without a monitor).
+    #[serde(default)]
+    pub guard_events: Vec<GuardRecord>,
     pub tracking_rms_rad: Tracking,
     pub clock: String,
     pub duration_s: f64,

@@ -49,7 +49,11 @@ impl LoopConfig {
 }
 
 /// Runs `cfg` for its scenario's duration, calling `on_tick` with each tick's record.
-pub fn run(cfg: &LoopConfig, fdi: Option<&mut dyn Diagnoser>, mut on_tick: impl FnMut(&TickRecord)) {
+pub fn run(
+    cfg: &LoopConfig,
+    fdi: Option<&mut dyn Diagnoser>,
+    mut on_tick: impl FnMut(&TickRecord),
+) {
     run_observed(cfg, fdi, |r, _| on_tick(r))
 }
 

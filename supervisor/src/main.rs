@@ -42,6 +42,10 @@ struct RunArgs {
     /// same ramp from isolation), comp (overrides run.ftc).
     #[arg(long, value_parser = FtcRule::parse)]
     ftc: Option<FtcRule>,
+    /// Put the FTC safety monitor between the fdi and the gains (docs/FTC.md, "The safety
+    /// layer"), with run.guard's settings or the defaults.
+    #[arg(long)]
+    guard: bool,
     /// Plant profile: ideal (the paper's plant) or realistic (overrides plant.profile).
     #[arg(long, value_enum)]
     profile: Option<supervisor::config::ProfileName>,
@@ -165,6 +169,9 @@ fn build_config(a: &RunArgs) -> anyhow::Result<Config> {
     }
     if let Some(f) = a.ftc {
         cfg.run.ftc = f;
+    }
+    if a.guard && cfg.run.guard.is_none() {
+        cfg.run.guard = Some(ftc::GuardConfig::default());
     }
     if let Some(p) = a.profile {
         cfg.plant.profile = p;

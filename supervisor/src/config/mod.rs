@@ -114,6 +114,9 @@ impl Config {
                 return Err(format!("run.ftc_period {p} must be ≥ 0.01 s"));
             }
         }
+        if let Some(g) = &self.run.guard {
+            g.validate().map_err(|e| format!("run.{e}"))?;
+        }
         self.scenario().validate()?;
         self.validate_plant()?;
         self.validate_fdi()?;
@@ -202,6 +205,18 @@ impl Config {
     pub fn ftc_config(&self) -> ftc::FtcConfig {
         let mut f = ftc::FtcConfig::new(self.run.ftc, self.gains());
         f.period_s = self.run.ftc_period;
+        f.guard = self.run.guard.map(|mut g| {
+            // Unless configured, the monitor plans within the drive's limit of the plant.
+            if g.torque_limit == [0.0; 2] {
+                g.torque_limit = self
+                    .plant
+                    .profile
+                    .profile(self.plant.profile_seed)
+                    .actuator
+                    .torque_limit;
+            }
+            g
+        });
         f
     }
 

@@ -28,6 +28,10 @@ pub struct RunCfg {
     /// How the plant and the controller wake each other (`futex` or `socket`).
     #[serde(default)]
     pub wake: WakeBackend,
+    /// The FTC safety monitor (docs/FTC.md): present (even as an empty `[run.guard]` table) it
+    /// is on, with the settings given and the defaults for the rest.
+    #[serde(default)]
+    pub guard: Option<ftc::GuardConfig>,
 }
 
 impl Default for RunCfg {
@@ -41,6 +45,7 @@ impl Default for RunCfg {
             rt_priority: node::cli::DEFAULT_RT_PRIORITY,
             ftc_period: None,
             wake: WakeBackend::default(),
+            guard: None,
         }
     }
 }

@@ -257,7 +257,7 @@ fn replay(
             let seen_fdi = monotonic_ns();
             let c0 = monotonic_ns();
             fdi_hist.record_ns(f.compute_ns);
-            let gains = ftc.on_tick(&tick.state, Some(&tick.torque), Some(&f));
+            let gains = ftc.on_tick(&tick.state, tick.torque.as_ref(), Some(&f));
             track_detection(&mut run.detections, &mut last_alarm, &f, &fdi.variant);
             for (j, (&now, &before)) in tick.state.fault_alpha.iter().zip(&alpha_true).enumerate() {
                 if now != before {

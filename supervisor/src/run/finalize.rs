@@ -262,6 +262,7 @@ impl Session<'_> {
         }
         let fdi = slot.fdi.active;
         let gains = self.ftc.on_tick(&state, slot.torque.as_ref(), fdi.as_ref());
+        self.guard_events(&state)?;
         let faults = &p.faults;
         let mcap = &mut self.mcap;
         let mut mcap_err = None;
@@ -322,6 +323,46 @@ impl Session<'_> {
         self.scheduled_swaps(p, state.t);
         self.inject_process_faults(state.t);
         Ok(())
+    }
+
+    /// The safety monitor's decisions of this tick: into the report, and as events into the
+    /// recording. Rare (a few per fault), so the report's vector may grow here.
+    fn guard_events(&mut self, state: &StateSample) -> anyhow::Result<()> {
+        let (report, mcap) = (&mut self.report, &mut self.mcap);
+        let mut err = None;
+        self.ftc.drain_guard_events(|e| {
+            let verdict = serde_json::to_value(e.verdict)
+                .ok()
+                .and_then(|v| v.as_str().map(str::to_owned))
+                .unwrap_or_default();
+            let rec = report::metrics::GuardRecord {
+                tick: e.tick,
+                t: e.t,
+                joint: e.joint as u32,
+                verdict,
+                reason: e.reason.code().into(),
+                detail: e.reason.text(),
+                value: e.value,
+            };
+            if let Some(m) = mcap.as_mut() {
+                let ev = report::channels::Event {
+                    tick: e.tick,
+                    t: e.t,
+                    kind: report::channels::EventKind::Guard,
+                    joint: e.joint as u64,
+                    value: e.value,
+                    detail: format!("{}: {}", rec.verdict, rec.detail),
+                };
+                if let Err(x) = m.event_at(&ev, state.header.stamp_ns) {
+                    err = Some(x);
+                }
+            }
+            report.guard_events.push(rec);
+        });
+        match err {
+            Some(e) => Err(e.into()),
+            None => Ok(()),
+        }
     }
 
     /// The selected fdi gave nothing for tick k.
