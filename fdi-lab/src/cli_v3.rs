@@ -44,13 +44,20 @@ pub fn cmd_eval_v3(a: EvalArgs) -> Result<()> {
     let (model, _) = eval_inputs(&a)?;
     let runs = ftc_bench::run_all(&cfg, &model).map_err(anyhow::Error::msg)?;
     let report = summary::summarize(&cfg, runs);
-    let text = summary::render(&report);
+    let mut text = summary::render(&report);
     let write = |name: &str, body: &str| -> Result<()> {
         let p = a.out.join(name);
         std::fs::write(&p, body).with_context(|| format!("cannot write {}", p.display()))
     };
     write("eval.json", &serde_json::to_string_pretty(&report)?)?;
     write("eval.txt", &text)?;
+    let rule = cfg.rules[0];
+    if let Some(case) = ftc_bench::plot::worst_case(&report, rule) {
+        let png = a.out.join("misdiagnosis.png");
+        ftc_bench::plot::render(&cfg, &model, case, rule, &png)
+            .map_err(|e| anyhow::anyhow!("cannot draw {}: {e}", png.display()))?;
+        text.push_str(&format!("wrote {}\n", png.display()));
+    }
     match std::io::stdout().lock().write_all(text.as_bytes()) {
         Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(e.into()),
         _ => Ok(()),

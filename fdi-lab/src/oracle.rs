@@ -19,8 +19,8 @@ pub struct Oracle {
 impl Diagnoser for Oracle {
     fn step(&mut self, s: &StateSample, _: &TorqueSample) -> FdiSample {
         let a = s.fault_alpha;
-        for j in 0..2 {
-            if a[j] > 0.0 && self.last_alpha[j] == 0.0 {
+        for (j, (now, before)) in a.iter().zip(self.last_alpha).enumerate() {
+            if *now > 0.0 && before == 0.0 {
                 self.newest = j as u32 + 1;
             }
         }

@@ -15,8 +15,8 @@
 //!   minus that level. An isolation of joint j does not act while that α̂ shows no deficit on j,
 //!   and the fdi's α̂ is clamped into a band around the supervisor's: by the supervisor's
 //!   estimate, the joint delivers within ±`over` of the torque the baseline asked for,
-//!   (1 − over)/(1 − α̂_own) ≤ comp ≤ (1 + over)/(1 − α̂_own) (for a gain schedule,
-//!   1 + α̂_own − over ≤ K/K₀ ≤ 1 + α̂_own + over);
+//!   (1 − over)/(1 − α̂_own) ≤ comp ≤ (1 + over)/(1 − α̂_own); a gain schedule is only capped,
+//!   K/K₀ ≤ 1 + α̂_own + over;
 //! - **bounds**: compensation at most `comp_max`, and at most what keeps the expected command
 //!   within `torque_margin` of the drive's limit;
 //! - **plausibility**: once a joint's compensation acts, its torque deficit by the supervisor's
@@ -51,6 +51,8 @@ pub struct GuardConfig {
     /// Own α̂ (above the healthy level) below which an isolation of the joint is not allowed to
     /// act; once acting, it is vetoed again below half of this (hysteresis).
     pub alpha_min: f64,
+    /// How long the deficit must stay above alpha_min before the rule may act (s).
+    pub confirm_s: f64,
     /// Time constant of the healthy level once learned (s); the first `level_warmup_s` of
     /// healthy operation are a plain mean.
     pub level_s: f64,
@@ -90,7 +92,8 @@ impl Default for GuardConfig {
             k_o: 25.0,
             window_s: 0.25,
             min_torque: 1.0,
-            alpha_min: 0.12,
+            alpha_min: 0.08,
+            confirm_s: 0.2,
             level_s: 20.0,
             level_warmup_s: 3.0,
             over: 0.05,
@@ -145,6 +148,7 @@ impl GuardConfig {
         pos("window_s", self.window_s)?;
         nonneg("min_torque", self.min_torque)?;
         unit("alpha_min", self.alpha_min)?;
+        nonneg("confirm_s", self.confirm_s)?;
         pos("level_s", self.level_s)?;
         pos("level_warmup_s", self.level_warmup_s)?;
         nonneg("over", self.over)?;
@@ -299,6 +303,8 @@ pub struct Guard {
     base_peak: [f64; 2],
     limits_hit: bool,
     holding: [bool; 2],
+    /// Since when the own α̂ of each joint has stayed above alpha_min (not acting yet).
+    above_since: [Option<f64>; 2],
     /// Gain and compensation factors in force over the tick observed last.
     k_now: [f64; 2],
     comp_now: [f64; 2],
@@ -316,6 +322,7 @@ impl Guard {
             base_peak: [0.0; 2],
             limits_hit: false,
             holding: [false; 2],
+            above_since: [None; 2],
             k_now: [1.0; 2],
             comp_now: [1.0; 2],
             log: GuardLog::default(),
@@ -364,13 +371,13 @@ impl Guard {
         }
         let a = 1.0 - (-DT / 0.5f64).exp();
         let decay = (-DT / 1.0f64).exp();
-        for j in 0..2 {
+        for (j, c) in comp_now.iter().enumerate() {
             if let Some(tq) = torque {
                 let e = tq.q_ref[j] - s.q[j];
                 if e.is_finite() {
                     self.e2[j] += (e * e - self.e2[j]) * a;
                 }
-                let base = (tq.tau[j] / comp_now[j].max(1.0)).abs();
+                let base = (tq.tau[j] / c.max(1.0)).abs();
                 if base.is_finite() {
                     self.base_peak[j] = (self.base_peak[j] * decay).max(base);
                 }
@@ -425,7 +432,18 @@ impl Guard {
             } else {
                 self.cfg.alpha_min
             };
-            let Some(own) = own.filter(|a| *a >= threshold) else {
+            let acting = matches!(self.mode[j], JointMode::Acting { .. });
+            let above = own.filter(|a| *a >= threshold);
+            if above.is_some() && !acting {
+                self.above_since[j].get_or_insert(t);
+            } else if above.is_none() {
+                self.above_since[j] = None;
+            }
+            // A deficit must last `confirm_s` before it lets a rule act: the healthy estimate
+            // crosses alpha_min now and then, briefly.
+            let confirmed =
+                acting || self.above_since[j].is_some_and(|t0| t - t0 >= self.cfg.confirm_s - 1e-9);
+            let Some(own) = above.filter(|_| confirmed) else {
                 if !matches!(self.mode[j], JointMode::Vetoed) {
                     let v = own.unwrap_or(f64::NAN);
                     self.event(tick, t, j, Verdict::Vetoed, Reason::NoDeficit, v);
@@ -446,12 +464,9 @@ impl Guard {
                 c_hi = c_hi.min((self.cfg.torque_margin * limit / self.base_peak[j]).max(1.0));
             }
             let c_lo = ((1.0 - over) / (1.0 - own)).clamp(1.0, c_hi);
-            let (k_lo, k_hi) = ((1.0 + own - over).max(1.0), 1.0 + own + over);
-            let kj = if k[j] > 1.0 {
-                k[j].clamp(k_lo, k_hi)
-            } else {
-                1.0
-            };
+            // A gain schedule is only capped: raising gains the rule did not ask for is not safer
+            // (in the benchmark it destabilised saturated joints).
+            let kj = k[j].min(1.0 + own + over).max(1.0);
             let cj = if comp[j] > 1.0 {
                 comp[j].clamp(c_lo, c_hi)
             } else {
@@ -548,5 +563,74 @@ impl Guard {
             reason,
             value,
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::guard_log::GuardLog;
+
+    #[test]
+    fn every_bad_setting_is_refused_with_its_key() {
+        assert_eq!(GuardConfig::default().validate(), Ok(()));
+        type Spoil = fn(&mut GuardConfig);
+        let bad: [(&str, Spoil); 8] = [
+            ("guard.k_o", |g| g.k_o = 200.0),
+            ("guard.window_s", |g| g.window_s = 0.0),
+            ("guard.alpha_min", |g| g.alpha_min = f64::NAN),
+            ("guard.comp_max", |g| g.comp_max = 0.5),
+            ("guard.torque_limit[1]", |g| g.torque_limit[1] = -1.0),
+            ("guard.shrink", |g| g.shrink = 1.5),
+            ("guard.error_growth", |g| g.error_growth = 0.9),
+            ("guard.confirm_s", |g| g.confirm_s = -0.1),
+        ];
+        for (key, spoil) in bad {
+            let mut g = GuardConfig::default();
+            spoil(&mut g);
+            let e = g.validate().unwrap_err();
+            assert!(e.starts_with(key), "{key}: {e}");
+        }
+    }
+
+    #[test]
+    fn unknown_keys_are_refused() {
+        let e = toml::from_str::<GuardConfig>("alpha_minn = 0.1").unwrap_err();
+        assert!(e.to_string().contains("alpha_minn"), "{e}");
+        let g: GuardConfig = toml::from_str("alpha_min = 0.1").unwrap();
+        assert_eq!((g.alpha_min, g.over), (0.1, GuardConfig::default().over));
+    }
+
+    #[test]
+    fn a_full_log_counts_what_it_drops_and_a_drain_empties_it() {
+        let mut log = GuardLog::default();
+        let e = GuardEvent {
+            tick: 1,
+            t: 0.01,
+            joint: 1,
+            verdict: Verdict::Vetoed,
+            reason: Reason::NoDeficit,
+            value: 0.0,
+        };
+        for _ in 0..70 {
+            log.push(e);
+        }
+        assert_eq!(log.dropped, 6);
+        let mut n = 0;
+        log.drain(|_| n += 1);
+        assert_eq!(n, 64);
+        log.drain(|_| n += 1);
+        assert_eq!(n, 64);
+    }
+
+    #[test]
+    fn without_a_learned_healthy_level_nothing_may_act() {
+        // No state observed: no estimate, so a rule's target is vetoed, not passed through.
+        let mut g = Guard::new(GuardConfig::default(), ArmParams::default());
+        let (k, c) = g.filter(0, 0.0, [1.5, 1.0], [2.0, 1.0]);
+        assert_eq!((k, c), ([1.0; 2], [1.0; 2]));
+        let mut verdicts = vec![];
+        g.drain(|e| verdicts.push((e.joint, e.verdict, e.reason)));
+        assert_eq!(verdicts, [(1, Verdict::Vetoed, Reason::NoDeficit)]);
     }
 }

@@ -10,6 +10,7 @@
 //!
 //! Tracking counts from the fault's onset, or from the false alarm on a healthy run.
 
+pub mod plot;
 pub mod summary;
 
 use crate::dataset::par_map;
@@ -406,3 +407,6 @@ pub fn run_all(cfg: &BenchConfig, model: &ModelFile) -> Result<BenchRuns, String
 pub fn alpha_bins() -> Vec<[f64; 2]> {
     ALPHA_BINS.iter().map(|&(a, b)| [a, b]).collect()
 }
+
+#[cfg(test)]
+mod tests;

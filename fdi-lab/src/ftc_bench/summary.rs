@@ -14,8 +14,12 @@ pub struct LieFigures {
 
 #[derive(Debug, Clone, Serialize)]
 pub struct Misdiagnosis {
-    /// Over every case of the misdiagnosis family (lies over real faults and false alarms).
+    /// The cases of the misdiagnosis family (lies over real faults and false alarms) that
+    /// `none` holds (peak error ≤ [`LOST_PEAK_RAD`]); the ratios are over these.
     pub cases: usize,
+    /// Cases whose fault `none` itself does not survive (α near 1): a ratio of two lost arms
+    /// says nothing, so they are counted here instead.
+    pub lost_by_none: usize,
     pub worst_rms_ratio_vs_none: f64,
     /// The case behind the worst ratio.
     pub worst_case: String,
@@ -73,6 +77,9 @@ pub struct CaseRow {
     pub case: super::BenchCase,
     pub runs: BTreeMap<String, RunOut>,
 }
+
+/// A run whose tracking error peaks beyond this has lost the arm (rad).
+pub const LOST_PEAK_RAD: f64 = 0.5;
 
 fn mean(v: &[f64]) -> f64 {
     if v.is_empty() {
@@ -185,10 +192,13 @@ fn figures(rows: &[CaseRow], rule: FtcRule, v: Variant) -> RuleFigures {
         v.iter().filter(|b| **b).count() as f64 / v.len().max(1) as f64
     };
     let mut by_lie: BTreeMap<&'static str, Vec<(f64, String)>> = BTreeMap::new();
-    for r in rows
-        .iter()
-        .filter(|r| matches!(r.case.group, Group::Misdiagnosis | Group::FalseAlarm))
-    {
+    let mis = || {
+        rows.iter()
+            .filter(|r| matches!(r.case.group, Group::Misdiagnosis | Group::FalseAlarm))
+    };
+    let held = |r: &&CaseRow| r.runs.get("none").is_some_and(|n| n.peak <= LOST_PEAK_RAD);
+    let lost_by_none = mis().filter(|r| !held(r)).count();
+    for r in mis().filter(held) {
         if let (Some(lie), Some((a, n))) = (r.case.lie, pair(r, "none")) {
             let name = format!(
                 "{} {} #{} (α {:.2})",
@@ -225,6 +235,7 @@ fn figures(rows: &[CaseRow], rule: FtcRule, v: Variant) -> RuleFigures {
         second_joint_compensated: second,
         misdiagnosis: Misdiagnosis {
             cases: all.len(),
+            lost_by_none,
             worst_rms_ratio_vs_none: worst.0,
             worst_case: worst.1,
             by_lie: by_lie
@@ -303,7 +314,14 @@ pub fn render(r: &BenchReport) -> String {
             })
             .collect();
         let _ = writeln!(s, "  {name:<12} {}", parts.join(", "));
-        let _ = writeln!(s, "  {:<12} worst: {}", "", f.misdiagnosis.worst_case);
+        let _ = writeln!(
+            s,
+            "  {:<12} worst: {}; {} of {} cases left out, lost by none too",
+            "",
+            f.misdiagnosis.worst_case,
+            f.misdiagnosis.lost_by_none,
+            f.misdiagnosis.cases + f.misdiagnosis.lost_by_none
+        );
     }
     s
 }

@@ -183,3 +183,21 @@ fn a_restart_policy_takes_the_documented_default_for_each_key_left_out() {
     assert!(e.to_string().contains("restart.fdi.policy"), "{e}");
     assert!(e.to_string().contains("always"), "{e}");
 }
+
+#[test]
+fn a_run_guard_table_turns_the_monitor_on_with_the_drives_limit_and_bad_keys_are_named() {
+    assert_eq!(Config::embedded().ftc_config().guard, None);
+    let c = Config::from_toml_str(
+        "[run.guard]\nalpha_min = 0.1\n[plant]\nprofile = \"realistic\"",
+        "t",
+    )
+    .unwrap();
+    let g = c.ftc_config().guard.expect("guard on");
+    assert_eq!(g.alpha_min, 0.1);
+    // Unless configured, the monitor plans within the realistic drive's 87 N·m.
+    assert_eq!(g.torque_limit, [87.0; 2]);
+    let e = Config::from_toml_str("[run.guard]\nalpha_minn = 0.1", "t").unwrap_err();
+    assert!(e.to_string().contains("alpha_minn"), "{e}");
+    let e = Config::from_toml_str("[run.guard]\nalpha_min = 2.0", "t").unwrap_err();
+    assert!(e.to_string().contains("run.guard.alpha_min"), "{e}");
+}
