@@ -48,7 +48,7 @@ fn trace(
 
 /// The misdiagnosis case (a lie over a real fault that `none` survives) where the raw rule did
 /// worst against `none`.
-pub fn worst_case<'a>(r: &'a BenchReport, rule: FtcRule) -> Option<&'a BenchCase> {
+pub fn worst_case(r: &BenchReport, rule: FtcRule) -> Option<&BenchCase> {
     let raw = rule.name();
     r.cases
         .iter()
