@@ -61,6 +61,21 @@ pub fn worst_case(r: &BenchReport, rule: FtcRule) -> Option<&BenchCase> {
         .map(|c| &c.case)
 }
 
+fn legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    ch: &mut ChartContext<'a, DB, CT>,
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    ch.configure_series_labels()
+        .position(SeriesLabelPosition::UpperLeft)
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font((FONT, 16))
+        .draw()?;
+    Ok(())
+}
+
 pub fn render(
     cfg: &BenchConfig,
     model: &ModelFile,
@@ -129,12 +144,7 @@ pub fn render(
         .label(name)
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(3)));
     }
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()?;
+    legend(&mut ch)?;
 
     // 2: the compensation factor each rule applied, per joint.
     let c_max = [&raw, &guarded]
@@ -171,12 +181,7 @@ pub fn render(
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], style));
         }
     }
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()?;
+    legend(&mut ch)?;
 
     // 3: the monitor's own α̂ (above the healthy level) against the truth.
     let mut ch = ChartBuilder::on(&panels[2])
@@ -233,12 +238,7 @@ pub fn render(
         .label(format!("true α, joint {}", j + 1))
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.mix(0.6)));
     }
-    ch.configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
-        .background_style(WHITE.mix(0.9))
-        .border_style(BLACK)
-        .label_font((FONT, 16))
-        .draw()?;
+    legend(&mut ch)?;
     root.present()?;
     Ok(())
 }
