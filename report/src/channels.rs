@@ -614,7 +614,7 @@ pub const EVENTS: Channel<Event> = Channel {
     topic: "/events",
     schema_name: "ftc.Event.v1",
     doc:
-        "Fault injected or cleared, detection, isolation, fdi swap, process restart, deadline miss",
+        "Fault injected or cleared, detection, isolation, fdi swap, process restart, deadline miss, safety monitor decision",
     header: None,
     fields: &[
         field!("tick", |e| Val::U(e.tick), "the tick"),
