@@ -152,7 +152,7 @@ pub fn judge(faults: &[FaultSpec], trace: &Trace) -> Outcome {
 
 /// RMS over both joints of q_ref − q_true from `t0` on.
 #[derive(Debug, Default, Clone, Copy)]
-struct TrueRms {
+pub(crate) struct TrueRms {
     t0: f64,
     sum: f64,
     n: u64,
@@ -165,7 +165,7 @@ struct TrueRms {
 }
 
 impl TrueRms {
-    fn add(&mut self, r: &TickRecord) {
+    pub(crate) fn add(&mut self, r: &TickRecord) {
         if r.state.t + 1e-9 < self.t0 {
             return;
         }
@@ -186,7 +186,7 @@ impl TrueRms {
         self.n += 2;
     }
 
-    fn tracked(&self) -> Tracked {
+    pub(crate) fn tracked(&self) -> Tracked {
         if self.n == 0 {
             return Tracked::default();
         }
@@ -197,7 +197,7 @@ impl TrueRms {
         }
     }
 
-    fn new(t0: f64, cfg: &LoopConfig) -> Self {
+    pub(crate) fn new(t0: f64, cfg: &LoopConfig) -> Self {
         Self {
             t0,
             limit: cfg.plant.profile.actuator.torque_limit,

@@ -117,27 +117,16 @@ impl Default for GuardConfig {
 impl GuardConfig {
     /// Every value checked, with the key named: a bad guard must not start.
     pub fn validate(&self) -> Result<(), String> {
-        let pos = |k: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
+        let check = |k: &str, v: f64, ok: bool, what: &str| {
+            if v.is_finite() && ok {
                 Ok(())
             } else {
-                Err(format!("guard.{k} = {v}: must be a finite number > 0"))
+                Err(format!("guard.{k} = {v}: must be {what}"))
             }
         };
-        let nonneg = |k: &str, v: f64| {
-            if v.is_finite() && v >= 0.0 {
-                Ok(())
-            } else {
-                Err(format!("guard.{k} = {v}: must be a finite number ≥ 0"))
-            }
-        };
-        let unit = |k: &str, v: f64| {
-            if v.is_finite() && v > 0.0 && v <= 1.0 {
-                Ok(())
-            } else {
-                Err(format!("guard.{k} = {v}: must be in (0, 1]"))
-            }
-        };
+        let pos = |k: &str, v: f64| check(k, v, v > 0.0, "a finite number > 0");
+        let nonneg = |k: &str, v: f64| check(k, v, v >= 0.0, "a finite number ≥ 0");
+        let unit = |k: &str, v: f64| check(k, v, v > 0.0 && v <= 1.0, "in (0, 1]");
         pos("k_o", self.k_o)?;
         if self.k_o * DT >= 1.0 {
             return Err(format!(
@@ -464,8 +453,8 @@ impl Guard {
                 c_hi = c_hi.min((self.cfg.torque_margin * limit / self.base_peak[j]).max(1.0));
             }
             let c_lo = ((1.0 - over) / (1.0 - own)).clamp(1.0, c_hi);
-            // A gain schedule is only capped: raising gains the rule did not ask for is not safer
-            // (in the benchmark it destabilised saturated joints).
+            // A gain schedule is only capped: gains the rule did not ask for are no safer
+            // direction than the rule's own (stiffer loops on a joint near its torque limit).
             let kj = k[j].min(1.0 + own + over).max(1.0);
             let cj = if comp[j] > 1.0 {
                 comp[j].clamp(c_lo, c_hi)
@@ -590,6 +579,15 @@ mod tests {
             spoil(&mut g);
             let e = g.validate().unwrap_err();
             assert!(e.starts_with(key), "{key}: {e}");
+        }
+    }
+
+    #[test]
+    fn verdict_names_are_the_serialized_ones() {
+        use Verdict::*;
+        for v in [Allowed, Vetoed, Reverted, Held, Released] {
+            let json = serde_json::to_value(v).unwrap();
+            assert_eq!(json.as_str(), Some(v.name()));
         }
     }
 

@@ -20,6 +20,19 @@ pub enum Verdict {
     Released,
 }
 
+impl Verdict {
+    /// The name in report.json and in the recording's events.
+    pub fn name(self) -> &'static str {
+        match self {
+            Verdict::Allowed => "allowed",
+            Verdict::Vetoed => "vetoed",
+            Verdict::Reverted => "reverted",
+            Verdict::Held => "held",
+            Verdict::Released => "released",
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Reason {
     /// The supervisor's residual agrees there is a deficit on the joint.

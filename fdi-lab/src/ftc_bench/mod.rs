@@ -13,6 +13,7 @@
 pub mod plot;
 pub mod summary;
 
+use crate::bench_v2::TrueRms;
 use crate::dataset::par_map;
 use crate::oracle::Oracle;
 use crate::protocol_v2::{CaseV2, Family, ProtocolV2, Split, SplitPlan, ALPHA_BINS, ONSET};
@@ -313,7 +314,7 @@ pub fn run_case(
         }
     };
     let limits = Limits::of(&cfg.guard);
-    let (mut sum, mut n, mut peak) = (0.0, 0u64, 0.0f64);
+    let mut rms = TrueRms::new(case.t_from, &lc);
     let mut out = RunOut::default();
     let d = diag.as_mut().map(|d| d.as_mut() as &mut dyn Diagnoser);
     run_observed(&lc, d, |r, sup| {
@@ -334,29 +335,13 @@ pub fn run_case(
         let b = &lc.ftc.base;
         out.k_end = [r.gains.kp[0] / b.kp[0], r.gains.kp[1] / b.kp[1]];
         out.comp_end = r.gains.comp;
-        if r.state.t + 1e-9 < case.t_from {
-            return;
-        }
-        if limits.exceeded(r) {
+        rms.add(r);
+        if r.state.t + 1e-9 >= case.t_from && limits.exceeded(r) {
             out.violations += 1;
         }
-        for j in 0..2 {
-            let e = r.torque.q_ref[j] - r.state.q_true[j];
-            sum += e * e;
-            peak = if e.is_nan() || peak.is_nan() {
-                f64::NAN
-            } else {
-                peak.max(e.abs())
-            };
-        }
-        n += 2;
     });
-    out.rms = if n == 0 {
-        f64::NAN
-    } else {
-        (sum / n as f64).sqrt()
-    };
-    out.peak = peak;
+    let t = rms.tracked();
+    (out.rms, out.peak) = (t.rms, t.peak);
     out
 }
 

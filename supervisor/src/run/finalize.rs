@@ -331,10 +331,7 @@ impl Session<'_> {
         let (report, mcap) = (&mut self.report, &mut self.mcap);
         let mut err = None;
         self.ftc.drain_guard_events(|e| {
-            let verdict = serde_json::to_value(e.verdict)
-                .ok()
-                .and_then(|v| v.as_str().map(str::to_owned))
-                .unwrap_or_default();
+            let verdict = e.verdict.name().to_string();
             let rec = report::metrics::GuardRecord {
                 tick: e.tick,
                 t: e.t,
