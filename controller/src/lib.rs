@@ -4,6 +4,7 @@
 
 pub mod law;
 pub mod process;
+pub mod robot_law;
 pub mod trajectory;
 
 pub use law::{ControllerCore, Gains};

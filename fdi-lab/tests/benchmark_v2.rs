@@ -98,8 +98,8 @@ fn v2_realistic_plant_with_the_retrained_model() {
     .unwrap();
     let r = evaluate_v2(&cfg, &model, "fdi/models/realistic.fdim").unwrap();
     // (method, false alarms in 10 h, min detectable α, isolated of 96 abrupt α ≥ 0.2, median
-    // abrupt isolation delay (s)), as documented. The counts are exact in lockstep simulation;
-    // ±2 cases and ±10 % on the delay are for another platform's libm moving a marginal case.
+    // abrupt isolation delay (s)), as documented. The counts are exact in lockstep simulation and
+    // pinned exactly; ±10 % on the delay.
     for (m, fa, min_alpha, isolated, delay) in [
         ("manfis", 2, 0.1, 80, 4.05),
         ("manfis-paper", 2, 0.1, 89, 4.03),
@@ -111,23 +111,20 @@ fn v2_realistic_plant_with_the_retrained_model() {
         assert_eq!(s.min_detectable_alpha, Some(min_alpha), "{m}");
         let (k, n) = iso(&r, m);
         assert_eq!(n, 96, "{m}");
-        assert!(
-            (k as i64 - isolated).abs() <= 2,
-            "{m}: {k}/{n}, documented {isolated}"
-        );
+        assert_eq!(k, isolated, "{m}: {k}/{n}, documented {isolated}");
         let d = s.families["abrupt"].isolation_delay_s.p50;
         // The cusum's 0.09 s is 9 ticks: ±10 % would be less than a tick, so ±1 tick.
         let tol = f64::max(0.1 * delay, 0.0101);
         assert!((d - delay).abs() < tol, "{m}: {d} s, documented {delay} s");
     }
     // The cusum method's incipient and two-joint figures (docs/FDI.md, "The CUSUM method on
-    // protocol v2"): 79 of 80 incipient faults detected before α reached 0.2 (±2 cases), 76 of
-    // 80 two-joint cases with both joints isolated (±2).
+    // protocol v2"): 79 of 80 incipient faults detected before α reached 0.2, 76 of 80
+    // two-joint cases with both joints isolated (exact).
     let c = &r.methods["cusum"].families;
     let early = c["incipient"].detected_before_alpha_0_2.unwrap();
-    assert!((early.k as i64 - 79).abs() <= 2, "{early:?}");
+    assert_eq!((early.k, early.n), (79, 80), "{early:?}");
     let two = &c["two-joint"].isolation;
-    assert!((two.k as i64 - 76).abs() <= 2, "{two:?}");
+    assert_eq!((two.k, two.n), (76, 80), "{two:?}");
 }
 
 /// `fdi eval --protocol v2 --profile realistic --model fdi/models/realistic.fdim --method cusum
@@ -135,8 +132,8 @@ fn v2_realistic_plant_with_the_retrained_model() {
 /// protocol v2", and docs/FTC.md's fast rows; docs/results/eval-v2-realistic-cusum-30h.txt):
 /// 1 false alarm in 30 h (0.03/h, upper bound 0.158/h), and with fast compensation 155 of 160
 /// abrupt cases better than without FTC, RMS 0.77 × none per case and 0.72 × on the 140 cases
-/// none holds, peak 0.94 × on those. Counts are exact in lockstep simulation (±2 cases for
-/// another libm), ratios ±0.02.
+/// none holds, peak 0.94 × on those. Counts are exact in lockstep simulation and pinned
+/// exactly, ratios ±0.02.
 #[test]
 #[ignore = "slow: 30 simulated healthy hours and the FTC runs of the cusum (47 s on 2 cores)"]
 fn v2_realistic_cusum_over_30_hours_and_with_fast_compensation() {
@@ -166,11 +163,7 @@ fn v2_realistic_cusum_over_30_hours_and_with_fast_compensation() {
     );
     let comp = &s.tracking_rms_after_fault_rad["comp"];
     assert_eq!(comp.cases, 160);
-    assert!(
-        (comp.beats_none as i64 - 155).abs() <= 2,
-        "{}",
-        comp.beats_none
-    );
+    assert_eq!(comp.beats_none, 155);
     assert_eq!(comp.held_cases, 140);
     for (v, want) in [
         (comp.rms_ratio_mean, 0.77),
@@ -189,8 +182,7 @@ fn v2_realistic_cusum_over_30_hours_and_with_fast_compensation() {
 /// (the FTC table's cases: the same draws as in the full evaluation, whose other families and
 /// healthy hours do not enter it). gs-iso is left out: with the cusum, isolation comes at the
 /// detecting tick, so it equals gs (the rule's unit test; the documented rows are identical).
-/// Counts are exact in lockstep simulation; the bounds (±2 cases, ±1 for the small "held
-/// cases lost" counts, ±0.03 on ratios) are for another libm moving a marginal case.
+/// Counts are exact in lockstep simulation and pinned exactly; ratios ±0.03.
 #[test]
 #[ignore = "slow: 1 120 closed-loop runs of the realistic plant (31 s of CPU: 21 s on 2 cores, 55 s when shared)"]
 fn v2_realistic_gain_schedule_with_either_gain_set() {
@@ -212,11 +204,9 @@ fn v2_realistic_gain_schedule_with_either_gain_set() {
         (cfg.gains, cfg.gains_name) = (gains, name);
         evaluate_v2(&cfg, &model, "fdi/models/realistic.fdim").unwrap()
     };
-    let near = |got: i64, want: i64, tol: i64, what: &str| {
-        assert!(
-            (got - want).abs() <= tol,
-            "{what}: {got}, documented {want}"
-        );
+    // Counts are exact in lockstep simulation: pinned exactly.
+    let near = |got: i64, want: i64, what: &str| {
+        assert_eq!(got, want, "{what}: {got}, documented {want}");
     };
 
     let r = run(
@@ -229,9 +219,9 @@ fn v2_realistic_gain_schedule_with_either_gain_set() {
     // (rule, beats none, lost, held cases lost): gs 147 / 21 / 2, gs-sudden 144 / 22 / 3.
     for (rule, beats, lost, lost_held) in [("gs", 147, 21, 2), ("gs-sudden", 144, 22, 3)] {
         let s = &t[rule];
-        near(s.beats_none as i64, beats, 2, rule);
-        near(s.lost_tracking as i64, lost, 2, rule);
-        near(s.lost_of_held as i64, lost_held, 1, rule);
+        near(s.beats_none as i64, beats, rule);
+        near(s.lost_tracking as i64, lost, rule);
+        near(s.lost_of_held as i64, lost_held, rule);
         // At the torque limit: documented 0.9 % / 1.0 % of the post-fault ticks of the cases
         // none holds, against none's 0.0 %: bound 2 % (twice the measured share) and 0.1 %.
         assert!(
@@ -303,7 +293,7 @@ fn v2_realistic_gain_schedule_with_either_gain_set() {
     let t = &r.methods["cusum"].tracking_rms_after_fault_rad;
     // Documented: none loses 28 of 160 (holds 132), mean RMS 0.497 rad (±5 %).
     assert_eq!(t["none"].cases, 160);
-    near(t["none"].held_cases as i64, 132, 2, "none held");
+    near(t["none"].held_cases as i64, 132, "none held");
     assert!(
         (t["none"].rms_mean - 0.4965).abs() < 0.025,
         "{}",
@@ -317,9 +307,9 @@ fn v2_realistic_gain_schedule_with_either_gain_set() {
         ("gs-sudden", 120, 27, 4, 1.38),
     ] {
         let s = &t[rule];
-        near(s.beats_none as i64, beats, 2, rule);
-        near(s.lost_tracking as i64, lost, 2, rule);
-        near(s.lost_of_held as i64, lost_held, 1, rule);
+        near(s.beats_none as i64, beats, rule);
+        near(s.lost_tracking as i64, lost, rule);
+        near(s.lost_of_held as i64, lost_held, rule);
         // A held case lost under gs weighs ~20 in the ratio's mean: ±0.03 for comp, ±15 %
         // for the gain schedule.
         let tol = if rule == "comp" { 0.03 } else { 0.15 * ratio };

@@ -305,12 +305,19 @@ fn default_scenario_figures_per_rule_and_fdi() {
         documented.iter().zip(&measured)
     {
         let what = format!("{} / {}", method.name(), rule.name());
-        // ±0.5 %: the documented differences between rules are 0.2 % (gs vs none) to 13 %, and
-        // a libm's last bits move a 24 s window's RMS by far less.
-        near(&format!("{what} RMS 24–48 s"), rms, rms_doc, 0.005);
+        // To its documented digits (half a unit of the fourth, 0.5e-5 rad, 0.013 %): the
+        // smallest documented difference between rules, gs against none with manfis, is 0.13 %
+        // (5e-5 rad), so a gs that did nothing fails here.
+        assert!(
+            (rms - rms_doc).abs() <= 0.5e-5 + 1e-12,
+            "{what} RMS 24–48 s: {rms:.5e}, documented {rms_doc:.3e}"
+        );
         // The peak comes in the first second after the fault, before any fdi acts: the same for
-        // every rule. Documented to 3 digits (0.343): ±0.5 %.
-        near(&format!("{what} peak"), peak, peak_doc, 0.005);
+        // every rule. Documented to 3 digits (0.343): half a unit of the third.
+        assert!(
+            (peak - peak_doc).abs() <= 0.5e-3 + 1e-12,
+            "{what} peak: {peak:.5}, documented {peak_doc}"
+        );
         // Detection on the fault's first tick; isolation as documented (manfis 28.01 s: the
         // paper's 3.2 s + the 0.8 s continuity filter; observer 24.31 s), to the tick.
         let alarm = alarm.expect("an alarm");

@@ -1,8 +1,8 @@
 //! Slow check (ignored; `scripts/test` runs it): protocol v3's table in docs/FTC.md,
 //! `fdi eval --protocol v3 --model fdi/models/realistic.fdim` (realistic profile, cusum, the
 //! default plan: 160 abrupt, 80 two-joint, 100 lies over real faults, 40 false alarms). The runs
-//! are lockstep simulations, deterministic on one binary: counts are pinned ±1 case, ratios ±1 %
-//! of the measured value (±0.005 absolute on a cost near 0), for another libm or compiler.
+//! are lockstep simulations, deterministic: counts are pinned exactly, ratios ±1 % of the
+//! measured value (±0.005 absolute on a cost near 0).
 
 use fdi_lab::ftc_bench::summary::{self, BenchReport, RuleFigures};
 use fdi_lab::ftc_bench::{run_all, BenchConfig};
@@ -17,10 +17,7 @@ fn near(got: f64, want: f64, tol: f64, what: &str) {
 
 fn count(rate: f64, n: f64, want: f64, what: &str) {
     let got = (rate * n).round();
-    assert!(
-        (got - want).abs() <= 1.0,
-        "{what}: {got} of {n} (documented {want} ± 1)"
-    );
+    assert!(got == want, "{what}: {got} of {n} (documented {want})");
 }
 
 /// (beats none of 160, vs oracle, two-joint beats of 80, second joint of 80, worst lie, false-alarm cost)

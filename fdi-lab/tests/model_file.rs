@@ -127,10 +127,10 @@ fn paper_literal_row(arm_at: f64) -> (ModelFile, fdi_lab::eval::MethodSummary) {
     (model, m)
 }
 
-/// Training and evaluation are deterministic, so this platform reproduces every figure exactly;
-/// the margin of ±2 cases is for another libm moving a marginal case.
+/// Training and evaluation are deterministic, so every count is pinned exactly: a tolerance of
+/// even one case would let "0 false alarms" pass with one.
 fn near(what: &str, got: usize, want: usize) {
-    assert!(got.abs_diff(want) <= 2, "{what}: {got}, documented {want}");
+    assert_eq!(got, want, "{what}: {got}, documented {want}");
 }
 
 /// The like-for-like paper row (docs/FDI.md, "The like-for-like paper row"; README), armed
@@ -182,8 +182,7 @@ fn the_paper_literal_row_armed_at_3_s_holds() {
     near("detected", m.detected_cases, 174);
     near("wrong joint", m.wrong_joint_cases, 8);
     near("false alarms", m.false_alarms, 11);
-    // Each false-alarming trajectory alarms early in its 6 faulty runs: ±2 trajectories.
-    assert!(m.early_alarms.abs_diff(66) <= 12, "{}", m.early_alarms);
+    near("alarms before the fault", m.early_alarms, 66);
     assert!(
         m.detection_delay_s.mean <= 0.02,
         "{:?}",
@@ -273,9 +272,8 @@ fn retraining_on_the_realistic_plant_reproduces_the_committed_file() {
 /// The documented figures of the full protocol (docs/FDI.md, docs/FTC.md, README "Results in
 /// brief" and its FTC table; `docs/results/eval-seed2024.txt`): 240 faulty + 40 healthy test runs
 /// per method, every FTC rule, default seed. This is `fdi eval --method all --ftc all` (3 000
-/// closed-loop runs, 34.5 s on two idle cores). Each bound is derived from the documented value;
-/// the run is deterministic, so on this platform every figure is reproduced exactly, and the
-/// margins are for another libm moving a marginal case.
+/// closed-loop runs, 34.5 s on two idle cores). The run is deterministic: counts are pinned
+/// exactly, and each other bound is derived from the documented value.
 #[test]
 #[ignore]
 fn the_full_protocol_meets_the_bars() {
@@ -287,21 +285,20 @@ fn the_full_protocol_meets_the_bars() {
     let r = fdi_lab::eval::evaluate(&cfg, &model, "default");
     eprintln!("{}", fdi_lab::eval::render(&r));
     let by = |n: &str| -> &MethodSummary { r.methods.iter().find(|m| m.method == n).unwrap() };
-    // (method, isolated cases documented, isolated cases required, mean isolation delay
-    // documented (s), bound (s)). Isolation: documented manfis 240/240 (100 %), manfis-paper
-    // 239/240 (99.58 %), observer 240/240 (100 %); bound = one case below each (0.42 %), the
-    // most a libm's last bits could flip near a threshold. Isolation delay: manfis 4.16 s (never
+    // (method, isolated cases documented, mean isolation delay documented (s), bound (s)).
+    // Isolation, exact (a deterministic count: "100 %" must not pass at 239): manfis 240/240,
+    // manfis-paper 239/240 (99.58 %), observer 240/240. Isolation delay: manfis 4.16 s (never
     // below the paper's 3.2 s + the 0.8 s filter), manfis-paper 4.28 s, observer 0.32 s; bound
     // +10 % (the filters fix most of it; a slower isolation means the model's separation shrank).
-    for (name, iso_doc, iso_min, delay_doc, delay_max) in [
-        ("manfis", 240, 239, 4.16, 4.6),
-        ("manfis-paper", 239, 238, 4.28, 4.7),
-        ("observer", 240, 239, 0.32, 0.36),
+    for (name, iso_doc, delay_doc, delay_max) in [
+        ("manfis", 240, 4.16, 4.6),
+        ("manfis-paper", 239, 4.28, 4.7),
+        ("observer", 240, 0.32, 0.36),
     ] {
         let m = by(name);
         assert_eq!((m.cases, m.healthy_runs), (240, 40), "{name}");
-        assert!(
-            m.isolated_cases >= iso_min,
+        assert_eq!(
+            m.isolated_cases, iso_doc,
             "{name}: isolated {}/240, documented {iso_doc}/240",
             m.isolated_cases
         );
@@ -335,8 +332,8 @@ fn the_full_protocol_meets_the_bars() {
 
     // README's FTC table and docs/FTC.md (manfis in the loop): RMS mean over the 240 cases,
     // documented none 9.84e-2, gs-sudden 3.36e-1, gs 3.36e-1, comp 5.73e-2, bound ±3 %; cases
-    // better than none documented gs-sudden 161, gs 161, comp 240, bound ±2 cases (comp: all
-    // 240, exact, it is the reason comp is the default).
+    // better than none documented gs-sudden 161, gs 161, comp 240 (all 240: the reason comp
+    // is the default), exact.
     let manfis = &by("manfis").tracking_rms_after_fault_rad;
     for (rule, rms_doc, beats_doc) in [
         ("none", 9.84e-2, 0),
@@ -351,15 +348,10 @@ fn the_full_protocol_meets_the_bars() {
             "manfis / {rule}: RMS mean {:.4e}, documented {rms_doc:.3e}",
             s.rms_mean
         );
-        let beats = s.beats_none as i64;
-        let margin = if rule == "comp" || rule == "none" {
-            0
-        } else {
-            2
-        };
-        assert!(
-            (beats - beats_doc).abs() <= margin,
-            "manfis / {rule}: beats none in {beats}/240, documented {beats_doc}"
+        assert_eq!(
+            s.beats_none, beats_doc,
+            "manfis / {rule}: beats none in {}/240, documented {beats_doc}",
+            s.beats_none
         );
     }
     // comp / none on average: documented 5.73e-2 / 9.84e-2 = 0.58; bound 0.62 (+7 %, the

@@ -11,6 +11,7 @@ pub mod limits;
 pub mod noise;
 pub mod process;
 pub mod profile;
+pub mod robot_plant;
 pub mod safety;
 pub mod sensing;
 pub mod sim;

@@ -74,6 +74,8 @@ pub struct PlantSim {
     /// The true arm (the nominal one with the ideal profile).
     arm: ArmParams,
     unc: Uncertainty,
+    /// The uncertainty's factors at the end of the last RK4 step, keyed by that time's bits.
+    unc_end: (u64, [f64; 3]),
     q: Vector2<f64>,
     qd: Vector2<f64>,
     tick: u64,
@@ -103,6 +105,7 @@ impl PlantSim {
         let h = DT / cfg.substeps.max(1) as f64;
         Self {
             arm: cfg.true_arm(),
+            unc_end: (f64::NAN.to_bits(), [1.0; 3]),
             unc,
             q: Vector2::new(cfg.q0[0], cfg.q0[1]),
             qd: Vector2::new(cfg.qd0[0], cfg.qd0[1]),
@@ -279,10 +282,26 @@ impl PlantSim {
         let arm = &self.arm;
         let unc = &self.unc;
         let friction = self.friction;
+        // RK4 evaluates the dynamics at t, twice at t + h/2 and at t + h, and the uncertainty's
+        // nine sines depend on time alone: each distinct time computes them once. The values are
+        // the same bits (a pure function of the same argument), a third of the sines fewer, and
+        // the end of one step is often the start of the next.
+        let times = [t, t + h / 2.0, t + h];
+        let at_t = if self.unc_end.0 == t.to_bits() {
+            self.unc_end.1
+        } else {
+            unc.factors(t)
+        };
+        let k = [at_t, unc.factors(times[1]), unc.factors(times[2])];
+        self.unc_end = (times[2].to_bits(), k[2]);
+        let factors = |s: f64| match times.iter().position(|x| x.to_bits() == s.to_bits()) {
+            Some(i) => k[i],
+            None => unc.factors(s),
+        };
         // Friction acts in the true dynamics only: the nominal model never sees it.
-        (self.q, self.qd) = arm::rk4::step(t, h, self.q, self.qd, |t, q, qd| match &friction {
-            Some(fr) => arm.forward(q, qd, &(tau - fr.torque(qd)), &unc.factors(t)),
-            None => arm.forward(q, qd, tau, &unc.factors(t)),
+        (self.q, self.qd) = arm::rk4::step(t, h, self.q, self.qd, |s, q, qd| match &friction {
+            Some(fr) => arm.forward(q, qd, &(tau - fr.torque(qd)), &factors(s)),
+            None => arm.forward(q, qd, tau, &factors(s)),
         });
     }
 }

@@ -48,6 +48,10 @@ impl Uncertainty {
     /// Scaling factors (k_M, k_V, k_G) at time t, each within [1 − bound, 1 + bound].
     #[inline]
     pub fn factors(&self, t: f64) -> [f64; 3] {
+        // 1 + 0·s is exactly 1 for any finite s: the ideal plant's exact arm skips the sines.
+        if self.bound == 0.0 {
+            return [1.0; 3];
+        }
         let mut k = [1.0; 3];
         for (ki, term) in k.iter_mut().zip(&self.waves) {
             let s: f64 = term.iter().map(|(w, om, ph)| w * (om * t + ph).sin()).sum();

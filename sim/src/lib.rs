@@ -3,5 +3,6 @@
 //! lockstep clock imposes on the processes, with no IPC in between.
 
 pub mod closed_loop;
+pub mod robot_loop;
 
 pub use closed_loop::*;

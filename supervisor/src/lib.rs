@@ -6,6 +6,7 @@ pub mod config;
 pub mod ctl;
 pub mod replay;
 pub mod robot_cli;
+pub mod robot_sim_cli;
 pub mod role;
 pub mod run;
 pub mod soak;

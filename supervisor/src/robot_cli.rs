@@ -66,6 +66,8 @@ pub enum RobotCmd {
     Fd(TableArgs),
     /// Mass matrix: rows q1..qn → m11..mnn, row-major (CRBA).
     Mass(TableArgs),
+    /// The arm in the in-process closed loop (n-joint plant and CT-PID) at a rate up to 1 kHz.
+    Sim(crate::robot_sim_cli::SimArgs),
 }
 
 pub fn load(m: &ModelArgs) -> anyhow::Result<Robot> {
@@ -90,6 +92,7 @@ pub fn run(cmd: &RobotCmd) -> anyhow::Result<()> {
         RobotCmd::Id(t) => table(t, Kind::Id),
         RobotCmd::Fd(t) => table(t, Kind::Fd),
         RobotCmd::Mass(t) => table(t, Kind::Mass),
+        RobotCmd::Sim(a) => crate::robot_sim_cli::run(a),
     }
 }
 

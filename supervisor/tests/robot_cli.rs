@@ -252,3 +252,51 @@ fn bad_input_is_one_error_line_naming_file_and_line() {
     );
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `supervisor robot sim`: the Panda at 1 kHz in the in-process loop prints one row per joint,
+/// and each bad value is one error line naming it.
+#[test]
+fn sim_runs_the_panda_and_refuses_bad_values_by_name() {
+    let o = supervisor(&["robot", "sim", "--robot", "panda", "--duration", "2"]);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        out.contains("panda (7 joints), 1000 Hz, 2000 ticks"),
+        "{out}"
+    );
+    for j in 1..=7 {
+        assert!(out.contains(&format!("panda_joint{j} ")), "{out}");
+    }
+    for (args, want) in [
+        (
+            vec!["--fault", "9:0.5@1"],
+            "fault on joint 9: the robot 'panda' has joints 1..=7",
+        ),
+        (vec!["--rate", "2000"], "rate 2000 Hz is outside 50–1000 Hz"),
+        (
+            vec!["--home", "0,0"],
+            "--home has 2 values for the 7-joint robot 'panda'",
+        ),
+        (
+            vec!["--traj", "sin:0.1:1"],
+            "--traj: 1 trajectory entries for 7 joints",
+        ),
+        (
+            vec!["--fault", "4:half@1"],
+            "--fault '4:half@1' is not JOINT:ALPHA@T",
+        ),
+        (
+            vec!["--traj", "hold,hold,hold,sin:2.5:1,hold,hold,hold"],
+            "joint 4 ('panda_joint4'): the reference reaches",
+        ),
+    ] {
+        let mut a = vec!["robot", "sim", "--robot", "panda", "--duration", "1"];
+        a.extend(args);
+        let e = error_line(&supervisor(&a));
+        assert!(e.contains(want), "{a:?}: {e}");
+    }
+}

@@ -1,0 +1,324 @@
+//! The plant for any serial arm loaded from a URDF (the `robot` crate): its rigid-body dynamics
+//! with the URDF's `<dynamics damping friction>`, eq. (8)'s time-varying uncertainty generalized
+//! to n joints, eq. (4)'s partial torque loss on any joint, and the drive's effort limit, under a
+//! zero-order-hold torque integrated by RK4 at a fixed sub-step.
+//!
+//! Eq. (8) on n joints: the inertia, the velocity terms and gravity are each scaled by
+//! 1 + bound·s(t) (the same seeded [`Uncertainty`] the two-link plant uses),
+//! (k_M·M(q))q̈ = τ_applied − k_V·(h(q, q̇) − g(q)) − k_G·g(q) − τ_friction.
+//! Coulomb friction is smoothed over ±[`COULOMB_SMOOTHING`] rad/s (a tanh): a sign function
+//! would make RK4 chatter at every velocity reversal.
+//!
+//! Pure (no I/O, no clock) and allocation-free after [`RobotPlant::new`], so an in-process loop
+//! and a process loop run the same arithmetic.
+
+// The loops index several per-joint arrays by joint number.
+#![allow(clippy::needless_range_loop)]
+
+use crate::uncertainty::Uncertainty;
+use robot::{JointKind, Robot, Workspace, MAX_JOINTS};
+
+/// The velocity (rad/s or m/s) over which the URDF's Coulomb friction rises to its full value.
+pub const COULOMB_SMOOTHING: f64 = 0.01;
+
+/// The tick rates the stack runs at (Hz): the paper's 100 Hz up to a 1 kHz torque interface.
+pub const RATE_RANGE_HZ: (f64, f64) = (50.0, 1000.0);
+
+/// Eq. (4) on one joint: from `start_s` on, the drive delivers (1 − α) of the command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct JointFault {
+    /// 0-based joint index along the chain.
+    pub joint: usize,
+    pub alpha: f64,
+    pub start_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct RobotPlantConfig {
+    /// Tick rate (Hz): the torque is held for one period.
+    pub rate_hz: f64,
+    /// RK4 sub-steps per tick.
+    pub substeps: u32,
+    /// Initial joint positions (rad or m), one per joint.
+    pub q0: Vec<f64>,
+    /// Initial joint velocities, one per joint (empty: at rest).
+    pub qd0: Vec<f64>,
+    pub uncertainty_seed: u64,
+    /// Eq. (8)'s bound (0.05 for the paper's ±5 %; 0: the nominal model exactly).
+    pub uncertainty_bound: f64,
+    /// Apply the URDF's damping and Coulomb friction.
+    pub friction: bool,
+    pub faults: Vec<JointFault>,
+}
+
+impl RobotPlantConfig {
+    /// The arm at rest at `q0`, ±5 % uncertainty, friction on, no fault, 1 ms sub-steps (one
+    /// per tick at 1 kHz, ten at 100 Hz).
+    pub fn at(rate_hz: f64, q0: &[f64]) -> Self {
+        Self {
+            rate_hz,
+            substeps: ((1000.0 / rate_hz).round() as u32).max(1),
+            q0: q0.to_vec(),
+            qd0: Vec::new(),
+            uncertainty_seed: 1,
+            uncertainty_bound: 0.05,
+            friction: true,
+            faults: Vec::new(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RobotPlantError {
+    #[error("rate {0} Hz is outside 50–1000 Hz")]
+    Rate(f64),
+    #[error("substeps must be at least 1")]
+    Substeps,
+    #[error("q0 has {got} entries for the {n}-joint robot '{robot}'")]
+    Q0Len { got: usize, n: usize, robot: String },
+    #[error("qd0 has {got} entries for the {n}-joint robot '{robot}'")]
+    Qd0Len { got: usize, n: usize, robot: String },
+    #[error("q0 of joint {joint} ('{name}') is {q}, outside its limits [{lower}, {upper}]")]
+    Q0Limit {
+        joint: usize,
+        name: String,
+        q: f64,
+        lower: f64,
+        upper: f64,
+    },
+    #[error("fault on joint {joint}: the robot '{robot}' has joints 1..={n}")]
+    FaultJoint {
+        joint: usize,
+        n: usize,
+        robot: String,
+    },
+    #[error("fault on joint {joint}: alpha {alpha} is outside [0, 1]")]
+    FaultAlpha { joint: usize, alpha: f64 },
+    #[error("fault on joint {joint}: start {start} s is not a finite time ≥ 0")]
+    FaultStart { joint: usize, start: f64 },
+    #[error("uncertainty bound {0} is outside [0, 0.5)")]
+    Uncertainty(f64),
+}
+
+/// The true arm, stepped one tick at a time.
+#[derive(Debug, Clone)]
+pub struct RobotPlant {
+    robot: Robot,
+    ws: Workspace,
+    n: usize,
+    dt: f64,
+    substeps: u32,
+    unc: Uncertainty,
+    friction: bool,
+    damping: [f64; MAX_JOINTS],
+    coulomb: [f64; MAX_JOINTS],
+    effort: [f64; MAX_JOINTS],
+    /// Per joint (start, α); α = 0 for a healthy joint.
+    faults: [(f64, f64); MAX_JOINTS],
+    q: [f64; MAX_JOINTS],
+    qd: [f64; MAX_JOINTS],
+    tau_applied: [f64; MAX_JOINTS],
+    tick: u64,
+}
+
+impl RobotPlant {
+    pub fn new(robot: Robot, cfg: &RobotPlantConfig) -> Result<Self, RobotPlantError> {
+        let n = robot.dof();
+        let (lo, hi) = RATE_RANGE_HZ;
+        if !(cfg.rate_hz >= lo && cfg.rate_hz <= hi) {
+            return Err(RobotPlantError::Rate(cfg.rate_hz));
+        }
+        if cfg.substeps == 0 {
+            return Err(RobotPlantError::Substeps);
+        }
+        if !(0.0..0.5).contains(&cfg.uncertainty_bound) {
+            return Err(RobotPlantError::Uncertainty(cfg.uncertainty_bound));
+        }
+        if cfg.q0.len() != n {
+            return Err(RobotPlantError::Q0Len {
+                got: cfg.q0.len(),
+                n,
+                robot: robot.name().to_string(),
+            });
+        }
+        if !(cfg.qd0.is_empty() || cfg.qd0.len() == n) || cfg.qd0.iter().any(|v| !v.is_finite()) {
+            return Err(RobotPlantError::Qd0Len {
+                got: cfg.qd0.len(),
+                n,
+                robot: robot.name().to_string(),
+            });
+        }
+        let mut qd = [0.0; MAX_JOINTS];
+        qd[..cfg.qd0.len()].copy_from_slice(&cfg.qd0);
+        let mut q = [0.0; MAX_JOINTS];
+        let (mut damping, mut coulomb) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
+        let mut effort = [f64::INFINITY; MAX_JOINTS];
+        for (i, j) in robot.joints().iter().enumerate() {
+            let q0 = cfg.q0[i];
+            let inside = j.kind == JointKind::Continuous || (q0 >= j.lower && q0 <= j.upper);
+            if !q0.is_finite() || !inside {
+                return Err(RobotPlantError::Q0Limit {
+                    joint: i + 1,
+                    name: j.name.clone(),
+                    q: q0,
+                    lower: j.lower,
+                    upper: j.upper,
+                });
+            }
+            q[i] = q0;
+            damping[i] = j.damping;
+            coulomb[i] = j.friction;
+            effort[i] = j.effort_limit.unwrap_or(f64::INFINITY);
+        }
+        let mut faults = [(f64::INFINITY, 0.0); MAX_JOINTS];
+        for f in &cfg.faults {
+            if f.joint >= n {
+                return Err(RobotPlantError::FaultJoint {
+                    joint: f.joint + 1,
+                    n,
+                    robot: robot.name().to_string(),
+                });
+            }
+            if !(0.0..=1.0).contains(&f.alpha) {
+                return Err(RobotPlantError::FaultAlpha {
+                    joint: f.joint + 1,
+                    alpha: f.alpha,
+                });
+            }
+            if !(f.start_s.is_finite() && f.start_s >= 0.0) {
+                return Err(RobotPlantError::FaultStart {
+                    joint: f.joint + 1,
+                    start: f.start_s,
+                });
+            }
+            faults[f.joint] = (f.start_s, f.alpha);
+        }
+        let unc = if cfg.uncertainty_bound > 0.0 {
+            Uncertainty::seeded(cfg.uncertainty_seed, cfg.uncertainty_bound)
+        } else {
+            Uncertainty::none()
+        };
+        Ok(Self {
+            robot,
+            ws: Workspace::default(),
+            n,
+            dt: 1.0 / cfg.rate_hz,
+            substeps: cfg.substeps,
+            unc,
+            friction: cfg.friction,
+            damping,
+            coulomb,
+            effort,
+            faults,
+            q,
+            qd,
+            tau_applied: [0.0; MAX_JOINTS],
+            tick: 0,
+        })
+    }
+
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+    pub fn dof(&self) -> usize {
+        self.n
+    }
+    pub fn q(&self) -> &[f64] {
+        &self.q[..self.n]
+    }
+    pub fn qd(&self) -> &[f64] {
+        &self.qd[..self.n]
+    }
+    /// The torque the drives delivered over the last tick (after the limit and the faults).
+    pub fn tau_applied(&self) -> &[f64] {
+        &self.tau_applied[..self.n]
+    }
+    pub fn tick(&self) -> u64 {
+        self.tick
+    }
+    /// The time at the start of the next tick (s).
+    pub fn time(&self) -> f64 {
+        self.tick as f64 * self.dt
+    }
+
+    /// Holds `tau` (one entry per joint) for one tick. The drive clamps it to the URDF's effort
+    /// limit; a faulty joint then delivers (1 − α) of it.
+    pub fn advance(&mut self, tau: &[f64]) {
+        assert_eq!(tau.len(), self.n, "one torque per joint");
+        let t0 = self.time();
+        let h = self.dt / self.substeps as f64;
+        for i in 0..self.substeps {
+            let t = t0 + i as f64 * h;
+            for j in 0..self.n {
+                let (start, alpha) = self.faults[j];
+                let scale = if t >= start { 1.0 - alpha } else { 1.0 };
+                let e = self.effort[j];
+                self.tau_applied[j] = tau[j].clamp(-e, e) * scale;
+            }
+            self.rk4(t, h);
+        }
+        self.tick += 1;
+    }
+
+    /// q̈ at (t, q, q̇) under the applied torque.
+    fn accel(&mut self, t: f64, q: &[f64], qd: &[f64], out: &mut [f64]) {
+        let n = self.n;
+        let mut tau = [0.0; MAX_JOINTS];
+        for j in 0..n {
+            let f = if self.friction {
+                self.damping[j] * qd[j] + self.coulomb[j] * (qd[j] / COULOMB_SMOOTHING).tanh()
+            } else {
+                0.0
+            };
+            tau[j] = self.tau_applied[j] - f;
+        }
+        let k = self.unc.factors(t);
+        if k != [1.0; 3] {
+            // M⁻¹(τ' − h) with τ' = τ + (1 − k_V)(h − g) + (1 − k_G)g is M⁻¹(τ − k_V(h − g) −
+            // k_G·g); dividing by k_M scales the inertia.
+            let (mut hb, mut g) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
+            self.robot.bias(&mut self.ws, q, qd, &mut hb[..n]);
+            self.robot.gravity_torque(&mut self.ws, q, &mut g[..n]);
+            for j in 0..n {
+                tau[j] += (1.0 - k[1]) * (hb[j] - g[j]) + (1.0 - k[2]) * g[j];
+            }
+        }
+        self.robot
+            .forward_dynamics(&mut self.ws, q, qd, &tau[..n], out);
+        if k[0] != 1.0 {
+            out.iter_mut().for_each(|a| *a /= k[0]);
+        }
+    }
+
+    fn rk4(&mut self, t: f64, h: f64) {
+        let n = self.n;
+        let (q, qd) = (self.q, self.qd);
+        let mut k1a = [0.0; MAX_JOINTS];
+        self.accel(t, &q[..n], &qd[..n], &mut k1a[..n]);
+        let stage = |c: f64, dq: &[f64; MAX_JOINTS], dqd: &[f64; MAX_JOINTS]| {
+            let (mut qs, mut qds) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
+            for j in 0..n {
+                qs[j] = q[j] + dq[j] * c;
+                qds[j] = qd[j] + dqd[j] * c;
+            }
+            (qs, qds)
+        };
+        let (q2, qd2) = stage(h / 2.0, &qd, &k1a);
+        let mut k2a = [0.0; MAX_JOINTS];
+        self.accel(t + h / 2.0, &q2[..n], &qd2[..n], &mut k2a[..n]);
+        let (q3, qd3) = stage(h / 2.0, &qd2, &k2a);
+        let mut k3a = [0.0; MAX_JOINTS];
+        self.accel(t + h / 2.0, &q3[..n], &qd3[..n], &mut k3a[..n]);
+        let (q4, qd4) = stage(h, &qd3, &k3a);
+        let mut k4a = [0.0; MAX_JOINTS];
+        self.accel(t + h, &q4[..n], &qd4[..n], &mut k4a[..n]);
+        for j in 0..n {
+            self.q[j] = q[j] + (qd[j] + 2.0 * qd2[j] + 2.0 * qd3[j] + qd4[j]) * (h / 6.0);
+            self.qd[j] = qd[j] + (k1a[j] + 2.0 * k2a[j] + 2.0 * k3a[j] + k4a[j]) * (h / 6.0);
+        }
+    }
+}
+
+#[cfg(test)]
+#[path = "robot_plant_tests.rs"]
+mod tests;

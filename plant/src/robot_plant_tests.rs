@@ -1,0 +1,192 @@
+use super::*;
+use crate::sim::{PlantConfig, PlantSim};
+use robot::Options;
+
+fn panda() -> Robot {
+    Robot::shipped("panda", &Options::default()).unwrap()
+}
+
+/// A pose inside every Panda joint's limits (joint 4's range is [−3.07, −0.07]).
+const PANDA_HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+
+/// The paper's arm through the URDF path equals the two-link plant (eq. 6's closed forms,
+/// the same seeded ±5 % uncertainty) under the same state feedback: the n-joint plant is the
+/// two-link plant generalized, not a different model.
+#[test]
+fn the_paper_arm_through_the_urdf_path_follows_the_two_link_plant() {
+    let two = PlantConfig::default();
+    let mut a = PlantSim::new(two);
+    let cfg = RobotPlantConfig {
+        substeps: two.substeps,
+        q0: two.q0.to_vec(),
+        uncertainty_seed: two.uncertainty_seed,
+        uncertainty_bound: two.uncertainty_bound,
+        friction: false,
+        ..RobotPlantConfig::at(100.0, &two.q0)
+    };
+    let mut b = RobotPlant::new(
+        Robot::shipped("paper-2link", &Options::default()).unwrap(),
+        &cfg,
+    )
+    .unwrap();
+    let pd = |t: f64, q: [f64; 2], qd: [f64; 2]| {
+        let r = [0.5 * t.sin(), 0.3 * (2.0 * t).cos()];
+        [
+            200.0 * (r[0] - q[0]) - 20.0 * qd[0] + 60.0,
+            80.0 * (r[1] - q[1]) - 8.0 * qd[1] + 10.0,
+        ]
+    };
+    let mut worst: f64 = 0.0;
+    for _ in 0..1000 {
+        let t = a.time();
+        let ta = pd(t, a.q(), a.qd());
+        let tb = pd(t, [b.q()[0], b.q()[1]], [b.qd()[0], b.qd()[1]]);
+        a.advance(Some(ta));
+        b.advance(&tb);
+        for j in 0..2 {
+            worst = worst.max((a.q()[j] - b.q()[j]).abs());
+        }
+    }
+    eprintln!("paper arm, 10 s: URDF plant vs two-link plant, max |Δq| {worst:.3e} rad");
+    // Measured 1.7e-16 rad: the closed forms and the RNEA/ABA differ in rounding only. Bound
+    // 1e-12: rounding may grow along another trajectory, a modelling difference would not fit.
+    assert!(worst < 1e-12, "{worst:e}");
+}
+
+#[test]
+fn an_undamped_unforced_arm_without_gravity_keeps_its_energy() {
+    let r = Robot::shipped(
+        "panda",
+        &Options {
+            gravity: [0.0; 3],
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    let mut cfg = RobotPlantConfig::at(1000.0, &PANDA_HOME);
+    cfg.uncertainty_bound = 0.0;
+    cfg.friction = false;
+    let mut p = RobotPlant::new(r.clone(), &cfg).unwrap();
+    // Set it moving with a short push, then let go.
+    for _ in 0..50 {
+        p.advance(&[2.0, -3.0, 1.0, 2.0, 0.5, -0.5, 0.2]);
+    }
+    let mut ws = Workspace::default();
+    let energy = |q: &[f64], qd: &[f64], ws: &mut Workspace| {
+        let mut m = [0.0; 49];
+        r.mass_matrix(ws, q, &mut m);
+        let mut e = 0.0;
+        for i in 0..7 {
+            for j in 0..7 {
+                e += 0.5 * qd[i] * m[i * 7 + j] * qd[j];
+            }
+        }
+        e
+    };
+    let e0 = energy(p.q(), p.qd(), &mut ws);
+    let mut worst: f64 = 0.0;
+    for _ in 0..2000 {
+        p.advance(&[0.0; 7]);
+        worst = worst.max(((energy(p.q(), p.qd(), &mut ws) - e0) / e0).abs());
+    }
+    eprintln!("panda, 2 s unforced at 1 kHz RK4: energy drift {worst:.3e} of {e0:.3} J");
+    // Measured 6.0e-15 relative (RK4 at h = 1 ms on a slow, smooth motion): rounding, not
+    // truncation. Bound 1e-12, about 170× that.
+    assert!(e0 > 0.01 && worst < 1e-12, "{worst:e} of {e0}");
+}
+
+#[test]
+fn a_fault_scales_its_joint_from_its_start_and_the_drive_clamps_to_the_effort_limit() {
+    let mut cfg = RobotPlantConfig::at(1000.0, &PANDA_HOME);
+    cfg.faults = vec![JointFault {
+        joint: 3,
+        alpha: 0.4,
+        start_s: 0.005,
+    }];
+    let mut p = RobotPlant::new(panda(), &cfg).unwrap();
+    let tau = [1.0, 2.0, 3.0, 10.0, 1.0, 500.0, 1.0];
+    p.advance(&tau);
+    // The Panda's joint 6 is limited to 12 N·m by its URDF.
+    assert_eq!(p.tau_applied(), &[1.0, 2.0, 3.0, 10.0, 1.0, 12.0, 1.0]);
+    for _ in 0..5 {
+        p.advance(&tau);
+    }
+    let a = p.tau_applied();
+    assert_eq!(a[3], 10.0 * 0.6);
+    assert_eq!([a[0], a[1], a[2], a[4], a[6]], [1.0, 2.0, 3.0, 1.0, 1.0]);
+}
+
+/// The URDF's damping and friction only take energy out: with gravity off and no torque, the
+/// kinetic energy never rises and ends below where it started.
+#[test]
+fn friction_only_takes_energy_out() {
+    let r = Robot::shipped(
+        "panda",
+        &Options {
+            gravity: [0.0; 3],
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    assert!(r.joints().iter().all(|j| j.damping > 0.0));
+    let mut cfg = RobotPlantConfig::at(1000.0, &PANDA_HOME);
+    cfg.uncertainty_bound = 0.0;
+    let mut p = RobotPlant::new(r.clone(), &cfg).unwrap();
+    for _ in 0..50 {
+        p.advance(&[2.0, -3.0, 1.0, 2.0, 0.5, -0.5, 0.2]);
+    }
+    let mut ws = Workspace::default();
+    let mut energy = |p: &RobotPlant| {
+        let mut m = [0.0; 49];
+        r.mass_matrix(&mut ws, p.q(), &mut m);
+        (0..49)
+            .map(|k| 0.5 * p.qd()[k / 7] * m[k] * p.qd()[k % 7])
+            .sum::<f64>()
+    };
+    let e0 = energy(&p);
+    let mut prev = e0;
+    for _ in 0..2000 {
+        p.advance(&[0.0; 7]);
+        let e = energy(&p);
+        // RK4's own error (1e-12 relative, the test above) is the only allowed rise.
+        assert!(e <= prev * (1.0 + 1e-12), "energy rose from {prev} to {e}");
+        prev = e;
+    }
+    eprintln!("panda with its URDF damping (0.003 N·m·s/rad): energy {e0:.4} → {prev:.4} J in 2 s");
+    assert!(prev < e0 * 0.999, "{e0} → {prev}");
+}
+
+#[test]
+fn bad_configs_are_refused_naming_the_value() {
+    let err = |cfg: RobotPlantConfig| RobotPlant::new(panda(), &cfg).unwrap_err().to_string();
+    let ok = RobotPlantConfig::at(1000.0, &PANDA_HOME);
+    assert!(err(RobotPlantConfig {
+        rate_hz: 2000.0,
+        ..ok.clone()
+    })
+    .contains("2000 Hz"));
+    assert!(err(RobotPlantConfig {
+        q0: vec![0.0; 6],
+        ..ok.clone()
+    })
+    .contains("6 entries"));
+    let mut q0 = PANDA_HOME.to_vec();
+    q0[3] = 0.5;
+    let e = err(RobotPlantConfig { q0, ..ok.clone() });
+    assert!(
+        e.contains("joint 4") && e.contains("panda_joint4") && e.contains("0.5"),
+        "{e}"
+    );
+    let f = |joint, alpha, start_s| RobotPlantConfig {
+        faults: vec![JointFault {
+            joint,
+            alpha,
+            start_s,
+        }],
+        ..ok.clone()
+    };
+    let e = err(f(8, 0.5, 1.0));
+    assert!(e.contains("joint 9") && e.contains("1..=7"), "{e}");
+    assert!(err(f(2, 1.5, 1.0)).contains("alpha 1.5"));
+    assert!(err(f(2, 0.5, f64::NAN)).contains("NaN"));
+}

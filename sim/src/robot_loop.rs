@@ -1,0 +1,138 @@
+//! The closed loop for any arm from its URDF, in one process: the n-joint plant and the n-joint
+//! CT-PID called once per tick at the run's rate, with per-joint tracking figures. The step
+//! functions are the ones a multiprocess stack for n joints would drive; this loop has no
+//! diagnosis or FTC yet.
+
+// The loops index several per-joint arrays by joint number.
+#![allow(clippy::needless_range_loop)]
+
+use controller::robot_law::{RobotCtPid, RobotGains, RobotTrajectory};
+use plant::robot_plant::{RobotPlant, RobotPlantConfig};
+use robot::{Robot, MAX_JOINTS};
+
+#[derive(Debug, Clone)]
+pub struct RobotLoopConfig {
+    pub plant: RobotPlantConfig,
+    pub trajectory: RobotTrajectory,
+    pub gains: RobotGains,
+    pub duration_s: f64,
+    /// Tracking figures are split at this time (s), e.g. a fault's onset (None: one window).
+    pub split_s: Option<f64>,
+    /// The start transient left out of the figures (s).
+    pub settle_s: f64,
+}
+
+/// RMS and peak of |q_d − q| per joint over a window (rad or m).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Tracking {
+    pub rms: Vec<f64>,
+    pub peak: Vec<f64>,
+    pub ticks: u64,
+}
+
+#[derive(Debug, Clone)]
+pub struct RobotRun {
+    pub ticks: u64,
+    pub before: Tracking,
+    /// From `split_s` on (empty without a split).
+    pub after: Tracking,
+    /// Mean wall time of one tick's plant + controller (ns): a figure, not a bound.
+    pub step_ns: f64,
+    /// Largest |τ| the controller commanded, per joint.
+    pub tau_peak: Vec<f64>,
+}
+
+struct Acc {
+    sq: [f64; MAX_JOINTS],
+    peak: [f64; MAX_JOINTS],
+    ticks: u64,
+}
+
+impl Acc {
+    fn new() -> Self {
+        Self {
+            sq: [0.0; MAX_JOINTS],
+            peak: [0.0; MAX_JOINTS],
+            ticks: 0,
+        }
+    }
+    fn add(&mut self, e: &[f64]) {
+        for (j, e) in e.iter().enumerate() {
+            self.sq[j] += e * e;
+            self.peak[j] = self.peak[j].max(e.abs());
+        }
+        self.ticks += 1;
+    }
+    fn done(&self, n: usize) -> Tracking {
+        let k = self.ticks.max(1) as f64;
+        Tracking {
+            rms: (0..n).map(|j| (self.sq[j] / k).sqrt()).collect(),
+            peak: self.peak[..n].to_vec(),
+            ticks: self.ticks,
+        }
+    }
+}
+
+/// Runs the loop: `truth` is the arm the plant integrates, `nominal` the model the controller
+/// is given (the same robot, or one with other masses). The arm starts on its reference
+/// (q_d(0), q̇_d(0)), so the figures measure tracking, not the decay of a start error.
+pub fn run_robot(truth: Robot, nominal: Robot, cfg: &RobotLoopConfig) -> Result<RobotRun, String> {
+    if truth.dof() != nominal.dof() {
+        return Err(format!(
+            "the plant's robot has {} joints, the controller's {}",
+            truth.dof(),
+            nominal.dof()
+        ));
+    }
+    if !(cfg.duration_s.is_finite() && cfg.duration_s > 0.0) {
+        return Err(format!(
+            "duration {} s is not a positive time",
+            cfg.duration_s
+        ));
+    }
+    let n = truth.dof();
+    let mut ctl = RobotCtPid::new(
+        nominal,
+        cfg.plant.rate_hz,
+        cfg.trajectory.clone(),
+        &cfg.gains,
+    )?;
+    let mut pc = cfg.plant.clone();
+    if cfg.trajectory.home.len() == n {
+        (pc.q0, pc.qd0) = (0..n)
+            .map(|j| {
+                let (q, qd, _) = cfg.trajectory.eval(j, 0.0);
+                (q, qd)
+            })
+            .unzip();
+    }
+    let mut plant = RobotPlant::new(truth, &pc).map_err(|e| e.to_string())?;
+    let ticks = (cfg.duration_s * cfg.plant.rate_hz).round() as u64;
+    let (mut before, mut after) = (Acc::new(), Acc::new());
+    let (mut tau, mut q_ref, mut e) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
+    let mut tau_peak = [0.0f64; MAX_JOINTS];
+    let start = std::time::Instant::now();
+    for _ in 0..ticks {
+        let t = plant.time();
+        ctl.step(t, plant.q(), plant.qd(), &mut tau[..n], &mut q_ref[..n]);
+        for j in 0..n {
+            e[j] = q_ref[j] - plant.q()[j];
+            tau_peak[j] = tau_peak[j].max(tau[j].abs());
+        }
+        if t >= cfg.settle_s {
+            match cfg.split_s {
+                Some(s) if t >= s => after.add(&e[..n]),
+                _ => before.add(&e[..n]),
+            }
+        }
+        plant.advance(&tau[..n]);
+    }
+    let step_ns = start.elapsed().as_nanos() as f64 / ticks.max(1) as f64;
+    Ok(RobotRun {
+        ticks,
+        before: before.done(n),
+        after: after.done(n),
+        step_ns,
+        tau_peak: tau_peak[..n].to_vec(),
+    })
+}

@@ -1,0 +1,180 @@
+//! `supervisor robot sim`: any URDF arm in the in-process closed loop (the n-joint plant and
+//! CT-PID at the chosen rate), with per-joint tracking before and after an injected fault and
+//! the loop's cost per tick.
+
+use crate::robot_cli::{load, ModelArgs};
+use anyhow::{bail, Context};
+use controller::robot_law::{RobotGains, RobotTrajectory};
+use plant::robot_plant::{JointFault, RobotPlantConfig};
+use robot::{JointKind, Robot};
+use sim::robot_loop::{run_robot, RobotLoopConfig};
+use std::fmt::Write as _;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct SimArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Tick rate (Hz), 50 to 1000.
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Simulated time (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Home pose, one value per joint, comma-separated (default: the middle of each joint's
+    /// limits, 0 for a continuous joint).
+    #[arg(long, value_name = "Q1,..,QN", allow_hyphen_values = true)]
+    pub home: Option<String>,
+    /// Reference per joint around home, comma-separated `shape:amp:omega[:phase]` or `hold`
+    /// (default: sin with a quarter of each joint's half range, at most 0.3 rad, ω 0.5 + 0.1·j).
+    #[arg(long, value_name = "SPEC,..", allow_hyphen_values = true)]
+    pub traj: Option<String>,
+    /// A torque loss `JOINT:ALPHA@T` (joint 1-based), repeatable.
+    #[arg(long = "fault", value_name = "J:ALPHA@T")]
+    pub faults: Vec<String>,
+    /// Gain preset for every joint: damped or paper-literal.
+    #[arg(long, default_value = "damped")]
+    pub gains: String,
+    /// Eq. (8)'s uncertainty bound (0: the plant is the nominal model).
+    #[arg(long, default_value_t = 0.05)]
+    pub uncertainty: f64,
+}
+
+fn parse_fault(s: &str) -> anyhow::Result<JointFault> {
+    let bad = || format!("--fault '{s}' is not JOINT:ALPHA@T (e.g. 4:0.5@3)");
+    let (ja, t) = s.split_once('@').with_context(bad)?;
+    let (j, a) = ja.split_once(':').with_context(bad)?;
+    let joint: usize = j.parse().ok().filter(|j| *j >= 1).with_context(bad)?;
+    Ok(JointFault {
+        joint: joint - 1,
+        alpha: a.parse().ok().with_context(bad)?,
+        start_s: t.parse().ok().with_context(bad)?,
+    })
+}
+
+fn default_home(r: &Robot) -> Vec<f64> {
+    r.joints()
+        .iter()
+        .map(|j| match j.kind {
+            JointKind::Continuous => 0.0,
+            _ => 0.5 * (j.lower + j.upper),
+        })
+        .collect()
+}
+
+fn default_traj(r: &Robot) -> Vec<String> {
+    r.joints()
+        .iter()
+        .enumerate()
+        .map(|(i, j)| {
+            let half = match j.kind {
+                JointKind::Continuous => f64::INFINITY,
+                _ => 0.5 * (j.upper - j.lower),
+            };
+            format!("sin:{}:{}", (0.25 * half).min(0.3), 0.5 + 0.1 * i as f64)
+        })
+        .collect()
+}
+
+pub fn run(a: &SimArgs) -> anyhow::Result<()> {
+    let robot = load(&a.model)?;
+    let n = robot.dof();
+    let home = match &a.home {
+        Some(s) => s
+            .split(',')
+            .map(|x| x.trim().parse::<f64>())
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| anyhow::anyhow!("--home '{s}': {e}"))?,
+        None => default_home(&robot),
+    };
+    if home.len() != n {
+        bail!(
+            "--home has {} values for the {n}-joint robot '{}'",
+            home.len(),
+            robot.name()
+        );
+    }
+    let specs: Vec<String> = match &a.traj {
+        Some(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
+        None => default_traj(&robot),
+    };
+    let specs: Vec<&str> = specs.iter().map(|s| s.as_str()).collect();
+    let trajectory =
+        RobotTrajectory::parse(&home, &specs).map_err(|e| anyhow::anyhow!("--traj: {e}"))?;
+    let preset = controller::Gains::preset(&a.gains)
+        .with_context(|| format!("--gains '{}': damped or paper-literal", a.gains))?;
+    let faults = a
+        .faults
+        .iter()
+        .map(|s| parse_fault(s))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let split_s = faults.iter().map(|f| f.start_s).reduce(f64::min);
+    let mut plant = RobotPlantConfig::at(a.rate, &home);
+    plant.uncertainty_bound = a.uncertainty;
+    plant.faults = faults;
+    let cfg = RobotLoopConfig {
+        plant,
+        trajectory,
+        gains: RobotGains::uniform(n, &preset),
+        duration_s: a.duration,
+        split_s,
+        settle_s: 1.0f64.min(0.25 * a.duration),
+    };
+    let r = run_robot(robot.clone(), robot.clone(), &cfg).map_err(|e| anyhow::anyhow!(e))?;
+    print!("{}", render(&robot, &cfg, &r));
+    Ok(())
+}
+
+fn render(robot: &Robot, cfg: &RobotLoopConfig, r: &sim::robot_loop::RobotRun) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "robot sim: {} ({} joints), {} Hz, {} ticks, {} RK4 sub-step(s) per tick, ±{} % uncertainty",
+        robot.name(),
+        robot.dof(),
+        cfg.plant.rate_hz,
+        r.ticks,
+        cfg.plant.substeps,
+        100.0 * cfg.plant.uncertainty_bound
+    );
+    let end = cfg.duration_s;
+    let windows = match cfg.split_s {
+        Some(t) => format!(
+            "{:>18}  {:>18}",
+            format!("RMS {}–{t} s (rad)", cfg.settle_s),
+            format!("RMS {t}–{end} s (rad)")
+        ),
+        None => format!("{:>18}", format!("RMS {}–{end} s (rad)", cfg.settle_s)),
+    };
+    let _ = writeln!(
+        s,
+        "  joint  name                  {windows}  peak |τ| / limit (N·m)"
+    );
+    for (j, info) in robot.joints().iter().enumerate() {
+        let lim = info
+            .effort_limit
+            .map(|e| format!("{e}"))
+            .unwrap_or("none".into());
+        let aft = if cfg.split_s.is_some() {
+            format!("  {:>18.3e}", r.after.rms[j])
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            s,
+            "  {:>5}  {:<20}  {:>18.3e}{aft}  {:>8.2} / {lim}",
+            j + 1,
+            info.name,
+            r.before.rms[j],
+            r.tau_peak[j]
+        );
+    }
+    let period_ns = 1e9 / cfg.plant.rate_hz;
+    let _ = writeln!(
+        s,
+        "  plant + controller: {:.1} µs per tick in this process ({:.1} % of the {:.0} µs period)",
+        r.step_ns / 1e3,
+        100.0 * r.step_ns / period_ns,
+        period_ns / 1e3
+    );
+    s
+}
