@@ -53,8 +53,9 @@ fn the_paper_arm_through_the_urdf_path_follows_the_two_link_plant() {
     assert!(worst < 1e-12, "{worst:e}");
 }
 
-#[test]
-fn an_undamped_unforced_arm_without_gravity_keeps_its_energy() {
+/// The Panda without gravity, set moving by a 50 ms push and then let go (no torque), with or
+/// without its URDF friction; and its kinetic energy ½q̇ᵀM(q)q̇.
+fn coasting_panda(friction: bool) -> (RobotPlant, impl FnMut(&RobotPlant) -> f64) {
     let r = Robot::shipped(
         "panda",
         &Options {
@@ -65,34 +66,54 @@ fn an_undamped_unforced_arm_without_gravity_keeps_its_energy() {
     .unwrap();
     let mut cfg = RobotPlantConfig::at(1000.0, &PANDA_HOME);
     cfg.uncertainty_bound = 0.0;
-    cfg.friction = false;
+    cfg.friction = friction;
     let mut p = RobotPlant::new(r.clone(), &cfg).unwrap();
-    // Set it moving with a short push, then let go.
     for _ in 0..50 {
         p.advance(&[2.0, -3.0, 1.0, 2.0, 0.5, -0.5, 0.2]);
     }
     let mut ws = Workspace::default();
-    let energy = |q: &[f64], qd: &[f64], ws: &mut Workspace| {
+    let energy = move |p: &RobotPlant| {
         let mut m = [0.0; 49];
-        r.mass_matrix(ws, q, &mut m);
-        let mut e = 0.0;
-        for i in 0..7 {
-            for j in 0..7 {
-                e += 0.5 * qd[i] * m[i * 7 + j] * qd[j];
-            }
-        }
-        e
+        r.mass_matrix(&mut ws, p.q(), &mut m);
+        (0..49)
+            .map(|k| 0.5 * p.qd()[k / 7] * m[k] * p.qd()[k % 7])
+            .sum::<f64>()
     };
-    let e0 = energy(p.q(), p.qd(), &mut ws);
+    (p, energy)
+}
+
+#[test]
+fn an_undamped_unforced_arm_without_gravity_keeps_its_energy() {
+    let (mut p, mut energy) = coasting_panda(false);
+    let e0 = energy(&p);
     let mut worst: f64 = 0.0;
     for _ in 0..2000 {
         p.advance(&[0.0; 7]);
-        worst = worst.max(((energy(p.q(), p.qd(), &mut ws) - e0) / e0).abs());
+        worst = worst.max(((energy(&p) - e0) / e0).abs());
     }
     eprintln!("panda, 2 s unforced at 1 kHz RK4: energy drift {worst:.3e} of {e0:.3} J");
     // Measured 6.0e-15 relative (RK4 at h = 1 ms on a slow, smooth motion): rounding, not
     // truncation. Bound 1e-12, about 170× that.
     assert!(e0 > 0.01 && worst < 1e-12, "{worst:e} of {e0}");
+}
+
+/// The URDF's damping and friction only take energy out: with gravity off and no torque, the
+/// kinetic energy never rises and ends below where it started.
+#[test]
+fn friction_only_takes_energy_out() {
+    let (mut p, mut energy) = coasting_panda(true);
+    assert!(p.robot().joints().iter().all(|j| j.damping > 0.0));
+    let e0 = energy(&p);
+    let mut prev = e0;
+    for _ in 0..2000 {
+        p.advance(&[0.0; 7]);
+        let e = energy(&p);
+        // RK4's own error (1e-12 relative, the test above) is the only allowed rise.
+        assert!(e <= prev * (1.0 + 1e-12), "energy rose from {prev} to {e}");
+        prev = e;
+    }
+    eprintln!("panda with its URDF damping (0.003 N·m·s/rad): energy {e0:.4} → {prev:.4} J in 2 s");
+    assert!(prev < e0 * 0.999, "{e0} → {prev}");
 }
 
 #[test]
@@ -114,46 +135,6 @@ fn a_fault_scales_its_joint_from_its_start_and_the_drive_clamps_to_the_effort_li
     let a = p.tau_applied();
     assert_eq!(a[3], 10.0 * 0.6);
     assert_eq!([a[0], a[1], a[2], a[4], a[6]], [1.0, 2.0, 3.0, 1.0, 1.0]);
-}
-
-/// The URDF's damping and friction only take energy out: with gravity off and no torque, the
-/// kinetic energy never rises and ends below where it started.
-#[test]
-fn friction_only_takes_energy_out() {
-    let r = Robot::shipped(
-        "panda",
-        &Options {
-            gravity: [0.0; 3],
-            ..Options::default()
-        },
-    )
-    .unwrap();
-    assert!(r.joints().iter().all(|j| j.damping > 0.0));
-    let mut cfg = RobotPlantConfig::at(1000.0, &PANDA_HOME);
-    cfg.uncertainty_bound = 0.0;
-    let mut p = RobotPlant::new(r.clone(), &cfg).unwrap();
-    for _ in 0..50 {
-        p.advance(&[2.0, -3.0, 1.0, 2.0, 0.5, -0.5, 0.2]);
-    }
-    let mut ws = Workspace::default();
-    let mut energy = |p: &RobotPlant| {
-        let mut m = [0.0; 49];
-        r.mass_matrix(&mut ws, p.q(), &mut m);
-        (0..49)
-            .map(|k| 0.5 * p.qd()[k / 7] * m[k] * p.qd()[k % 7])
-            .sum::<f64>()
-    };
-    let e0 = energy(&p);
-    let mut prev = e0;
-    for _ in 0..2000 {
-        p.advance(&[0.0; 7]);
-        let e = energy(&p);
-        // RK4's own error (1e-12 relative, the test above) is the only allowed rise.
-        assert!(e <= prev * (1.0 + 1e-12), "energy rose from {prev} to {e}");
-        prev = e;
-    }
-    eprintln!("panda with its URDF damping (0.003 N·m·s/rad): energy {e0:.4} → {prev:.4} J in 2 s");
-    assert!(prev < e0 * 0.999, "{e0} → {prev}");
 }
 
 #[test]
