@@ -1,4 +1,5 @@
-//! Fault detection and isolation for the two-link arm, as it runs inside the tick: the
+//! Fault detection and isolation as it runs inside the tick, for the two-link arm and (on the
+//! momentum residual: [`robot_momentum`], [`robot_observer`]) for any arm from its URDF: the
 //! [`Diagnoser`] step interface every method implements, the ANFIS model and its allocation-free
 //! inference ([`anfis`]) with its standalone model files ([`anfis_file`]), the paper's M-ANFIS
 //! scheme ([`manfis`]), a generalized-momentum observer ([`observer`]), shared residual evaluation
@@ -20,5 +21,8 @@ pub mod model_file;
 pub mod momentum;
 pub mod observer;
 pub mod process;
+pub mod robot_model_file;
+pub mod robot_momentum;
+pub mod robot_observer;
 
 pub use diagnoser::{no_torque, Diagnoser};

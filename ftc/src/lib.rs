@@ -4,12 +4,15 @@
 //! reference trajectory and the fault schedule); and the linearized tracking-error dynamics
 //! under each rule, for the analysis of why a rule helps or hurts ([`error_dynamics`]).
 //!
+//! [`robot_comp`] is the compensation rule for any arm from its URDF (n joints).
+//!
 //! The supervisor process and the in-process closed loop (`sim`) call the same code.
 
 pub mod error_dynamics;
 pub mod guard;
 pub mod guard_log;
 pub mod retarget;
+pub mod robot_comp;
 pub mod rule;
 pub mod scenario;
 

@@ -18,8 +18,7 @@
 use crate::uncertainty::Uncertainty;
 use robot::{JointKind, Robot, Workspace, MAX_JOINTS};
 
-/// The velocity (rad/s or m/s) over which the URDF's Coulomb friction rises to its full value.
-pub const COULOMB_SMOOTHING: f64 = 0.01;
+pub use robot::COULOMB_SMOOTHING;
 
 /// The tick rates the stack runs at (Hz): the paper's 100 Hz up to a 1 kHz torque interface.
 pub const RATE_RANGE_HZ: (f64, f64) = (50.0, 1000.0);

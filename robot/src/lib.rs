@@ -78,6 +78,20 @@ pub struct JointInfo {
     pub child_link: String,
 }
 
+/// The velocity (rad/s or m/s) over which a joint's Coulomb friction rises to its full value:
+/// a sign function would make an integrator chatter at every velocity reversal.
+pub const COULOMB_SMOOTHING: f64 = 0.01;
+
+impl JointInfo {
+    /// The URDF's `<dynamics>` friction at velocity `qd`: viscous damping plus Coulomb friction
+    /// smoothed by a tanh over ±[`COULOMB_SMOOTHING`]. The plant applies it; a diagnosis that
+    /// trusts the URDF subtracts it.
+    #[inline]
+    pub fn friction_torque(&self, qd: f64) -> f64 {
+        self.damping * qd + self.friction * (qd / COULOMB_SMOOTHING).tanh()
+    }
+}
+
 /// One URDF link and the chain body its inertia is lumped into (None: the fixed base).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LinkInfo {
@@ -117,6 +131,7 @@ pub struct Pose {
 pub struct Robot {
     name: String,
     source: String,
+    urdf_crc32: u32,
     root: String,
     tip: String,
     joints: Vec<JointInfo>,
@@ -192,6 +207,7 @@ impl Robot {
         let robot = Robot {
             name: tree.name.clone(),
             source: source_name.into(),
+            urdf_crc32: crc32fast::hash(text.as_bytes()),
             root: tree.links[tree.root].name.clone(),
             tip: c.tip,
             joints: c.joints,
@@ -242,6 +258,12 @@ impl Robot {
     /// The path or name this robot was loaded from.
     pub fn source(&self) -> &str {
         &self.source
+    }
+    /// CRC-32 (IEEE) of the URDF text it was loaded from: what a model fitted on this robot
+    /// records, so that a model for an edited URDF of the same name is told apart (an identity
+    /// check, not a security one).
+    pub fn urdf_crc32(&self) -> u32 {
+        self.urdf_crc32
     }
     pub fn root_link(&self) -> &str {
         &self.root

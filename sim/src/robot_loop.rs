@@ -1,12 +1,17 @@
 //! The closed loop for any arm from its URDF, in one process: the n-joint plant and the n-joint
 //! CT-PID called once per tick at the run's rate, with per-joint tracking figures. The step
-//! functions are the ones a multiprocess stack for n joints would drive; this loop has no
-//! diagnosis or FTC yet.
+//! functions are the ones a multiprocess stack for n joints would drive. Optionally the n-joint
+//! momentum diagnosis (`fdi::robot_observer`) watches the loop and the `comp` rule
+//! (`ftc::robot_comp`) acts on its isolation. Order within tick k, as in the stack's lockstep:
+//! the fdi sees state k and the torque held over tick k − 1, the rule updates the compensation,
+//! the controller computes τ_k and the compensation multiplies it.
 
 // The loops index several per-joint arrays by joint number.
 #![allow(clippy::needless_range_loop)]
 
 use controller::robot_law::{RobotCtPid, RobotGains, RobotTrajectory};
+use fdi::robot_observer::{RobotDiagnosis, RobotObserver, RobotObserverModel};
+use ftc::robot_comp::{RobotComp, RobotCompConfig};
 use plant::robot_plant::{RobotPlant, RobotPlantConfig};
 use robot::{Robot, MAX_JOINTS};
 
@@ -20,6 +25,21 @@ pub struct RobotLoopConfig {
     pub split_s: Option<f64>,
     /// The start transient left out of the figures (s).
     pub settle_s: f64,
+    /// The diagnosis watching the loop (None: none).
+    pub fdi: Option<RobotObserverModel>,
+    /// The compensation acting on the diagnosis (needs `fdi`).
+    pub comp: Option<RobotCompConfig>,
+}
+
+/// What the diagnosis did over a run.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiagnosisRun {
+    /// Every alarm's time (s): one per fault episode on a good diagnosis.
+    pub alarms_s: Vec<f64>,
+    /// Every isolation: (time s, 0-based joint, α̂ at the end of that isolation or of the run).
+    pub isolations: Vec<(f64, usize, f64)>,
+    /// Largest compensation factor per joint (1 without `comp`).
+    pub comp_peak: Vec<f64>,
 }
 
 /// RMS and peak of |q_d − q| per joint over a window (rad or m).
@@ -40,6 +60,7 @@ pub struct RobotRun {
     pub step_ns: f64,
     /// Largest |τ| the controller commanded, per joint.
     pub tau_peak: Vec<f64>,
+    pub diagnosis: Option<DiagnosisRun>,
 }
 
 struct Acc {
@@ -77,6 +98,17 @@ impl Acc {
 /// is given (the same robot, or one with other masses). The arm starts on its reference
 /// (q_d(0), q̇_d(0)), so the figures measure tracking, not the decay of a start error.
 pub fn run_robot(truth: Robot, nominal: Robot, cfg: &RobotLoopConfig) -> Result<RobotRun, String> {
+    run_robot_probed(truth, nominal, cfg, |_, _| {})
+}
+
+/// [`run_robot`], calling `probe(t, diagnosis)` on every tick the diagnosis runs (calibration
+/// collects the healthy residual this way).
+pub fn run_robot_probed(
+    truth: Robot,
+    nominal: Robot,
+    cfg: &RobotLoopConfig,
+    mut probe: impl FnMut(f64, &RobotDiagnosis),
+) -> Result<RobotRun, String> {
     if truth.dof() != nominal.dof() {
         return Err(format!(
             "the plant's robot has {} joints, the controller's {}",
@@ -91,6 +123,19 @@ pub fn run_robot(truth: Robot, nominal: Robot, cfg: &RobotLoopConfig) -> Result<
         ));
     }
     let n = truth.dof();
+    let mut fdi = match &cfg.fdi {
+        Some(m) => Some(RobotObserver::new(
+            nominal.clone(),
+            m.clone(),
+            cfg.plant.rate_hz,
+        )?),
+        None => None,
+    };
+    let mut comp = match (cfg.comp, &fdi) {
+        (Some(c), Some(_)) => Some(RobotComp::new(n, cfg.plant.rate_hz, c)?),
+        (Some(_), None) => return Err("the comp rule needs a diagnosis (fdi) to act on".into()),
+        (None, _) => None,
+    };
     let mut ctl = RobotCtPid::new(
         nominal,
         cfg.plant.rate_hz,
@@ -111,10 +156,37 @@ pub fn run_robot(truth: Robot, nominal: Robot, cfg: &RobotLoopConfig) -> Result<
     let (mut before, mut after) = (Acc::new(), Acc::new());
     let (mut tau, mut q_ref, mut e) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
     let mut tau_peak = [0.0f64; MAX_JOINTS];
+    let mut comp_peak = [1.0f64; MAX_JOINTS];
+    let (mut alarms_s, mut isolations) = (Vec::new(), Vec::<(f64, usize, f64)>::new());
+    let mut last = RobotDiagnosis::default();
     let start = std::time::Instant::now();
-    for _ in 0..ticks {
+    for k in 0..ticks {
         let t = plant.time();
+        let c = match fdi.as_mut() {
+            Some(f) => {
+                let tau_prev = (k > 0).then_some(&tau[..n]);
+                let d = f.step(t, plant.q(), plant.qd(), tau_prev);
+                probe(t, &d);
+                if d.alarm && !last.alarm {
+                    alarms_s.push(t);
+                }
+                match (d.isolated, isolations.last_mut()) {
+                    (Some(j), Some(iso)) if last.isolated == Some(j) => iso.2 = d.alpha_hat[j],
+                    (Some(j), _) => isolations.push((t, j, d.alpha_hat[j])),
+                    _ => {}
+                }
+                last = d;
+                comp.as_mut().map(|c| c.update(&d))
+            }
+            None => None,
+        };
         ctl.step(t, plant.q(), plant.qd(), &mut tau[..n], &mut q_ref[..n]);
+        if let Some(c) = c {
+            for j in 0..n {
+                tau[j] *= c[j];
+                comp_peak[j] = comp_peak[j].max(c[j]);
+            }
+        }
         for j in 0..n {
             e[j] = q_ref[j] - plant.q()[j];
             tau_peak[j] = tau_peak[j].max(tau[j].abs());
@@ -134,5 +206,10 @@ pub fn run_robot(truth: Robot, nominal: Robot, cfg: &RobotLoopConfig) -> Result<
         after: after.done(n),
         step_ns,
         tau_peak: tau_peak[..n].to_vec(),
+        diagnosis: fdi.map(|_| DiagnosisRun {
+            alarms_s,
+            isolations,
+            comp_peak: comp_peak[..n].to_vec(),
+        }),
     })
 }

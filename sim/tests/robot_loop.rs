@@ -30,6 +30,8 @@ fn panda_loop(rate_hz: f64, faults: Vec<JointFault>, split_s: Option<f64>) -> Ro
         duration_s: 8.0,
         split_s,
         settle_s: 1.0,
+        fdi: None,
+        comp: None,
     }
 }
 
@@ -136,9 +138,15 @@ fn the_ur5_tracks_at_500_hz() {
         duration_s: 8.0,
         split_s: None,
         settle_s: 1.0,
+        fdi: None,
+        comp: None,
     };
     let r = run_robot(ur5.clone(), ur5, &cfg).unwrap();
-    eprintln!("ur5 500 Hz healthy: RMS {} rad", sci(&r.before.rms));
+    eprintln!(
+        "ur5 500 Hz healthy: RMS {} rad, peak τ {:.2?} N·m",
+        sci(&r.before.rms),
+        r.tau_peak
+    );
     for (j, rms) in r.before.rms.iter().enumerate() {
         // Measured 2.4e-5 … 2.4e-4 rad; bound 2e-3 as for the Panda.
         assert!(*rms < 2e-3, "joint {}: RMS {rms:e}", j + 1);

@@ -1,12 +1,17 @@
 //! `supervisor robot sim`: any URDF arm in the in-process closed loop (the n-joint plant and
 //! CT-PID at the chosen rate), with per-joint tracking before and after an injected fault and
-//! the loop's cost per tick.
+//! the loop's cost per tick; with `--fdi observer` the n-joint momentum diagnosis, its bands
+//! fitted first on healthy runs of the same arm under other uncertainty seeds, and with `--comp`
+//! the compensation acting on its isolation.
 
 use crate::robot_cli::{load, ModelArgs};
 use anyhow::{bail, Context};
 use controller::robot_law::{RobotGains, RobotTrajectory};
+use fdi::robot_observer::RobotObserverModel;
+use ftc::robot_comp::RobotCompConfig;
 use plant::robot_plant::{JointFault, RobotPlantConfig};
 use robot::{JointKind, Robot};
+use sim::robot_calibrate::calibrate_observer;
 use sim::robot_loop::{run_robot, RobotLoopConfig};
 use std::fmt::Write as _;
 
@@ -37,7 +42,32 @@ pub struct SimArgs {
     /// Eq. (8)'s uncertainty bound (0: the plant is the nominal model).
     #[arg(long, default_value_t = 0.05)]
     pub uncertainty: f64,
+    /// Seed of eq. (8)'s uncertainty draw for this run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Diagnosis watching the loop: `observer` (the generalized-momentum residual, the n-joint
+    /// method). M-ANFIS and cusum are two-joint methods of the paper's arm.
+    #[arg(long, value_name = "METHOD")]
+    pub fdi: Option<String>,
+    /// Healthy runs the diagnosis's bands are fitted on (seeds after --seed).
+    #[arg(long, default_value_t = 5)]
+    pub calibration_runs: u64,
+    /// Compensate the isolated joint's torque loss (τ_j / (1 − α̂_j), ramped); needs --fdi.
+    #[arg(long)]
+    pub comp: bool,
+    /// Use the diagnosis model in FILE (written by --save-model) instead of fitting bands; it
+    /// must name this robot, URDF and rate.
+    #[arg(long, value_name = "FILE")]
+    pub fdi_model: Option<std::path::PathBuf>,
+    /// Write the fitted diagnosis model to FILE (JSON: robot, URDF CRC-32, rate, bands).
+    #[arg(long, value_name = "FILE")]
+    pub save_model: Option<std::path::PathBuf>,
 }
+
+/// Band widening of the n-joint calibration: half the healthy band's width on each side, at
+/// least 0.05 N·m (a joint that barely moves has a band too thin for model error).
+const BAND_MARGIN: f64 = 0.5;
+const BAND_FLOOR: f64 = 0.05;
 
 fn parse_fault(s: &str) -> anyhow::Result<JointFault> {
     let bad = || format!("--fault '{s}' is not JOINT:ALPHA@T (e.g. 4:0.5@3)");
@@ -110,18 +140,128 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
     let split_s = faults.iter().map(|f| f.start_s).reduce(f64::min);
     let mut plant = RobotPlantConfig::at(a.rate, &home);
     plant.uncertainty_bound = a.uncertainty;
+    plant.uncertainty_seed = a.seed;
     plant.faults = faults;
-    let cfg = RobotLoopConfig {
+    let mut cfg = RobotLoopConfig {
         plant,
         trajectory,
         gains: RobotGains::uniform(n, &preset),
         duration_s: a.duration,
         split_s,
         settle_s: 1.0f64.min(0.25 * a.duration),
+        fdi: None,
+        comp: None,
     };
+    let mut fitted = None;
+    match a.fdi.as_deref() {
+        None if a.comp => bail!("--comp acts on a diagnosis: add --fdi observer"),
+        None if a.fdi_model.is_some() || a.save_model.is_some() => {
+            bail!("--fdi-model and --save-model belong to a diagnosis: add --fdi observer")
+        }
+        None => {}
+        Some("observer") => {
+            let model = match &a.fdi_model {
+                Some(path) => {
+                    if a.save_model.is_some() {
+                        bail!("--save-model writes fitted bands; with --fdi-model none are fitted");
+                    }
+                    let (m, note) =
+                        fdi::robot_model_file::load(path).map_err(anyhow::Error::msg)?;
+                    m.check(&robot, a.rate)
+                        .map_err(|e| anyhow::anyhow!("--fdi-model {}: {e}", path.display()))?;
+                    fitted = Some(format!("from {} ({note})", path.display()));
+                    m
+                }
+                None => {
+                    let (m, note) = fit(a, &robot, &cfg)?;
+                    if let Some(path) = &a.save_model {
+                        fdi::robot_model_file::save(path, &m, &note).map_err(anyhow::Error::msg)?;
+                    }
+                    fitted = Some(note);
+                    m
+                }
+            };
+            cfg.fdi = Some(model);
+            cfg.comp = a.comp.then(RobotCompConfig::default);
+        }
+        Some(m @ ("manfis" | "cusum")) => bail!(
+            "--fdi {m}: a two-joint method of the paper's arm; on an n-joint robot use \
+             --fdi observer"
+        ),
+        Some(m) => bail!("--fdi '{m}': unknown; the n-joint method is 'observer'"),
+    }
     let r = run_robot(robot.clone(), robot.clone(), &cfg).map_err(|e| anyhow::anyhow!(e))?;
     print!("{}", render(&robot, &cfg, &r));
+    if let (Some(note), Some(d)) = (fitted, &r.diagnosis) {
+        print!("{}", render_diagnosis(&robot, &cfg, d, &note));
+    }
     Ok(())
+}
+
+/// Fits the bands on `--calibration-runs` healthy runs of this arm and motion; returns the model
+/// and a note of how.
+fn fit(
+    a: &SimArgs,
+    robot: &Robot,
+    cfg: &RobotLoopConfig,
+) -> anyhow::Result<(RobotObserverModel, String)> {
+    if a.calibration_runs == 0 {
+        bail!("--calibration-runs must be at least 1: the bands come from healthy runs");
+    }
+    let seeds: Vec<u64> = (1..=a.calibration_runs)
+        .map(|i| a.seed.wrapping_add(i))
+        .collect();
+    let base = RobotObserverModel::uncalibrated(robot, a.rate);
+    let c = calibrate_observer(robot, robot, cfg, &base, &seeds, BAND_MARGIN, BAND_FLOOR)
+        .map_err(anyhow::Error::msg)?;
+    let note = format!(
+        "bands fitted on {} healthy runs (seeds {}–{}, {} samples)",
+        seeds.len(),
+        seeds[0],
+        seeds[seeds.len() - 1],
+        c.samples
+    );
+    Ok((c.model, note))
+}
+
+fn render_diagnosis(
+    robot: &Robot,
+    cfg: &RobotLoopConfig,
+    d: &sim::robot_loop::DiagnosisRun,
+    fitted: &str,
+) -> String {
+    let mut s = String::new();
+    let m = cfg.fdi.as_ref().expect("a diagnosis run has a model");
+    let _ = writeln!(
+        s,
+        "diagnosis: momentum observer (K_O {} 1/s), {fitted}:",
+        m.k_o
+    );
+    let bands: Vec<String> = m
+        .bands
+        .iter()
+        .map(|(lo, hi)| format!("[{lo:.3}, {hi:.3}]"))
+        .collect();
+    let _ = writeln!(s, "  bands (N·m or N): {}", bands.join(" "));
+    if d.alarms_s.is_empty() {
+        let _ = writeln!(s, "  no alarm");
+    }
+    for t in &d.alarms_s {
+        let _ = writeln!(s, "  alarm at {t:.3} s");
+    }
+    for (t, j, a) in &d.isolations {
+        let _ = writeln!(
+            s,
+            "  joint {} ({}) isolated at {t:.3} s, α̂ {a:.3}",
+            j + 1,
+            robot.joints()[*j].name
+        );
+    }
+    if cfg.comp.is_some() {
+        let peak: Vec<String> = d.comp_peak.iter().map(|c| format!("{c:.3}")).collect();
+        let _ = writeln!(s, "  comp peak per joint: {}", peak.join(" "));
+    }
+    s
 }
 
 fn render(robot: &Robot, cfg: &RobotLoopConfig, r: &sim::robot_loop::RobotRun) -> String {

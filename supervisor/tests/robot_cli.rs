@@ -300,3 +300,161 @@ fn sim_runs_the_panda_and_refuses_bad_values_by_name() {
         assert!(e.contains(want), "{a:?}: {e}");
     }
 }
+
+/// `supervisor robot sim --fdi observer --comp`: the documented Panda run (docs/ROBOTS.md)
+/// fits its bands, isolates joint 4 with its α̂ and compensates it alone; the two-joint methods
+/// and a comp without a diagnosis are refused by name.
+#[test]
+fn sim_diagnoses_and_compensates_the_panda_and_refuses_two_joint_methods() {
+    let base = [
+        "robot",
+        "sim",
+        "--robot",
+        "panda",
+        "--fault",
+        "4:0.5@5",
+        "--duration",
+        "12",
+    ];
+    let mut a = base.to_vec();
+    a.extend(["--fdi", "observer", "--comp"]);
+    let o = supervisor(&a);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for want in [
+        "bands fitted on 5 healthy runs (seeds 2–6, 55000 samples)",
+        "  alarm at 5.009 s\n",
+        "  joint 4 (panda_joint4) isolated at 5.109 s, α̂ 0.507\n",
+        "comp peak per joint: 1.000 1.000 1.000 2.013 1.000 1.000 1.000",
+        "      4  panda_joint4                    3.620e-4            1.071e-1",
+    ] {
+        assert!(out.contains(want), "missing {want:?} in\n{out}");
+    }
+    for (args, want) in [
+        (vec!["--fdi", "cusum"], "--fdi cusum: a two-joint method"),
+        (vec!["--fdi", "manfis"], "--fdi manfis: a two-joint method"),
+        (vec!["--fdi", "magic"], "--fdi 'magic': unknown"),
+        (
+            vec!["--comp"],
+            "--comp acts on a diagnosis: add --fdi observer",
+        ),
+        (
+            vec!["--fdi", "observer", "--calibration-runs", "0"],
+            "--calibration-runs must be at least 1",
+        ),
+    ] {
+        let mut a = base.to_vec();
+        a.extend(args);
+        let e = error_line(&supervisor(&a));
+        assert!(e.contains(want), "{a:?}: {e}");
+    }
+}
+
+/// A fitted model saved with `--save-model` diagnoses the same run again from the file, names
+/// its robot, URDF and rate, and is refused on another robot, rate or URDF with both sides named.
+#[test]
+fn a_saved_diagnosis_model_is_reused_and_refused_on_another_robot_rate_or_urdf() {
+    let d = dir("model");
+    let model = d.join("panda.json");
+    let m = model.to_str().unwrap();
+    let run = |extra: &[&str]| {
+        let mut a = vec![
+            "robot",
+            "sim",
+            "--robot",
+            "panda",
+            "--fault",
+            "4:0.5@5",
+            "--duration",
+            "8",
+            "--fdi",
+            "observer",
+        ];
+        a.extend(extra);
+        supervisor(&a)
+    };
+    let o = run(&["--save-model", m]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(&model).unwrap();
+    for want in [
+        "\"format\": \"ftc.robot-observer.v1\"",
+        "\"robot\": \"panda\"",
+        "\"rate_hz\": 1000.0",
+        "\"urdf_crc32\"",
+    ] {
+        assert!(text.contains(want), "missing {want} in {text}");
+    }
+    let iso = |o: &Output| {
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .filter(|l| l.contains("isolated at") || l.contains("alarm at"))
+            .map(String::from)
+            .collect::<Vec<_>>()
+    };
+    let fitted = iso(&o);
+    assert_eq!(fitted.len(), 2, "{fitted:?}");
+    let again = run(&["--fdi-model", m]);
+    assert!(
+        again.status.success(),
+        "{}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    assert_eq!(
+        iso(&again),
+        fitted,
+        "the same bands diagnose the same run the same way"
+    );
+    assert!(String::from_utf8_lossy(&again.stdout).contains(&format!("from {m} (bands fitted")));
+
+    let e = error_line(&supervisor(&[
+        "robot",
+        "sim",
+        "--robot",
+        "ur5",
+        "--duration",
+        "2",
+        "--fdi",
+        "observer",
+        "--fdi-model",
+        m,
+    ]));
+    assert!(
+        e.contains("fitted on the robot 'panda'") && e.contains("'ur5"),
+        "{e}"
+    );
+    let e = error_line(&run(&["--fdi-model", m, "--rate", "500"]));
+    assert!(e.contains("1000 Hz") && e.contains("500 Hz"), "{e}");
+    // The Panda's URDF with one damping value edited: same name, another URDF.
+    let urdf = robot::shipped::find("panda").unwrap().urdf;
+    let edited = d.join("panda-edited.urdf");
+    std::fs::write(
+        &edited,
+        urdf.replacen("damping=\"0.003\"", "damping=\"0.004\"", 1),
+    )
+    .unwrap();
+    let e = error_line(&supervisor(&[
+        "robot",
+        "sim",
+        "--urdf",
+        edited.to_str().unwrap(),
+        "--tip",
+        "panda_hand_tcp",
+        "--duration",
+        "2",
+        "--fdi",
+        "observer",
+        "--fdi-model",
+        m,
+    ]));
+    assert!(e.contains("CRC-32") && e.contains("refit"), "{e}");
+    std::fs::write(&model, "{\"format\": \"something else\"}").unwrap();
+    let e = error_line(&run(&["--fdi-model", m]));
+    assert!(e.contains("format 'something else'"), "{e}");
+    let e = error_line(&run(&["--fdi-model", m, "--save-model", m]));
+    assert!(e.contains("--save-model writes fitted bands"), "{e}");
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -1,0 +1,448 @@
+//! Detection, isolation and α̂ for any serial arm, on the generalized-momentum residual alone
+//! ([`crate::robot_momentum`]): the n-joint form of the `observer` method.
+//!
+//! - Alarm: any joint's residual outside its band, the band calibrated per robot and rate on
+//!   healthy runs ([`RobotCalibration`]); not before `arm_after_s`.
+//! - Isolation: the joint furthest outside its band, summed over `isolation_window_s` after the
+//!   alarm. The momentum residual is structurally decoupled (joint j's component answers joint j's
+//!   torque deficit only, up to model error), so the sum needs no learned isolator.
+//! - α̂: f̂ = −r regressed on the commanded torque with exponential forgetting (time constant
+//!   `alpha_tau_s`), f̂ = α·τ for a drive that delivers (1 − α)τ.
+//! - Clear and re-arm: the isolated joint's residual back inside its band for `clear_after_s`.
+//!
+//! Pure and allocation-free after construction: the same step runs in an in-process loop and
+//! would run in an n-joint fdi process.
+
+// The loops index several per-joint arrays by joint number.
+#![allow(clippy::needless_range_loop)]
+
+use crate::robot_momentum::RobotMomentum;
+use robot::{Robot, MAX_JOINTS};
+use serde::{Deserialize, Serialize};
+
+/// What a robot's diagnosis is calibrated to: one robot at one tick rate.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotObserverModel {
+    /// The robot's name (the URDF's `<robot name>`) the bands were fitted on.
+    pub robot: String,
+    /// [`Robot::urdf_crc32`] of that robot's URDF.
+    pub urdf_crc32: u32,
+    pub rate_hz: f64,
+    /// Observer gain K_O (1/s).
+    pub k_o: f64,
+    /// The nominal model subtracts the URDF's `<dynamics>` friction.
+    pub friction: bool,
+    /// Healthy band of the momentum residual per joint, (low, high) in N·m or N.
+    pub bands: Vec<(f64, f64)>,
+    /// No alarm before this time (s): the start transient is not a fault.
+    pub arm_after_s: f64,
+    pub isolation_window_s: f64,
+    pub alpha_tau_s: f64,
+    pub clear_after_s: f64,
+}
+
+impl RobotObserverModel {
+    /// Infinite bands (never alarms), to collect calibration data with.
+    pub fn uncalibrated(robot: &Robot, rate_hz: f64) -> Self {
+        Self {
+            robot: robot.name().to_string(),
+            urdf_crc32: robot.urdf_crc32(),
+            rate_hz,
+            k_o: 25.0,
+            friction: true,
+            bands: vec![(f64::NEG_INFINITY, f64::INFINITY); robot.dof()],
+            arm_after_s: 1.0,
+            isolation_window_s: 0.1,
+            alpha_tau_s: 1.0,
+            clear_after_s: 3.0,
+        }
+    }
+
+    /// Refuses a model for another robot or rate, or with unordered bands.
+    pub fn check(&self, robot: &Robot, rate_hz: f64) -> Result<(), String> {
+        if self.robot != robot.name() {
+            return Err(format!(
+                "the diagnosis model was fitted on the robot '{}', this run drives '{}'",
+                self.robot,
+                robot.name()
+            ));
+        }
+        if self.urdf_crc32 != robot.urdf_crc32() {
+            return Err(format!(
+                "the diagnosis model was fitted on '{}' from a URDF with CRC-32 {:08x}; this run's \
+                 '{}' ({}) has CRC-32 {:08x}: refit the bands on this URDF",
+                self.robot,
+                self.urdf_crc32,
+                robot.name(),
+                robot.source(),
+                robot.urdf_crc32()
+            ));
+        }
+        if self.bands.len() != robot.dof() {
+            return Err(format!(
+                "the diagnosis model has {} joint bands, the robot '{}' {} joints",
+                self.bands.len(),
+                robot.name(),
+                robot.dof()
+            ));
+        }
+        if self.rate_hz != rate_hz {
+            return Err(format!(
+                "the diagnosis model was fitted at {} Hz, this run ticks at {} Hz",
+                self.rate_hz, rate_hz
+            ));
+        }
+        if !(self.k_o.is_finite() && self.k_o > 0.0) {
+            return Err(format!("observer gain {} is not positive", self.k_o));
+        }
+        for (j, (lo, hi)) in self.bands.iter().enumerate() {
+            if lo.is_nan() || hi.is_nan() || lo >= hi {
+                return Err(format!(
+                    "joint {} band [{lo}, {hi}] is not ordered low < high",
+                    j + 1
+                ));
+            }
+        }
+        for (name, v) in [
+            ("arm_after_s", self.arm_after_s),
+            ("isolation_window_s", self.isolation_window_s),
+            ("alpha_tau_s", self.alpha_tau_s),
+            ("clear_after_s", self.clear_after_s),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{name} = {v} is not a positive time"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The extremes of each joint's residual over healthy runs.
+#[derive(Debug, Clone)]
+pub struct RobotCalibration {
+    lo: [f64; MAX_JOINTS],
+    hi: [f64; MAX_JOINTS],
+    samples: u64,
+}
+
+impl Default for RobotCalibration {
+    fn default() -> Self {
+        Self {
+            lo: [f64::INFINITY; MAX_JOINTS],
+            hi: [f64::NEG_INFINITY; MAX_JOINTS],
+            samples: 0,
+        }
+    }
+}
+
+impl RobotCalibration {
+    pub fn add(&mut self, r: &[f64]) {
+        for (j, r) in r.iter().enumerate() {
+            self.lo[j] = self.lo[j].min(*r);
+            self.hi[j] = self.hi[j].max(*r);
+        }
+        self.samples += 1;
+    }
+    pub fn samples(&self) -> u64 {
+        self.samples
+    }
+
+    /// `base` with its bands set to the extremes seen, each widened by `margin` times the
+    /// band's width on each side, and by at least `floor` (N·m): a joint that barely moves has a
+    /// band too thin for round-off.
+    pub fn model(&self, base: &RobotObserverModel, margin: f64, floor: f64) -> RobotObserverModel {
+        let mut m = base.clone();
+        for (j, band) in m.bands.iter_mut().enumerate() {
+            let w = (self.hi[j] - self.lo[j]).max(0.0);
+            let pad = (margin * w).max(floor);
+            *band = (self.lo[j] - pad, self.hi[j] + pad);
+        }
+        m
+    }
+}
+
+/// One tick's output.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RobotDiagnosis {
+    /// The momentum residual (N·m or N); f̂ = −r is the torque the drives did not deliver.
+    pub r: [f64; MAX_JOINTS],
+    pub alarm: bool,
+    /// Time of the alarm in force (s).
+    pub alarm_s: Option<f64>,
+    /// 0-based index of the isolated joint.
+    pub isolated: Option<usize>,
+    /// α̂ of the isolated joint (0 elsewhere), in [0, 0.95].
+    pub alpha_hat: [f64; MAX_JOINTS],
+}
+
+impl Default for RobotDiagnosis {
+    fn default() -> Self {
+        Self {
+            r: [0.0; MAX_JOINTS],
+            alarm: false,
+            alarm_s: None,
+            isolated: None,
+            alpha_hat: [0.0; MAX_JOINTS],
+        }
+    }
+}
+
+#[derive(Debug, Clone)]
+pub struct RobotObserver {
+    model: RobotObserverModel,
+    momentum: RobotMomentum,
+    n: usize,
+    lambda: f64,
+    started: bool,
+    out: RobotDiagnosis,
+    iso_score: [f64; MAX_JOINTS],
+    iso_until: f64,
+    alpha_num: [f64; MAX_JOINTS],
+    alpha_den: [f64; MAX_JOINTS],
+    quiet_since: Option<f64>,
+}
+
+impl RobotObserver {
+    /// `robot` is the nominal model; the model must have been fitted on it at `rate_hz`.
+    pub fn new(robot: Robot, model: RobotObserverModel, rate_hz: f64) -> Result<Self, String> {
+        model.check(&robot, rate_hz)?;
+        let n = robot.dof();
+        let momentum = RobotMomentum::new(robot, model.k_o, rate_hz, model.friction);
+        Ok(Self {
+            lambda: (-1.0 / (rate_hz * model.alpha_tau_s)).exp(),
+            model,
+            momentum,
+            n,
+            started: false,
+            out: RobotDiagnosis::default(),
+            iso_score: [0.0; MAX_JOINTS],
+            iso_until: f64::INFINITY,
+            alpha_num: [0.0; MAX_JOINTS],
+            alpha_den: [0.0; MAX_JOINTS],
+            quiet_since: None,
+        })
+    }
+
+    pub fn model(&self) -> &RobotObserverModel {
+        &self.model
+    }
+
+    /// How far joint j's residual is outside its band, in band widths (0 inside).
+    fn outside(&self, j: usize) -> f64 {
+        let (lo, hi) = self.model.bands[j];
+        let r = self.out.r[j];
+        let w = hi - lo;
+        if r > hi {
+            (r - hi) / w
+        } else if r < lo {
+            (lo - r) / w
+        } else {
+            0.0
+        }
+    }
+
+    /// One tick at time `t` with the measured (q, q̇) and the torque commanded over the tick that
+    /// ended here (`None` on the first tick, or after a gap: the observer restarts).
+    pub fn step(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        tau_prev: Option<&[f64]>,
+    ) -> RobotDiagnosis {
+        let n = self.n;
+        let tau = match tau_prev {
+            Some(tau) if self.started => tau,
+            _ => {
+                self.momentum.restart(q, qd);
+                self.started = true;
+                self.out.r = [0.0; MAX_JOINTS];
+                return self.out;
+            }
+        };
+        let r = self.momentum.update(q, qd, tau);
+        self.out.r[..n].copy_from_slice(r);
+        for j in 0..n {
+            let f_hat = -self.out.r[j];
+            self.alpha_num[j] = self.lambda * self.alpha_num[j] + f_hat * tau[j];
+            self.alpha_den[j] = self.lambda * self.alpha_den[j] + tau[j] * tau[j];
+        }
+        if !self.out.alarm {
+            if t + 1e-9 < self.model.arm_after_s || (0..n).all(|j| self.outside(j) == 0.0) {
+                return self.out;
+            }
+            self.out.alarm = true;
+            self.out.alarm_s = Some(t);
+            self.iso_score = [0.0; MAX_JOINTS];
+            self.iso_until = t + self.model.isolation_window_s;
+        }
+        match self.out.isolated {
+            None => {
+                for j in 0..n {
+                    self.iso_score[j] += self.outside(j);
+                }
+                if t + 1e-9 >= self.iso_until {
+                    let best = (0..n)
+                        .max_by(|&a, &b| self.iso_score[a].total_cmp(&self.iso_score[b]))
+                        .unwrap_or(0);
+                    if self.iso_score[best] > 0.0 {
+                        self.out.isolated = Some(best);
+                        // α̂ from the isolation on: the fit before it mixes healthy ticks in.
+                        self.alpha_num = [0.0; MAX_JOINTS];
+                        self.alpha_den = [0.0; MAX_JOINTS];
+                    } else {
+                        // A blip that left every band again: back to watching.
+                        self.out.alarm = false;
+                        self.out.alarm_s = None;
+                    }
+                }
+            }
+            Some(j) => {
+                let a = if self.alpha_den[j] > 1e-12 {
+                    self.alpha_num[j] / self.alpha_den[j]
+                } else {
+                    0.0
+                };
+                self.out.alpha_hat[j] = a.clamp(0.0, 0.95);
+                if self.outside(j) == 0.0 {
+                    let since = *self.quiet_since.get_or_insert(t);
+                    if t - since >= self.model.clear_after_s {
+                        self.out.alarm = false;
+                        self.out.alarm_s = None;
+                        self.out.isolated = None;
+                        self.out.alpha_hat = [0.0; MAX_JOINTS];
+                        self.quiet_since = None;
+                    }
+                } else {
+                    self.quiet_since = None;
+                }
+            }
+        }
+        self.out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use robot::Workspace;
+
+    const Q: [f64; 7] = [0.0, -0.5, 0.0, -2.0, 0.0, 1.6, 0.8];
+
+    fn panda() -> Robot {
+        Robot::shipped("panda", &robot::Options::default()).unwrap()
+    }
+
+    fn banded(robot: &Robot, w: f64) -> RobotObserverModel {
+        let mut m = RobotObserverModel::uncalibrated(robot, 1000.0);
+        m.bands = vec![(-w, w); robot.dof()];
+        m
+    }
+
+    /// The Panda held at rest by a controller that settled on g/(1 − α) for a joint that lost α:
+    /// the alarm, the isolated joint and α̂ follow from the residual alone.
+    fn hold(
+        obs: &mut RobotObserver,
+        from: u64,
+        to: u64,
+        lost: Option<(usize, f64)>,
+    ) -> RobotDiagnosis {
+        let robot = panda();
+        let mut g = [0.0; 7];
+        robot.gravity_torque(&mut Workspace::default(), &Q, &mut g);
+        if let Some((j, a)) = lost {
+            g[j] /= 1.0 - a;
+        }
+        let mut out = RobotDiagnosis::default();
+        for k in from..to {
+            let tau = if k == 0 { None } else { Some(&g[..]) };
+            out = obs.step(k as f64 * 1e-3, &Q, &[0.0; 7], tau);
+        }
+        out
+    }
+
+    #[test]
+    fn a_held_panda_isolates_the_joint_that_lost_torque_and_estimates_alpha() {
+        let robot = panda();
+        let mut obs = RobotObserver::new(robot.clone(), banded(&robot, 0.5), 1000.0).unwrap();
+        let healthy = hold(&mut obs, 0, 2000, None);
+        assert!(!healthy.alarm);
+        let out = hold(&mut obs, 2000, 4000, Some((3, 0.3)));
+        assert!(out.alarm);
+        let alarm = out.alarm_s.unwrap();
+        assert!((2.0..2.05).contains(&alarm), "alarm at {alarm} s");
+        assert_eq!(out.isolated, Some(3));
+        assert!(
+            (out.alpha_hat[3] - 0.3).abs() < 0.01,
+            "α̂ {}",
+            out.alpha_hat[3]
+        );
+        assert!(out
+            .alpha_hat
+            .iter()
+            .enumerate()
+            .all(|(j, a)| j == 3 || *a == 0.0));
+    }
+
+    #[test]
+    fn a_fault_that_stops_clears_the_alarm_and_rearms() {
+        let robot = panda();
+        let mut m = banded(&robot, 0.5);
+        m.clear_after_s = 0.5;
+        let mut obs = RobotObserver::new(robot, m, 1000.0).unwrap();
+        hold(&mut obs, 0, 2000, None);
+        assert_eq!(hold(&mut obs, 2000, 3000, Some((1, 0.4))).isolated, Some(1));
+        let cleared = hold(&mut obs, 3000, 4000, None);
+        assert!(!cleared.alarm && cleared.isolated.is_none());
+        assert_eq!(hold(&mut obs, 4000, 5000, Some((3, 0.4))).isolated, Some(3));
+    }
+
+    #[test]
+    fn no_alarm_before_arm_after_s_however_large_the_residual() {
+        let robot = panda();
+        let mut obs = RobotObserver::new(robot.clone(), banded(&robot, 0.5), 1000.0).unwrap();
+        assert!(!hold(&mut obs, 0, 999, Some((3, 0.5))).alarm);
+        assert!(hold(&mut obs, 999, 1100, Some((3, 0.5))).alarm);
+    }
+
+    #[test]
+    fn a_model_for_another_robot_rate_or_shape_is_refused_with_both_names() {
+        let panda = panda();
+        let ur5 = Robot::shipped("ur5", &robot::Options::default()).unwrap();
+        let m = banded(&panda, 0.5);
+        let e = RobotObserver::new(ur5.clone(), m.clone(), 1000.0).unwrap_err();
+        assert!(
+            e.contains("'panda'") && e.contains(&format!("'{}'", ur5.name())),
+            "{e}"
+        );
+        let e = RobotObserver::new(panda.clone(), m.clone(), 500.0).unwrap_err();
+        assert!(e.contains("1000 Hz") && e.contains("500 Hz"), "{e}");
+        let mut bad = m.clone();
+        bad.bands[2] = (0.3, 0.1);
+        let e = RobotObserver::new(panda.clone(), bad, 1000.0).unwrap_err();
+        assert!(e.contains("joint 3"), "{e}");
+        let mut edited = m.clone();
+        edited.urdf_crc32 ^= 1;
+        let e = RobotObserver::new(panda.clone(), edited, 1000.0).unwrap_err();
+        assert!(e.contains("CRC-32") && e.contains("refit"), "{e}");
+        let mut short = m;
+        short.bands.pop();
+        assert!(RobotObserver::new(panda, short, 1000.0)
+            .unwrap_err()
+            .contains("6 joint bands"));
+    }
+
+    #[test]
+    fn calibration_widens_the_extremes_by_the_margin_and_the_floor() {
+        let robot = panda();
+        let mut c = RobotCalibration::default();
+        c.add(&[0.1, -0.2, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        c.add(&[0.3, -0.1, 0.0, 0.0, 0.0, 0.0, 0.0]);
+        let m = c.model(&RobotObserverModel::uncalibrated(&robot, 1000.0), 0.5, 0.01);
+        assert_eq!(c.samples(), 2);
+        assert!((m.bands[0].0 - 0.0).abs() < 1e-15 && (m.bands[0].1 - 0.4).abs() < 1e-15);
+        assert!((m.bands[1].0 + 0.25).abs() < 1e-15 && (m.bands[1].1 + 0.05).abs() < 1e-15);
+        assert_eq!(m.bands[2], (-0.01, 0.01));
+    }
+}
