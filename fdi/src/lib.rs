@@ -24,5 +24,6 @@ pub mod process;
 pub mod robot_model_file;
 pub mod robot_momentum;
 pub mod robot_observer;
+pub mod robot_payload;
 
 pub use diagnoser::{no_torque, Diagnoser};

@@ -17,6 +17,7 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::robot_momentum::RobotMomentum;
+use crate::robot_payload::PayloadChannel;
 use robot::{Robot, MAX_JOINTS};
 use serde::{Deserialize, Serialize};
 
@@ -40,6 +41,12 @@ pub struct RobotObserverModel {
     pub isolation_window_s: f64,
     pub alpha_tau_s: f64,
     pub clear_after_s: f64,
+    /// The largest payload (kg, at the tip) the arm may carry; > 0 turns on the payload
+    /// hypothesis: an alarm whose residual a payload at the tip explains better than a fault on
+    /// any one joint is taken as a payload change, its mass estimated over `alpha_tau_s` and
+    /// added to the nominal model, and no joint is isolated. 0: off.
+    #[serde(default)]
+    pub payload_max_kg: f64,
 }
 
 impl RobotObserverModel {
@@ -56,6 +63,7 @@ impl RobotObserverModel {
             isolation_window_s: 0.1,
             alpha_tau_s: 1.0,
             clear_after_s: 3.0,
+            payload_max_kg: 0.0,
         }
     }
 
@@ -113,6 +121,12 @@ impl RobotObserverModel {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("{name} = {v} is not a positive time"));
             }
+        }
+        if !(self.payload_max_kg.is_finite() && self.payload_max_kg >= 0.0) {
+            return Err(format!(
+                "payload_max_kg = {} is not a mass ≥ 0",
+                self.payload_max_kg
+            ));
         }
         Ok(())
     }
@@ -174,6 +188,11 @@ pub struct RobotDiagnosis {
     pub isolated: Option<usize>,
     /// α̂ of the isolated joint (0 elsewhere), in [0, 0.95].
     pub alpha_hat: [f64; MAX_JOINTS],
+    /// The payload the diagnosis believes the arm carries (kg; 0 without the payload
+    /// hypothesis), already taken out of `r`.
+    pub payload_kg: f64,
+    /// When the latest payload change was recognized (s).
+    pub payload_change_s: Option<f64>,
 }
 
 impl Default for RobotDiagnosis {
@@ -184,7 +203,41 @@ impl Default for RobotDiagnosis {
             alarm_s: None,
             isolated: None,
             alpha_hat: [0.0; MAX_JOINTS],
+            payload_kg: 0.0,
+            payload_change_s: None,
         }
+    }
+}
+
+/// Sums over an alarm's isolation window, for the payload-or-joint decision.
+#[derive(Debug, Clone, Copy, Default)]
+struct Hypotheses {
+    /// Σ r_j² per joint.
+    rr: [f64; MAX_JOINTS],
+    /// Σ r·r_u and Σ r_u·r_u over the joints.
+    ru: f64,
+    uu: f64,
+}
+
+impl Hypotheses {
+    fn add(&mut self, r: &[f64], r_u: &[f64]) {
+        for (j, (r, u)) in r.iter().zip(r_u).enumerate() {
+            self.rr[j] += r * r;
+            self.ru += r * u;
+            self.uu += u * u;
+        }
+    }
+
+    /// The payload change (kg) that explains the residual better than a loss on any one joint
+    /// would, if there is one: r ≈ −Δm·r_u leaves less of Σ‖r‖² unexplained (by s_ru²/s_uu)
+    /// than zeroing the largest joint's share.
+    fn payload(&self) -> Option<f64> {
+        if self.uu <= 1e-12 {
+            return None;
+        }
+        let explained = self.ru * self.ru / self.uu;
+        let best_joint = self.rr.iter().cloned().fold(0.0, f64::max);
+        (explained > best_joint).then_some(-self.ru / self.uu)
     }
 }
 
@@ -201,6 +254,12 @@ pub struct RobotObserver {
     alpha_num: [f64; MAX_JOINTS],
     alpha_den: [f64; MAX_JOINTS],
     quiet_since: Option<f64>,
+    payload: Option<PayloadChannel>,
+    /// The payload in the model before the change being estimated.
+    payload_base: f64,
+    hyp: Hypotheses,
+    /// Estimating a recognized payload change until then (s).
+    adapt_until: Option<f64>,
 }
 
 impl RobotObserver {
@@ -208,8 +267,17 @@ impl RobotObserver {
     pub fn new(robot: Robot, model: RobotObserverModel, rate_hz: f64) -> Result<Self, String> {
         model.check(&robot, rate_hz)?;
         let n = robot.dof();
+        let payload = if model.payload_max_kg > 0.0 {
+            Some(PayloadChannel::new(&robot, model.k_o, rate_hz)?)
+        } else {
+            None
+        };
         let momentum = RobotMomentum::new(robot, model.k_o, rate_hz, model.friction);
         Ok(Self {
+            payload,
+            payload_base: 0.0,
+            hyp: Hypotheses::default(),
+            adapt_until: None,
             lambda: (-1.0 / (rate_hz * model.alpha_tau_s)).exp(),
             model,
             momentum,
@@ -256,17 +324,43 @@ impl RobotObserver {
             Some(tau) if self.started => tau,
             _ => {
                 self.momentum.restart(q, qd);
+                if let Some(p) = self.payload.as_mut() {
+                    p.restart(q, qd);
+                }
                 self.started = true;
                 self.out.r = [0.0; MAX_JOINTS];
                 return self.out;
             }
         };
-        let r = self.momentum.update(q, qd, tau);
-        self.out.r[..n].copy_from_slice(r);
+        // r_base: the residual with the payload the model held before the change being
+        // estimated; out.r: with the current estimate, what detection and α̂ read.
+        let mut r_u = [0.0; MAX_JOINTS];
+        if let Some(p) = self.payload.as_mut() {
+            r_u[..n].copy_from_slice(p.update(q, qd));
+        }
+        let raw = self.momentum.update(q, qd, tau);
+        let mut r_base = [0.0; MAX_JOINTS];
         for j in 0..n {
+            r_base[j] = raw[j] + self.payload_base * r_u[j];
+        }
+        if let Some(until) = self.adapt_until {
+            self.hyp.add(&r_base[..n], &r_u[..n]);
+            if self.hyp.uu > 1e-12 {
+                self.out.payload_kg = self.payload_base - self.hyp.ru / self.hyp.uu;
+            }
+            if t + 1e-9 >= until {
+                self.payload_base = self.out.payload_kg;
+                self.adapt_until = None;
+            }
+        }
+        for j in 0..n {
+            self.out.r[j] = raw[j] + self.out.payload_kg * r_u[j];
             let f_hat = -self.out.r[j];
             self.alpha_num[j] = self.lambda * self.alpha_num[j] + f_hat * tau[j];
             self.alpha_den[j] = self.lambda * self.alpha_den[j] + tau[j] * tau[j];
+        }
+        if self.adapt_until.is_some() {
+            return self.out;
         }
         if !self.out.alarm {
             if t + 1e-9 < self.model.arm_after_s || (0..n).all(|j| self.outside(j) == 0.0) {
@@ -275,6 +369,7 @@ impl RobotObserver {
             self.out.alarm = true;
             self.out.alarm_s = Some(t);
             self.iso_score = [0.0; MAX_JOINTS];
+            self.hyp = Hypotheses::default();
             self.iso_until = t + self.model.isolation_window_s;
         }
         match self.out.isolated {
@@ -282,44 +377,73 @@ impl RobotObserver {
                 for j in 0..n {
                     self.iso_score[j] += self.outside(j);
                 }
+                self.hyp.add(&r_base[..n], &r_u[..n]);
                 if t + 1e-9 >= self.iso_until {
-                    let best = (0..n)
-                        .max_by(|&a, &b| self.iso_score[a].total_cmp(&self.iso_score[b]))
-                        .unwrap_or(0);
-                    if self.iso_score[best] > 0.0 {
-                        self.out.isolated = Some(best);
-                        // α̂ from the isolation on: the fit before it mixes healthy ticks in.
-                        self.alpha_num = [0.0; MAX_JOINTS];
-                        self.alpha_den = [0.0; MAX_JOINTS];
-                    } else {
-                        // A blip that left every band again: back to watching.
-                        self.out.alarm = false;
-                        self.out.alarm_s = None;
-                    }
+                    self.decide(t);
                 }
             }
-            Some(j) => {
-                let a = if self.alpha_den[j] > 1e-12 {
-                    self.alpha_num[j] / self.alpha_den[j]
-                } else {
-                    0.0
-                };
-                self.out.alpha_hat[j] = a.clamp(0.0, 0.95);
-                if self.outside(j) == 0.0 {
-                    let since = *self.quiet_since.get_or_insert(t);
-                    if t - since >= self.model.clear_after_s {
-                        self.out.alarm = false;
-                        self.out.alarm_s = None;
-                        self.out.isolated = None;
-                        self.out.alpha_hat = [0.0; MAX_JOINTS];
-                        self.quiet_since = None;
-                    }
-                } else {
-                    self.quiet_since = None;
-                }
-            }
+            Some(j) => self.follow(t, j),
         }
         self.out
+    }
+
+    /// The end of an alarm's window: a payload change, a joint, or a blip.
+    fn decide(&mut self, t: f64) {
+        let n = self.n;
+        let max = self.model.payload_max_kg;
+        let payload = self.hyp.payload().filter(|dm| {
+            let total = self.payload_base + dm;
+            self.payload.is_some() && total <= max && total >= -0.1 * max
+        });
+        if let Some(dm) = payload {
+            // The window's estimate now; then a fit over alpha_tau_s from fresh sums. The
+            // payload's residual rose from the pick-up through K_O's lag while r_u had been
+            // running all along, so the window's ticks read a fraction of the mass (a 1 s fit
+            // that kept them read 4–5 % low on the Panda and the UR5); 0.1 s after the alarm
+            // that lag has decayed to e^(−K_O·0.1).
+            self.out.payload_kg = self.payload_base + dm;
+            self.hyp = Hypotheses::default();
+            self.out.alarm = false;
+            self.out.alarm_s = None;
+            self.out.payload_change_s = Some(t);
+            self.adapt_until = Some(t + self.model.alpha_tau_s);
+            return;
+        }
+        let best = (0..n)
+            .max_by(|&a, &b| self.iso_score[a].total_cmp(&self.iso_score[b]))
+            .unwrap_or(0);
+        if self.iso_score[best] > 0.0 {
+            self.out.isolated = Some(best);
+            // α̂ from the isolation on: the fit before it mixes healthy ticks in.
+            self.alpha_num = [0.0; MAX_JOINTS];
+            self.alpha_den = [0.0; MAX_JOINTS];
+        } else {
+            // A blip that left every band again: back to watching.
+            self.out.alarm = false;
+            self.out.alarm_s = None;
+        }
+    }
+
+    /// An isolated joint: its α̂, and the clear once its residual is back inside its band.
+    fn follow(&mut self, t: f64, j: usize) {
+        let a = if self.alpha_den[j] > 1e-12 {
+            self.alpha_num[j] / self.alpha_den[j]
+        } else {
+            0.0
+        };
+        self.out.alpha_hat[j] = a.clamp(0.0, 0.95);
+        if self.outside(j) == 0.0 {
+            let since = *self.quiet_since.get_or_insert(t);
+            if t - since >= self.model.clear_after_s {
+                self.out.alarm = false;
+                self.out.alarm_s = None;
+                self.out.isolated = None;
+                self.out.alpha_hat = [0.0; MAX_JOINTS];
+                self.quiet_since = None;
+            }
+        } else {
+            self.quiet_since = None;
+        }
     }
 }
 
@@ -431,6 +555,25 @@ mod tests {
         assert!(RobotObserver::new(panda, short, 1000.0)
             .unwrap_err()
             .contains("6 joint bands"));
+    }
+
+    /// A residual along the unit payload's is a payload of minus the ratio; one on a single
+    /// joint, or one with no payload signature, is not.
+    #[test]
+    fn the_payload_hypothesis_wins_only_for_a_residual_along_the_unit_payload() {
+        let r_u = [0.0, 2.0, 0.0, 1.0, 0.0, 0.3, 0.0];
+        let mut h = Hypotheses::default();
+        for _ in 0..10 {
+            let r: Vec<f64> = r_u.iter().map(|u| -0.6 * u).collect();
+            h.add(&r, &r_u);
+        }
+        assert!((h.payload().unwrap() - 0.6).abs() < 1e-12);
+        let mut h = Hypotheses::default();
+        h.add(&[0.0, 1.5, 0.0, 0.0, 0.0, 0.0, 0.0], &r_u);
+        assert_eq!(h.payload(), None, "a loss on joint 2 alone");
+        let mut h = Hypotheses::default();
+        h.add(&[0.0, 1.5, 0.0, 0.9, 0.0, 0.0, 0.0], &[0.0; 7]);
+        assert_eq!(h.payload(), None, "no payload signature (r_u = 0)");
     }
 
     #[test]

@@ -32,6 +32,15 @@ pub struct JointFault {
     pub start_s: f64,
 }
 
+/// A point mass picked up at `start_s` and carried at `com` (m, in the tip frame) from then on:
+/// the arm's own dynamics change, with no fault anywhere.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TipPayload {
+    pub mass_kg: f64,
+    pub com: [f64; 3],
+    pub start_s: f64,
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotPlantConfig {
     /// Tick rate (Hz): the torque is held for one period.
@@ -48,6 +57,7 @@ pub struct RobotPlantConfig {
     /// Apply the URDF's damping and Coulomb friction.
     pub friction: bool,
     pub faults: Vec<JointFault>,
+    pub payload: Option<TipPayload>,
 }
 
 impl RobotPlantConfig {
@@ -63,6 +73,7 @@ impl RobotPlantConfig {
             uncertainty_bound: 0.05,
             friction: true,
             faults: Vec::new(),
+            payload: None,
         }
     }
 }
@@ -97,12 +108,19 @@ pub enum RobotPlantError {
     FaultStart { joint: usize, start: f64 },
     #[error("uncertainty bound {0} is outside [0, 0.5)")]
     Uncertainty(f64),
+    #[error("payload: {0}")]
+    Payload(String),
 }
 
 /// The true arm, stepped one tick at a time.
 #[derive(Debug, Clone)]
 pub struct RobotPlant {
     robot: Robot,
+    /// The robot carrying the payload, and when it is picked up.
+    loaded: Option<(Robot, f64)>,
+    /// The current sub-step carries the payload: decided at the sub-step's start, as a fault
+    /// is, so that no RK4 stage mixes the two arms.
+    carrying: bool,
     ws: Workspace,
     n: usize,
     dt: f64,
@@ -192,6 +210,21 @@ impl RobotPlant {
             }
             faults[f.joint] = (f.start_s, f.alpha);
         }
+        let loaded = match cfg.payload {
+            Some(p) if !(p.start_s.is_finite() && p.start_s >= 0.0) => {
+                return Err(RobotPlantError::Payload(format!(
+                    "start {} s is not a finite time ≥ 0",
+                    p.start_s
+                )))
+            }
+            Some(p) => Some((
+                robot
+                    .with_tip_payload(p.mass_kg, p.com)
+                    .map_err(|e| RobotPlantError::Payload(e.to_string()))?,
+                p.start_s,
+            )),
+            None => None,
+        };
         let unc = if cfg.uncertainty_bound > 0.0 {
             Uncertainty::seeded(cfg.uncertainty_seed, cfg.uncertainty_bound)
         } else {
@@ -199,6 +232,8 @@ impl RobotPlant {
         };
         Ok(Self {
             robot,
+            loaded,
+            carrying: false,
             ws: Workspace::default(),
             n,
             dt: 1.0 / cfg.rate_hz,
@@ -248,6 +283,7 @@ impl RobotPlant {
         let h = self.dt / self.substeps as f64;
         for i in 0..self.substeps {
             let t = t0 + i as f64 * h;
+            self.carrying = self.loaded.as_ref().is_some_and(|(_, start)| t >= *start);
             for j in 0..self.n {
                 let (start, alpha) = self.faults[j];
                 let scale = if t >= start { 1.0 - alpha } else { 1.0 };
@@ -272,18 +308,21 @@ impl RobotPlant {
             tau[j] = self.tau_applied[j] - f;
         }
         let k = self.unc.factors(t);
+        let robot = match &self.loaded {
+            Some((r, _)) if self.carrying => r,
+            _ => &self.robot,
+        };
         if k != [1.0; 3] {
             // M⁻¹(τ' − h) with τ' = τ + (1 − k_V)(h − g) + (1 − k_G)g is M⁻¹(τ − k_V(h − g) −
             // k_G·g); dividing by k_M scales the inertia.
             let (mut hb, mut g) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
-            self.robot.bias(&mut self.ws, q, qd, &mut hb[..n]);
-            self.robot.gravity_torque(&mut self.ws, q, &mut g[..n]);
+            robot.bias(&mut self.ws, q, qd, &mut hb[..n]);
+            robot.gravity_torque(&mut self.ws, q, &mut g[..n]);
             for j in 0..n {
                 tau[j] += (1.0 - k[1]) * (hb[j] - g[j]) + (1.0 - k[2]) * g[j];
             }
         }
-        self.robot
-            .forward_dynamics(&mut self.ws, q, qd, &tau[..n], out);
+        robot.forward_dynamics(&mut self.ws, q, qd, &tau[..n], out);
         if k[0] != 1.0 {
             out.iter_mut().for_each(|a| *a /= k[0]);
         }

@@ -171,3 +171,66 @@ fn bad_configs_are_refused_naming_the_value() {
     assert!(err(f(2, 1.5, 1.0)).contains("alpha 1.5"));
     assert!(err(f(2, 0.5, f64::NAN)).contains("NaN"));
 }
+
+/// A payload picked up at its start time loads the arm from then on: held by the unloaded
+/// gravity torque the arm stays put before the pick-up and sags after it; held by the loaded
+/// one it stays put after it.
+#[test]
+fn a_payload_loads_the_arm_from_its_pick_up_on() {
+    let r = panda();
+    let mut cfg = RobotPlantConfig::at(1000.0, &PANDA_HOME);
+    cfg.uncertainty_bound = 0.0;
+    cfg.payload = Some(TipPayload {
+        mass_kg: 0.6,
+        com: [0.0; 3],
+        start_s: 0.05,
+    });
+    let mut ws = Workspace::default();
+    let (mut g, mut gl) = ([0.0; 7], [0.0; 7]);
+    r.gravity_torque(&mut ws, &PANDA_HOME, &mut g);
+    r.with_tip_payload(0.6, [0.0; 3])
+        .unwrap()
+        .gravity_torque(&mut ws, &PANDA_HOME, &mut gl);
+    let moved = |p: &RobotPlant| {
+        p.q()
+            .iter()
+            .zip(PANDA_HOME)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    };
+    let mut unloaded = RobotPlant::new(r.clone(), &cfg).unwrap();
+    let mut loaded = RobotPlant::new(r, &cfg).unwrap();
+    for _ in 0..50 {
+        unloaded.advance(&g);
+        loaded.advance(&g);
+    }
+    assert!(
+        moved(&unloaded) < 1e-12,
+        "before the pick-up: {}",
+        moved(&unloaded)
+    );
+    for _ in 0..100 {
+        unloaded.advance(&g);
+        loaded.advance(&gl);
+    }
+    assert!(
+        moved(&loaded) < 1e-12,
+        "held by the loaded g: {}",
+        moved(&loaded)
+    );
+    assert!(
+        moved(&unloaded) > 1e-4,
+        "the payload's weight: {}",
+        moved(&unloaded)
+    );
+    let bad = RobotPlantConfig {
+        payload: Some(TipPayload {
+            mass_kg: -1.0,
+            com: [0.0; 3],
+            start_s: 1.0,
+        }),
+        ..cfg
+    };
+    let e = RobotPlant::new(panda(), &bad).unwrap_err().to_string();
+    assert!(e.starts_with("payload: ") && e.contains("-1 kg"), "{e}");
+}

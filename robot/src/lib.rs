@@ -22,6 +22,7 @@ mod chain;
 mod crba;
 mod error;
 mod kinematics;
+mod payload;
 mod rnea;
 pub mod shipped;
 mod spatial;

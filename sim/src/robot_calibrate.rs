@@ -1,6 +1,7 @@
 //! Fits the n-joint diagnosis's healthy bands for one robot, rate and trajectory: the loop run
 //! healthy under other eq. (8) uncertainty seeds than the run it will watch, the momentum
-//! residual's extremes after `arm_after_s` widened by a margin.
+//! residual's extremes after `arm_after_s` widened by a margin. The runs carry no fault and no
+//! payload: the bands are the unloaded arm's.
 //!
 //! The calibration runs see the same robot, friction and trajectory as the watched run, only
 //! other uncertainty draws: bands that hold here are not yet shown to hold on another instance
@@ -41,6 +42,7 @@ pub fn calibrate_observer(
     for &seed in seeds {
         let mut c = cfg.clone();
         c.plant.faults.clear();
+        c.plant.payload = None;
         c.plant.uncertainty_seed = seed;
         c.fdi = Some(uncal.clone());
         c.comp = None;

@@ -40,6 +40,8 @@ pub struct DiagnosisRun {
     pub isolations: Vec<(f64, usize, f64)>,
     /// Largest compensation factor per joint (1 without `comp`).
     pub comp_peak: Vec<f64>,
+    /// Every payload change the diagnosis recognized: (time s, payload it then believed, kg).
+    pub payload_changes: Vec<(f64, f64)>,
 }
 
 /// RMS and peak of |q_d − q| per joint over a window (rad or m).
@@ -158,6 +160,7 @@ pub fn run_robot_probed(
     let mut tau_peak = [0.0f64; MAX_JOINTS];
     let mut comp_peak = [1.0f64; MAX_JOINTS];
     let (mut alarms_s, mut isolations) = (Vec::new(), Vec::<(f64, usize, f64)>::new());
+    let mut payload_changes = Vec::<(f64, f64)>::new();
     let mut last = RobotDiagnosis::default();
     let start = std::time::Instant::now();
     for k in 0..ticks {
@@ -173,6 +176,11 @@ pub fn run_robot_probed(
                 match (d.isolated, isolations.last_mut()) {
                     (Some(j), Some(iso)) if last.isolated == Some(j) => iso.2 = d.alpha_hat[j],
                     (Some(j), _) => isolations.push((t, j, d.alpha_hat[j])),
+                    _ => {}
+                }
+                match (d.payload_change_s, payload_changes.last_mut()) {
+                    (Some(tc), Some(p)) if p.0 == tc => p.1 = d.payload_kg,
+                    (Some(tc), _) => payload_changes.push((tc, d.payload_kg)),
                     _ => {}
                 }
                 last = d;
@@ -210,6 +218,7 @@ pub fn run_robot_probed(
             alarms_s,
             isolations,
             comp_peak: comp_peak[..n].to_vec(),
+            payload_changes,
         }),
     })
 }

@@ -9,7 +9,7 @@ use anyhow::{bail, Context};
 use controller::robot_law::{RobotGains, RobotTrajectory};
 use fdi::robot_observer::RobotObserverModel;
 use ftc::robot_comp::RobotCompConfig;
-use plant::robot_plant::{JointFault, RobotPlantConfig};
+use plant::robot_plant::{JointFault, RobotPlantConfig, TipPayload};
 use robot::{JointKind, Robot};
 use sim::robot_calibrate::calibrate_observer;
 use sim::robot_loop::{run_robot, RobotLoopConfig};
@@ -62,6 +62,27 @@ pub struct SimArgs {
     /// Write the fitted diagnosis model to FILE (JSON: robot, URDF CRC-32, rate, bands).
     #[arg(long, value_name = "FILE")]
     pub save_model: Option<std::path::PathBuf>,
+    /// The arm picks up a point mass of KG at its tip at time T (s): no fault, other dynamics.
+    #[arg(long, value_name = "KG@T", allow_hyphen_values = true)]
+    pub payload: Option<String>,
+    /// Let the diagnosis tell a payload change of up to KG from a joint fault (0: off).
+    #[arg(
+        long,
+        value_name = "KG",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
+    pub payload_max: f64,
+}
+
+fn parse_payload(s: &str) -> anyhow::Result<TipPayload> {
+    let bad = || format!("--payload '{s}' is not KG@T (e.g. 0.6@5)");
+    let (m, t) = s.split_once('@').with_context(bad)?;
+    Ok(TipPayload {
+        mass_kg: m.parse().ok().with_context(bad)?,
+        com: [0.0; 3],
+        start_s: t.parse().ok().with_context(bad)?,
+    })
 }
 
 /// Band widening of the n-joint calibration: half the healthy band's width on each side, at
@@ -137,11 +158,17 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
         .iter()
         .map(|s| parse_fault(s))
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let split_s = faults.iter().map(|f| f.start_s).reduce(f64::min);
+    let payload = a.payload.as_deref().map(parse_payload).transpose()?;
+    let split_s = faults
+        .iter()
+        .map(|f| f.start_s)
+        .chain(payload.map(|p| p.start_s))
+        .reduce(f64::min);
     let mut plant = RobotPlantConfig::at(a.rate, &home);
     plant.uncertainty_bound = a.uncertainty;
     plant.uncertainty_seed = a.seed;
     plant.faults = faults;
+    plant.payload = payload;
     let mut cfg = RobotLoopConfig {
         plant,
         trajectory,
@@ -155,8 +182,11 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
     let mut fitted = None;
     match a.fdi.as_deref() {
         None if a.comp => bail!("--comp acts on a diagnosis: add --fdi observer"),
-        None if a.fdi_model.is_some() || a.save_model.is_some() => {
-            bail!("--fdi-model and --save-model belong to a diagnosis: add --fdi observer")
+        None if a.fdi_model.is_some() || a.save_model.is_some() || a.payload_max != 0.0 => {
+            bail!(
+                "--fdi-model, --save-model and --payload-max belong to a diagnosis: add --fdi \
+                 observer"
+            )
         }
         None => {}
         Some("observer") => {
@@ -181,6 +211,11 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
                     m
                 }
             };
+            let mut model = model;
+            model.payload_max_kg = a.payload_max;
+            model
+                .check(&robot, a.rate)
+                .map_err(|e| anyhow::anyhow!("--payload-max: {e}"))?;
             cfg.fdi = Some(model);
             cfg.comp = a.comp.then(RobotCompConfig::default);
         }
@@ -255,6 +290,12 @@ fn render_diagnosis(
             "  joint {} ({}) isolated at {t:.3} s, α̂ {a:.3}",
             j + 1,
             robot.joints()[*j].name
+        );
+    }
+    for (t, kg) in &d.payload_changes {
+        let _ = writeln!(
+            s,
+            "  payload change recognized at {t:.3} s: the arm now carries {kg:.3} kg (no joint isolated)"
         );
     }
     if cfg.comp.is_some() {

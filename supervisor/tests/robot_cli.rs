@@ -458,3 +458,64 @@ fn a_saved_diagnosis_model_is_reused_and_refused_on_another_robot_rate_or_urdf()
     assert!(e.contains("--save-model writes fitted bands"), "{e}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `--payload KG@T --payload-max KG`: the Panda picks up 0.6 kg at 5 s with every joint
+/// healthy; the diagnosis says so and isolates nothing. Bad values are refused by name.
+#[test]
+fn sim_recognizes_a_payload_and_refuses_bad_payload_values() {
+    let base = ["robot", "sim", "--robot", "panda", "--duration", "8"];
+    let mut a = base.to_vec();
+    a.extend([
+        "--payload",
+        "0.6@5",
+        "--fdi",
+        "observer",
+        "--payload-max",
+        "3",
+    ]);
+    let o = supervisor(&a);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        out.contains(
+            "  alarm at 5.011 s\n  payload change recognized at 5.111 s: the arm now carries \
+             0.585 kg (no joint isolated)"
+        ),
+        "{out}"
+    );
+    assert!(!out.contains("isolated at"), "{out}");
+    // Without the hypothesis the payload isolates healthy joint 5, and comp boosts it far
+    // beyond its final α̂ (docs/ROBOTS.md, "seen and left alone").
+    let mut a = base.to_vec();
+    a.extend(["--payload", "0.6@5", "--fdi", "observer", "--comp"]);
+    let out = String::from_utf8_lossy(&supervisor(&a).stdout).to_string();
+    assert!(
+        out.contains("joint 5 (panda_joint5) isolated at 5.111 s, α̂ 0.148"),
+        "{out}"
+    );
+    assert!(
+        out.contains("comp peak per joint: 1.000 1.000 1.000 1.000 5.302 1.000 1.000"),
+        "{out}"
+    );
+    for (args, want) in [
+        (vec!["--payload", "heavy"], "--payload 'heavy' is not KG@T"),
+        (vec!["--payload", "-1@2"], "payload: "),
+        (
+            vec!["--payload-max", "3"],
+            "belong to a diagnosis: add --fdi observer",
+        ),
+        (
+            vec!["--fdi", "observer", "--payload-max", "-1"],
+            "payload_max_kg = -1 is not a mass",
+        ),
+    ] {
+        let mut a = base.to_vec();
+        a.extend(args);
+        let e = error_line(&supervisor(&a));
+        assert!(e.contains(want), "{a:?}: {e}");
+    }
+}
