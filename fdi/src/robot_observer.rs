@@ -188,6 +188,9 @@ pub struct RobotDiagnosis {
     pub isolated: Option<usize>,
     /// α̂ of the isolated joint (0 elsewhere), in [0, 0.95].
     pub alpha_hat: [f64; MAX_JOINTS],
+    /// How well f̂ = α̂·τ fits the isolated joint's missing torque: R² in [0, 1] of the same
+    /// forgetting fit (0 elsewhere). A plausibility figure for whatever acts on α̂.
+    pub alpha_fit: [f64; MAX_JOINTS],
     /// The payload the diagnosis believes the arm carries (kg; 0 without the payload
     /// hypothesis), already taken out of `r`.
     pub payload_kg: f64,
@@ -203,6 +206,7 @@ impl Default for RobotDiagnosis {
             alarm_s: None,
             isolated: None,
             alpha_hat: [0.0; MAX_JOINTS],
+            alpha_fit: [0.0; MAX_JOINTS],
             payload_kg: 0.0,
             payload_change_s: None,
         }
@@ -253,6 +257,8 @@ pub struct RobotObserver {
     iso_until: f64,
     alpha_num: [f64; MAX_JOINTS],
     alpha_den: [f64; MAX_JOINTS],
+    /// Σλ f̂²: with num and den, how much of f̂ the fit f̂ = α·τ explains.
+    alpha_ff: [f64; MAX_JOINTS],
     quiet_since: Option<f64>,
     payload: Option<PayloadChannel>,
     /// The payload in the model before the change being estimated.
@@ -288,6 +294,7 @@ impl RobotObserver {
             iso_until: f64::INFINITY,
             alpha_num: [0.0; MAX_JOINTS],
             alpha_den: [0.0; MAX_JOINTS],
+            alpha_ff: [0.0; MAX_JOINTS],
             quiet_since: None,
         })
     }
@@ -358,6 +365,7 @@ impl RobotObserver {
             let f_hat = -self.out.r[j];
             self.alpha_num[j] = self.lambda * self.alpha_num[j] + f_hat * tau[j];
             self.alpha_den[j] = self.lambda * self.alpha_den[j] + tau[j] * tau[j];
+            self.alpha_ff[j] = self.lambda * self.alpha_ff[j] + f_hat * f_hat;
         }
         if self.adapt_until.is_some() {
             return self.out;
@@ -417,6 +425,7 @@ impl RobotObserver {
             // α̂ from the isolation on: the fit before it mixes healthy ticks in.
             self.alpha_num = [0.0; MAX_JOINTS];
             self.alpha_den = [0.0; MAX_JOINTS];
+            self.alpha_ff = [0.0; MAX_JOINTS];
         } else {
             // A blip that left every band again: back to watching.
             self.out.alarm = false;
@@ -432,6 +441,14 @@ impl RobotObserver {
             0.0
         };
         self.out.alpha_hat[j] = a.clamp(0.0, 0.95);
+        // R² of f̂ = α·τ: a torque loss scales the joint's own command, so a residual the
+        // command does not explain (another cause, another joint's) fits badly.
+        let (num, den, ff) = (self.alpha_num[j], self.alpha_den[j], self.alpha_ff[j]);
+        self.out.alpha_fit[j] = if den > 1e-12 && ff > 1e-24 {
+            (num * num / (den * ff)).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         if self.outside(j) == 0.0 {
             let since = *self.quiet_since.get_or_insert(t);
             if t - since >= self.model.clear_after_s {
@@ -439,6 +456,7 @@ impl RobotObserver {
                 self.out.alarm_s = None;
                 self.out.isolated = None;
                 self.out.alpha_hat = [0.0; MAX_JOINTS];
+                self.out.alpha_fit = [0.0; MAX_JOINTS];
                 self.quiet_since = None;
             }
         } else {

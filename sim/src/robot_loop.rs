@@ -38,6 +38,8 @@ pub struct DiagnosisRun {
     pub alarms_s: Vec<f64>,
     /// Every isolation: (time s, 0-based joint, α̂ at the end of that isolation or of the run).
     pub isolations: Vec<(f64, usize, f64)>,
+    /// Per isolation: the fit's R² at its end, and its lowest from 0.5 s after the isolation.
+    pub fits: Vec<(f64, f64)>,
     /// Largest compensation factor per joint (1 without `comp`).
     pub comp_peak: Vec<f64>,
     /// Every payload change the diagnosis recognized: (time s, payload it then believed, kg).
@@ -161,6 +163,7 @@ pub fn run_robot_probed(
     let mut comp_peak = [1.0f64; MAX_JOINTS];
     let (mut alarms_s, mut isolations) = (Vec::new(), Vec::<(f64, usize, f64)>::new());
     let mut payload_changes = Vec::<(f64, f64)>::new();
+    let mut fits = Vec::<(f64, f64)>::new();
     let mut last = RobotDiagnosis::default();
     let start = std::time::Instant::now();
     for k in 0..ticks {
@@ -174,8 +177,18 @@ pub fn run_robot_probed(
                     alarms_s.push(t);
                 }
                 match (d.isolated, isolations.last_mut()) {
-                    (Some(j), Some(iso)) if last.isolated == Some(j) => iso.2 = d.alpha_hat[j],
-                    (Some(j), _) => isolations.push((t, j, d.alpha_hat[j])),
+                    (Some(j), Some(iso)) if last.isolated == Some(j) => {
+                        iso.2 = d.alpha_hat[j];
+                        let f = fits.last_mut().expect("one fit per isolation");
+                        f.0 = d.alpha_fit[j];
+                        if t >= iso.0 + 0.5 {
+                            f.1 = f.1.min(d.alpha_fit[j]);
+                        }
+                    }
+                    (Some(j), _) => {
+                        isolations.push((t, j, d.alpha_hat[j]));
+                        fits.push((d.alpha_fit[j], 1.0));
+                    }
                     _ => {}
                 }
                 match (d.payload_change_s, payload_changes.last_mut()) {
@@ -219,6 +232,7 @@ pub fn run_robot_probed(
             isolations,
             comp_peak: comp_peak[..n].to_vec(),
             payload_changes,
+            fits,
         }),
     })
 }

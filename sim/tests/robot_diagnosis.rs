@@ -125,6 +125,7 @@ struct Row {
     isolated: Vec<usize>,
     alpha_hat: f64,
     rms_ratio: f64,
+    fits: Vec<(f64, f64)>,
 }
 
 fn case(arm: &Arm, m: &RobotObserverModel, joint: usize, alpha: f64) -> Row {
@@ -144,6 +145,7 @@ fn case(arm: &Arm, m: &RobotObserverModel, joint: usize, alpha: f64) -> Row {
         isolated: d.isolations.iter().map(|i| i.1).collect(),
         alpha_hat: d.isolations.first().map_or(0.0, |i| i.2),
         rms_ratio: total(&comp) / total(&none),
+        fits: d.fits.clone(),
     }
 }
 
@@ -186,6 +188,15 @@ fn check_table(arm: &Arm, expected: &[Expected]) -> Vec<f64> {
             row.rms_ratio
         );
         let got: Vec<usize> = row.isolated.iter().map(|j| j + 1).collect();
+        // A real torque loss is what f̂ = α·τ describes: the fit's R² from 0.5 s after each
+        // isolation on stays above 0.98 (lowest measured 0.984, Panda joint 3 at α = 0.5).
+        for (end, low) in &row.fits {
+            assert!(
+                *low > 0.98 && *end > 0.98,
+                "{} joint {joint} α {alpha}: fit R² {low} … {end}",
+                arm.name
+            );
+        }
         // Never the wrong joint: every isolation is the faulty one.
         assert!(
             got.iter().all(|&j| j == joint),

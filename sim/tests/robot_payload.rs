@@ -129,13 +129,14 @@ fn run(arm: &Arm, m: &RobotObserverModel, c: Case) -> (DiagnosisRun, f64) {
 
 fn fmt(d: &DiagnosisRun) -> String {
     format!(
-        "alarms {:?} isolations {:?} payload {:?}",
+        "alarms {:?} isolations {:?} payload {:?} fits {:?}",
         d.alarms_s,
         d.isolations
             .iter()
             .map(|(t, j, a)| format!("j{} at {t:.3} α̂ {a:.3}", j + 1))
             .collect::<Vec<_>>(),
-        d.payload_changes
+        d.payload_changes,
+        d.fits
     )
 }
 
@@ -159,11 +160,12 @@ fn isolated(d: &DiagnosisRun) -> Vec<(usize, f64)> {
 /// isolated with a large α̂, and `comp` then boosts it (on the UR5 the tracking gets worse).
 /// With it: one payload change at the end of the alarm's window, its mass within 2.5 % of the
 /// truth, nothing isolated, and the tracking exactly that of the uncompensated arm.
-/// `expected`: (isolated joint, its α̂, RMS with comp / without, change time s, mass kg), all
+/// `expected`: (isolated joint, its α̂, its fit's lowest R², RMS with comp / without, change
+/// time s, mass kg), all
 /// measured; α̂, the ratio and the mass to ±5e-4, a tenth of the smallest difference a claim
 /// rests on (the UR5's +15 % from comp, the mass 1.5–2.4 % low).
-fn payload_is_not_a_fault(arm: &Arm, expected: (usize, f64, f64, f64, f64)) {
-    let (joint, a_hat, comp_ratio, change_s, kg) = expected;
+fn payload_is_not_a_fault(arm: &Arm, expected: (usize, f64, f64, f64, f64, f64)) {
+    let (joint, a_hat, fit, comp_ratio, change_s, kg) = expected;
     let m = bands(arm);
     let (off, rms_off) = run(arm, &m, case(Some(5.0), None, 0.0));
     eprintln!("{} payload, hypothesis off: {}", arm.name, fmt(&off));
@@ -180,6 +182,10 @@ fn payload_is_not_a_fault(arm: &Arm, expected: (usize, f64, f64, f64, f64)) {
         arm.name,
         got[0].1
     );
+    // How well f̂ = α̂·τ fits that wrong isolation: the lowest R² from 0.5 s after it.
+    let low_fit = off.fits[0].1;
+    eprintln!("{} wrong isolation: lowest fit R² {low_fit:.4}", arm.name);
+    assert!((low_fit - fit).abs() < 5e-4, "{}: {low_fit}", arm.name);
     let (_, rms_comp) = run(
         arm,
         &m,
@@ -219,12 +225,12 @@ fn payload_is_not_a_fault(arm: &Arm, expected: (usize, f64, f64, f64, f64)) {
 
 #[test]
 fn the_panda_takes_its_payload_for_a_payload_with_the_hypothesis_and_for_a_fault_without() {
-    payload_is_not_a_fault(&PANDA, (5, 0.3160, 0.7625, 5.114, 0.5856));
+    payload_is_not_a_fault(&PANDA, (5, 0.3160, 0.3408, 0.7625, 5.114, 0.5856));
 }
 
 #[test]
 fn the_ur5_takes_its_payload_for_a_payload_with_the_hypothesis_and_for_a_fault_without() {
-    payload_is_not_a_fault(&UR5, (4, 0.7705, 1.1547, 5.104, 0.9852));
+    payload_is_not_a_fault(&UR5, (4, 0.7705, 0.9877, 1.1547, 5.104, 0.9852));
 }
 
 /// A payload at 4 s, then a 50 % loss on joint 4 at 8 s: the payload is recognized, and the

@@ -284,10 +284,10 @@ fn render_diagnosis(
     for t in &d.alarms_s {
         let _ = writeln!(s, "  alarm at {t:.3} s");
     }
-    for (t, j, a) in &d.isolations {
+    for ((t, j, a), (fit, _)) in d.isolations.iter().zip(&d.fits) {
         let _ = writeln!(
             s,
-            "  joint {} ({}) isolated at {t:.3} s, α̂ {a:.3}",
+            "  joint {} ({}) isolated at {t:.3} s, α̂ {a:.3} (fit R² {fit:.3})",
             j + 1,
             robot.joints()[*j].name
         );

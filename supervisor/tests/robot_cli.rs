@@ -328,7 +328,7 @@ fn sim_diagnoses_and_compensates_the_panda_and_refuses_two_joint_methods() {
     for want in [
         "bands fitted on 5 healthy runs (seeds 2–6, 55000 samples)",
         "  alarm at 5.009 s\n",
-        "  joint 4 (panda_joint4) isolated at 5.109 s, α̂ 0.507\n",
+        "  joint 4 (panda_joint4) isolated at 5.109 s, α̂ 0.507 (fit R² 1.000)\n",
         "comp peak per joint: 1.000 1.000 1.000 2.013 1.000 1.000 1.000",
         "      4  panda_joint4                    3.620e-4            1.071e-1",
     ] {
@@ -494,7 +494,7 @@ fn sim_recognizes_a_payload_and_refuses_bad_payload_values() {
     a.extend(["--payload", "0.6@5", "--fdi", "observer", "--comp"]);
     let out = String::from_utf8_lossy(&supervisor(&a).stdout).to_string();
     assert!(
-        out.contains("joint 5 (panda_joint5) isolated at 5.111 s, α̂ 0.148"),
+        out.contains("joint 5 (panda_joint5) isolated at 5.111 s, α̂ 0.148 (fit R² 0.447)"),
         "{out}"
     );
     assert!(
