@@ -1,6 +1,9 @@
-//! A payload in the gripper: the same chain with a point mass rigidly attached to the tip
-//! frame. The plant carries it from the moment it is picked up; a diagnosis uses a unit one to
-//! tell a payload from a joint fault, since every dynamic term is linear in the payload's mass.
+//! Other instances of the same arm. A payload in the gripper: the same chain with a point mass
+//! rigidly attached to the tip frame; the plant carries it from the moment it is picked up, and
+//! a diagnosis uses a unit one to tell a payload from a joint fault, since every dynamic term is
+//! linear in the payload's mass. Scaled bodies: each moving body's mass and inertia scaled about
+//! its own frame (its centre of mass kept), the spread a real arm's masses have around its
+//! URDF's.
 
 use crate::spatial::{Inertia, M3, V3};
 use crate::{Robot, RobotError};
@@ -22,6 +25,30 @@ impl Robot {
         let last = r.bodies.len() - 1;
         let lump = Inertia::from_com(mass, &at, &M3::zeros());
         r.bodies[last].inertia = r.bodies[last].inertia.add(&lump);
+        Ok(r)
+    }
+
+    /// This robot with body i's mass, first moment and rotational inertia scaled by
+    /// `scale[i]` (one factor per joint; > 0).
+    pub fn with_body_scales(&self, scale: &[f64]) -> Result<Robot, RobotError> {
+        if scale.len() != self.dof() || !scale.iter().all(|s| s.is_finite() && *s > 0.0) {
+            return Err(RobotError::Model {
+                source_name: self.source.clone(),
+                reason: format!(
+                    "body scales {scale:?}: need {} finite factors > 0, one per joint",
+                    self.dof()
+                ),
+            });
+        }
+        let mut r = self.clone();
+        for (b, s) in r.bodies.iter_mut().zip(scale) {
+            b.inertia = Inertia {
+                m: b.inertia.m * s,
+                h: b.inertia.h * *s,
+                i: b.inertia.i * *s,
+            };
+        }
+        r.check_mass_matrix()?;
         Ok(r)
     }
 }
@@ -68,6 +95,31 @@ mod tests {
                 j + 1
             );
         }
+    }
+
+    /// Scaling every body by s scales M(q) and g(q) by s: the dynamics are linear in the
+    /// inertial parameters.
+    #[test]
+    fn scaling_every_body_scales_the_mass_matrix_and_gravity() {
+        let panda = Robot::shipped("panda", &Options::default()).unwrap();
+        let q = [0.3, -0.6, 0.2, -2.1, 0.4, 1.7, 0.5];
+        let heavy = panda.with_body_scales(&[1.1; 7]).unwrap();
+        let mut ws = Workspace::new();
+        let (mut m0, mut m1) = ([0.0; 49], [0.0; 49]);
+        panda.mass_matrix(&mut ws, &q, &mut m0);
+        heavy.mass_matrix(&mut ws, &q, &mut m1);
+        for k in 0..49 {
+            assert!(
+                (m1[k] - 1.1 * m0[k]).abs() < 1e-12 * m0[k].abs().max(1.0),
+                "M[{k}]"
+            );
+        }
+        assert!((heavy.moving_mass() - 1.1 * panda.moving_mass()).abs() < 1e-12);
+        let e = panda.with_body_scales(&[1.0; 6]).unwrap_err();
+        assert!(e.to_string().contains("need 7 finite factors"), "{e}");
+        assert!(panda
+            .with_body_scales(&[1.0, 1.0, 1.0, 0.0, 1.0, 1.0, 1.0])
+            .is_err());
     }
 
     #[test]

@@ -5,5 +5,6 @@
 pub mod closed_loop;
 pub mod robot_calibrate;
 pub mod robot_loop;
+pub mod robot_population;
 
 pub use closed_loop::*;

@@ -18,7 +18,8 @@ pub struct Calibrated {
     pub samples: u64,
 }
 
-/// `base` gives every setting but the bands; `seeds` the uncertainty draws to run healthy.
+/// `base` gives every setting but the bands; `seeds` the uncertainty draws to run healthy on
+/// `truth`.
 pub fn calibrate_observer(
     truth: &Robot,
     nominal: &Robot,
@@ -28,10 +29,24 @@ pub fn calibrate_observer(
     margin: f64,
     floor: f64,
 ) -> Result<Calibrated, String> {
-    if seeds.is_empty() {
+    let runs: Vec<(&Robot, u64)> = seeds.iter().map(|&s| (truth, s)).collect();
+    calibrate_observer_on(&runs, nominal, cfg, base, margin, floor)
+}
+
+/// [`calibrate_observer`] over runs of several arms: (the robot the plant integrates, its
+/// uncertainty seed) per healthy run, e.g. instances of a population.
+pub fn calibrate_observer_on(
+    runs: &[(&Robot, u64)],
+    nominal: &Robot,
+    cfg: &RobotLoopConfig,
+    base: &RobotObserverModel,
+    margin: f64,
+    floor: f64,
+) -> Result<Calibrated, String> {
+    if runs.is_empty() {
         return Err("calibration needs at least one healthy run (no seeds given)".into());
     }
-    if let Some(s) = seeds.iter().find(|&&s| s == cfg.plant.uncertainty_seed) {
+    if let Some((_, s)) = runs.iter().find(|(_, s)| *s == cfg.plant.uncertainty_seed) {
         return Err(format!(
             "calibration seed {s} is the watched run's own uncertainty seed"
         ));
@@ -39,7 +54,7 @@ pub fn calibrate_observer(
     let mut uncal = base.clone();
     uncal.bands = vec![(f64::NEG_INFINITY, f64::INFINITY); nominal.dof()];
     let mut cal = RobotCalibration::default();
-    for &seed in seeds {
+    for &(truth, seed) in runs {
         let mut c = cfg.clone();
         c.plant.faults.clear();
         c.plant.payload = None;

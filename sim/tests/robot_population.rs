@@ -1,0 +1,182 @@
+//! Diagnosis on arms it was not fitted on: held-out instances of the Panda (1 kHz), each
+//! body's mass and inertia ±10 % around the URDF's, the controller and the observer keeping the
+//! URDF's nominal model. Bands fitted on the nominal arm alone, against bands fitted on a train
+//! population drawn from other seeds.
+
+use controller::robot_law::{RobotGains, RobotTrajectory};
+use controller::Gains;
+use fdi::robot_observer::RobotObserverModel;
+use plant::robot_plant::{JointFault, RobotPlantConfig};
+use robot::{Options, Robot};
+use sim::robot_calibrate::{calibrate_observer, calibrate_observer_on};
+use sim::robot_loop::{run_robot, DiagnosisRun, RobotLoopConfig};
+use sim::robot_population::{draw, Instance};
+
+const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
+const TRAJ: [&str; 7] = [
+    "sin:0.4:0.8",
+    "cos:0.3:0.6",
+    "sin:0.4:1.0",
+    "sin:0.5:0.7",
+    "cos:0.6:1.2",
+    "sin:0.5:0.9",
+    "sin:0.8:1.5",
+];
+const SPREAD: f64 = 0.10;
+
+fn panda() -> Robot {
+    Robot::shipped("panda", &Options::default()).unwrap()
+}
+
+fn config(seed: u64) -> RobotLoopConfig {
+    let mut plant = RobotPlantConfig::at(1000.0, &HOME);
+    plant.uncertainty_seed = seed;
+    RobotLoopConfig {
+        plant,
+        trajectory: RobotTrajectory::parse(&HOME, &TRAJ).unwrap(),
+        gains: RobotGains::uniform(7, &Gains::damped()),
+        duration_s: 12.0,
+        split_s: Some(5.0),
+        settle_s: 1.0,
+        fdi: None,
+        comp: None,
+    }
+}
+
+fn run(
+    m: &RobotObserverModel,
+    truth: &Robot,
+    seed: u64,
+    fault: Option<(usize, f64)>,
+) -> DiagnosisRun {
+    let mut cfg = config(seed);
+    cfg.fdi = Some(m.clone());
+    cfg.plant.faults = fault
+        .map(|(joint, alpha)| JointFault {
+            joint,
+            alpha,
+            start_s: 5.0,
+        })
+        .into_iter()
+        .collect();
+    run_robot(truth.clone(), panda(), &cfg)
+        .unwrap()
+        .diagnosis
+        .unwrap()
+}
+
+/// The joint the diagnosis holds responsible for a fault from 5 s: one isolated at the onset
+/// (a false isolation still latched hides the fault), else the first isolated after it.
+fn first_isolation(
+    m: &RobotObserverModel,
+    truth: &Robot,
+    seed: u64,
+    (joint, alpha): (usize, f64),
+) -> Option<usize> {
+    let mut cfg = config(seed);
+    cfg.fdi = Some(m.clone());
+    cfg.plant.faults = vec![JointFault {
+        joint,
+        alpha,
+        start_s: 5.0,
+    }];
+    let mut blamed = None;
+    sim::robot_loop::run_robot_probed(truth.clone(), panda(), &cfg, |t, d| {
+        if blamed.is_none() && t + 1e-9 >= 5.0 {
+            blamed = d.isolated;
+        }
+    })
+    .unwrap();
+    blamed
+}
+
+fn instances(seeds: std::ops::RangeInclusive<u64>) -> Vec<Instance> {
+    seeds.map(|s| draw(&panda(), s, SPREAD).unwrap()).collect()
+}
+
+/// What one set of bands does on the held-out instances 200–209 (uncertainty seeds 7–16): the
+/// healthy instances with any alarm, and per α the faults on joints 2, 4 and 6 (from 5 s)
+/// isolated on their joint, on another joint, or not at all.
+#[derive(Debug, PartialEq)]
+struct Score {
+    false_alarms: usize,
+    /// (α, right, wrong, missed)
+    faults: Vec<(f64, usize, usize, usize)>,
+}
+
+fn score(m: &RobotObserverModel) -> Score {
+    let test = instances(200..=209);
+    let mut false_alarms = 0;
+    let mut faults = Vec::new();
+    for (i, inst) in test.iter().enumerate() {
+        if !run(m, &inst.robot, 7 + i as u64, None).alarms_s.is_empty() {
+            false_alarms += 1;
+        }
+    }
+    for alpha in [0.2, 0.5] {
+        let (mut right, mut wrong, mut missed) = (0, 0, 0);
+        for (i, inst) in test.iter().enumerate() {
+            for j in [1usize, 3, 5] {
+                match first_isolation(m, &inst.robot, 7 + i as u64, (j, alpha)) {
+                    Some(k) if k == j => right += 1,
+                    Some(_) => wrong += 1,
+                    None => missed += 1,
+                }
+            }
+        }
+        faults.push((alpha, right, wrong, missed));
+    }
+    Score {
+        false_alarms,
+        faults,
+    }
+}
+
+/// Bands fitted on the nominal arm alone (seeds 2–6) do not transfer: 6 of 10 healthy
+/// instances alarm, and a latched false isolation then blames another joint for 14 of 30
+/// real faults. Bands fitted on 20
+/// train instances (seeds 100–119, each with its own uncertainty seed) raise no alarm on any
+/// held-out instance and isolate every 50 % loss; the price of their width is the weak
+/// faults they miss. Every count is pinned exactly (in-process, deterministic).
+#[test]
+fn bands_fitted_on_a_population_transfer_to_held_out_instances_and_nominal_ones_do_not() {
+    let nominal = panda();
+    let base = RobotObserverModel::uncalibrated(&nominal, 1000.0);
+    let nominal_bands = calibrate_observer(
+        &nominal,
+        &nominal,
+        &config(1),
+        &base,
+        &[2, 3, 4, 5, 6],
+        0.5,
+        0.05,
+    )
+    .unwrap()
+    .model;
+    let train = instances(100..=119);
+    let runs: Vec<(&Robot, u64)> = train
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (&t.robot, 20 + i as u64))
+        .collect();
+    let pop_bands = calibrate_observer_on(&runs, &nominal, &config(1), &base, 0.5, 0.05)
+        .unwrap()
+        .model;
+    let (a, b) = (score(&nominal_bands), score(&pop_bands));
+    eprintln!("nominal bands {:.3?}: {a:?}", nominal_bands.bands);
+    eprintln!("population bands {:.3?}: {b:?}", pop_bands.bands);
+    assert_eq!(
+        a,
+        Score {
+            false_alarms: 6,
+            faults: vec![(0.2, 16, 14, 0), (0.5, 16, 14, 0)]
+        }
+    );
+    assert_eq!(
+        b,
+        Score {
+            false_alarms: 0,
+            faults: vec![(0.2, 23, 0, 7), (0.5, 30, 0, 0)]
+        }
+    );
+}
