@@ -3,73 +3,23 @@
 //! watch, no alarm on held-out healthy runs, the faulty joint isolated with its α̂, and the
 //! compensation bringing the tracking back. In process, so every figure is exact and pinned.
 
-use controller::robot_law::{RobotGains, RobotTrajectory};
-use controller::Gains;
 use fdi::robot_observer::RobotObserverModel;
 use ftc::robot_comp::RobotCompConfig;
-use plant::robot_plant::{JointFault, RobotPlantConfig};
-use robot::{Options, Robot};
+use plant::robot_plant::JointFault;
 use sim::robot_calibrate::calibrate_observer;
 use sim::robot_loop::{run_robot, RobotLoopConfig, RobotRun};
 
-struct Arm {
-    name: &'static str,
-    rate_hz: f64,
-    home: &'static [f64],
-    traj: &'static [&'static str],
-}
-
-const PANDA: Arm = Arm {
-    name: "panda",
-    rate_hz: 1000.0,
-    home: &[0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],
-    traj: &[
-        "sin:0.4:0.8",
-        "cos:0.3:0.6",
-        "sin:0.4:1.0",
-        "sin:0.5:0.7",
-        "cos:0.6:1.2",
-        "sin:0.5:0.9",
-        "sin:0.8:1.5",
-    ],
-};
-
-const UR5: Arm = Arm {
-    name: "ur5",
-    rate_hz: 500.0,
-    home: &[0.0, -1.57, 1.57, -1.57, -1.57, 0.0],
-    traj: &[
-        "sin:0.4:0.8",
-        "cos:0.3:0.6",
-        "sin:0.3:1.0",
-        "sin:0.5:0.7",
-        "cos:0.5:1.2",
-        "sin:0.6:0.9",
-    ],
-};
+mod common;
+use common::{loop_config, robot, Arm, PANDA, UR5};
 
 const CAL_SEEDS: [u64; 5] = [2, 3, 4, 5, 6];
 const DURATION_S: f64 = 12.0;
 const FAULT_S: f64 = 5.0;
 
-fn robot(arm: &Arm) -> Robot {
-    Robot::shipped(arm.name, &Options::default()).unwrap()
-}
-
 fn config(arm: &Arm, seed: u64, faults: Vec<JointFault>) -> RobotLoopConfig {
-    let mut plant = RobotPlantConfig::at(arm.rate_hz, arm.home);
-    plant.uncertainty_seed = seed;
-    plant.faults = faults;
-    RobotLoopConfig {
-        plant,
-        trajectory: RobotTrajectory::parse(arm.home, arm.traj).unwrap(),
-        gains: RobotGains::uniform(arm.home.len(), &Gains::damped()),
-        duration_s: DURATION_S,
-        split_s: Some(FAULT_S),
-        settle_s: 1.0,
-        fdi: None,
-        comp: None,
-    }
+    let mut c = loop_config(arm, seed, DURATION_S, Some(FAULT_S));
+    c.plant.faults = faults;
+    c
 }
 
 fn calibrated(arm: &Arm) -> RobotObserverModel {

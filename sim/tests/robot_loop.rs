@@ -9,23 +9,18 @@ use plant::robot_plant::{JointFault, RobotPlantConfig};
 use robot::{Options, Robot};
 use sim::robot_loop::{run_robot, RobotLoopConfig};
 
-const PANDA_HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
-const PANDA_TRAJ: [&str; 7] = [
-    "sin:0.4:0.8",
-    "cos:0.3:0.6",
-    "sin:0.4:1.0",
-    "sin:0.5:0.7",
-    "cos:0.6:1.2",
-    "sin:0.5:0.9",
-    "sin:0.8:1.5",
-];
+mod common;
+use common::PANDA;
+
+const PANDA_HOME: &[f64] = PANDA.home;
+const PANDA_TRAJ: &[&str] = PANDA.traj;
 
 fn panda_loop(rate_hz: f64, faults: Vec<JointFault>, split_s: Option<f64>) -> RobotLoopConfig {
-    let mut plant = RobotPlantConfig::at(rate_hz, &PANDA_HOME);
+    let mut plant = RobotPlantConfig::at(rate_hz, PANDA_HOME);
     plant.faults = faults;
     RobotLoopConfig {
         plant,
-        trajectory: RobotTrajectory::parse(&PANDA_HOME, &PANDA_TRAJ).unwrap(),
+        trajectory: RobotTrajectory::parse(PANDA_HOME, PANDA_TRAJ).unwrap(),
         gains: RobotGains::uniform(7, &Gains::damped()),
         duration_s: 8.0,
         split_s,
@@ -158,7 +153,7 @@ fn a_reference_outside_the_joint_limits_is_refused_naming_joint_and_limit() {
     let mut cfg = panda_loop(1000.0, vec![], None);
     // Joint 4 lives in [−3.0718, −0.0698]: −2.356 ± 2.5 leaves it on both sides.
     cfg.trajectory = RobotTrajectory::parse(
-        &PANDA_HOME,
+        PANDA_HOME,
         &["hold", "hold", "hold", "sin:2.5:1", "hold", "hold", "hold"],
     )
     .unwrap();
@@ -167,7 +162,7 @@ fn a_reference_outside_the_joint_limits_is_refused_naming_joint_and_limit() {
         e.contains("joint 4") && e.contains("panda_joint4") && e.contains("-3.0718"),
         "{e}"
     );
-    let e = RobotTrajectory::parse(&PANDA_HOME, &PANDA_TRAJ[..6]).unwrap_err();
+    let e = RobotTrajectory::parse(PANDA_HOME, &PANDA_TRAJ[..6]).unwrap_err();
     assert!(e.contains("6 trajectory entries for 7 joints"), "{e}");
     let e = RobotTrajectory::parse(&[0.0], &["sin:x:1"]).unwrap_err();
     assert!(e.contains("joint 1") && e.contains("amplitude 'x'"), "{e}");

@@ -4,75 +4,22 @@
 //! recognizes the change, estimates the mass and isolates nothing, and it still isolates a
 //! real fault, on the loaded arm too. Bands from healthy unloaded runs on other seeds.
 
-use controller::robot_law::{RobotGains, RobotTrajectory};
-use controller::Gains;
 use fdi::robot_observer::RobotObserverModel;
 use ftc::robot_comp::RobotCompConfig;
-use plant::robot_plant::{JointFault, RobotPlantConfig, TipPayload};
-use robot::{Options, Robot};
+use plant::robot_plant::{JointFault, TipPayload};
 use sim::robot_calibrate::calibrate_observer;
 use sim::robot_loop::{run_robot, DiagnosisRun, RobotLoopConfig};
 
-struct Arm {
-    name: &'static str,
-    rate_hz: f64,
-    home: &'static [f64],
-    traj: &'static [&'static str],
-    /// 20 % of the maker's rated payload (kg): Panda 3 kg, UR5 5 kg.
-    payload_kg: f64,
-    rated_kg: f64,
-}
+mod common;
+use common::{loop_config, robot, Arm, PANDA, UR5};
 
-const PANDA: Arm = Arm {
-    name: "panda",
-    rate_hz: 1000.0,
-    home: &[0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785],
-    traj: &[
-        "sin:0.4:0.8",
-        "cos:0.3:0.6",
-        "sin:0.4:1.0",
-        "sin:0.5:0.7",
-        "cos:0.6:1.2",
-        "sin:0.5:0.9",
-        "sin:0.8:1.5",
-    ],
-    payload_kg: 0.6,
-    rated_kg: 3.0,
-};
-
-const UR5: Arm = Arm {
-    name: "ur5",
-    rate_hz: 500.0,
-    home: &[0.0, -1.57, 1.57, -1.57, -1.57, 0.0],
-    traj: &[
-        "sin:0.4:0.8",
-        "cos:0.3:0.6",
-        "sin:0.3:1.0",
-        "sin:0.5:0.7",
-        "cos:0.5:1.2",
-        "sin:0.6:0.9",
-    ],
-    payload_kg: 1.0,
-    rated_kg: 5.0,
-};
-
-fn robot(arm: &Arm) -> Robot {
-    Robot::shipped(arm.name, &Options::default()).unwrap()
+/// 20 % of the maker's rated payload: Panda 0.6 of 3 kg, UR5 1.0 of 5 kg.
+fn payload_kg(arm: &Arm) -> f64 {
+    0.2 * arm.rated_kg
 }
 
 fn config(arm: &Arm, seed: u64, duration_s: f64) -> RobotLoopConfig {
-    let mut plant = RobotPlantConfig::at(arm.rate_hz, arm.home);
-    plant.uncertainty_seed = seed;
-    RobotLoopConfig {
-        plant,
-        trajectory: RobotTrajectory::parse(arm.home, arm.traj).unwrap(),
-        gains: RobotGains::uniform(arm.home.len(), &Gains::damped()),
-        duration_s,
-        split_s: None,
-        settle_s: 1.0,
-        fdi: None,
-        comp: None,
-    }
+    loop_config(arm, seed, duration_s, None)
 }
 
 fn bands(arm: &Arm) -> RobotObserverModel {
@@ -103,7 +50,7 @@ struct Case {
 fn run(arm: &Arm, m: &RobotObserverModel, c: Case) -> (DiagnosisRun, f64) {
     let mut cfg = config(arm, c.seed, c.duration_s);
     cfg.plant.payload = c.payload_at.map(|start_s| TipPayload {
-        mass_kg: arm.payload_kg,
+        mass_kg: payload_kg(arm),
         com: [0.0; 3],
         start_s,
     });
@@ -215,7 +162,7 @@ fn payload_is_not_a_fault(arm: &Arm, expected: (usize, f64, f64, f64, f64, f64))
     );
     assert!((est - kg).abs() < 5e-4, "{}: {est} kg", arm.name);
     assert!(
-        (est / arm.payload_kg - 1.0).abs() < 0.025,
+        (est / payload_kg(arm) - 1.0).abs() < 0.025,
         "{}: {est} kg",
         arm.name
     );

@@ -3,44 +3,24 @@
 //! URDF's nominal model. Bands fitted on the nominal arm alone, against bands fitted on a train
 //! population drawn from other seeds.
 
-use controller::robot_law::{RobotGains, RobotTrajectory};
-use controller::Gains;
 use fdi::robot_observer::RobotObserverModel;
-use plant::robot_plant::{JointFault, RobotPlantConfig};
-use robot::{Options, Robot};
+use plant::robot_plant::JointFault;
+use robot::Robot;
 use sim::robot_calibrate::{calibrate_observer, calibrate_observer_on};
 use sim::robot_loop::{run_robot, DiagnosisRun, RobotLoopConfig};
 use sim::robot_population::{draw, Instance};
 
-const HOME: [f64; 7] = [0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785];
-const TRAJ: [&str; 7] = [
-    "sin:0.4:0.8",
-    "cos:0.3:0.6",
-    "sin:0.4:1.0",
-    "sin:0.5:0.7",
-    "cos:0.6:1.2",
-    "sin:0.5:0.9",
-    "sin:0.8:1.5",
-];
+mod common;
+use common::{loop_config, PANDA};
+
 const SPREAD: f64 = 0.10;
 
 fn panda() -> Robot {
-    Robot::shipped("panda", &Options::default()).unwrap()
+    common::robot(&PANDA)
 }
 
 fn config(seed: u64) -> RobotLoopConfig {
-    let mut plant = RobotPlantConfig::at(1000.0, &HOME);
-    plant.uncertainty_seed = seed;
-    RobotLoopConfig {
-        plant,
-        trajectory: RobotTrajectory::parse(&HOME, &TRAJ).unwrap(),
-        gains: RobotGains::uniform(7, &Gains::damped()),
-        duration_s: 12.0,
-        split_s: Some(5.0),
-        settle_s: 1.0,
-        fdi: None,
-        comp: None,
-    }
+    loop_config(&PANDA, seed, 12.0, Some(5.0))
 }
 
 fn run(

@@ -28,6 +28,16 @@ fn read(p: &std::path::Path) -> (String, Vec<Vec<f64>>) {
     (h, rows)
 }
 
+/// Each case (extra arguments after `base`, a part of the message) is one error line.
+fn refusals(base: &[&str], cases: &[(Vec<&str>, &str)]) {
+    for (args, want) in cases {
+        let mut a = base.to_vec();
+        a.extend(args);
+        let e = error_line(&supervisor(&a));
+        assert!(e.contains(want), "{a:?}: {e}");
+    }
+}
+
 fn error_line(o: &Output) -> String {
     assert!(!o.status.success(), "exit 0 for bad input");
     let e = String::from_utf8_lossy(&o.stderr).to_string();
@@ -271,34 +281,32 @@ fn sim_runs_the_panda_and_refuses_bad_values_by_name() {
     for j in 1..=7 {
         assert!(out.contains(&format!("panda_joint{j} ")), "{out}");
     }
-    for (args, want) in [
-        (
-            vec!["--fault", "9:0.5@1"],
-            "fault on joint 9: the robot 'panda' has joints 1..=7",
-        ),
-        (vec!["--rate", "2000"], "rate 2000 Hz is outside 50–1000 Hz"),
-        (
-            vec!["--home", "0,0"],
-            "--home has 2 values for the 7-joint robot 'panda'",
-        ),
-        (
-            vec!["--traj", "sin:0.1:1"],
-            "--traj: 1 trajectory entries for 7 joints",
-        ),
-        (
-            vec!["--fault", "4:half@1"],
-            "--fault '4:half@1' is not JOINT:ALPHA@T",
-        ),
-        (
-            vec!["--traj", "hold,hold,hold,sin:2.5:1,hold,hold,hold"],
-            "joint 4 ('panda_joint4'): the reference reaches",
-        ),
-    ] {
-        let mut a = vec!["robot", "sim", "--robot", "panda", "--duration", "1"];
-        a.extend(args);
-        let e = error_line(&supervisor(&a));
-        assert!(e.contains(want), "{a:?}: {e}");
-    }
+    refusals(
+        &["robot", "sim", "--robot", "panda", "--duration", "1"],
+        &[
+            (
+                vec!["--fault", "9:0.5@1"],
+                "fault on joint 9: the robot 'panda' has joints 1..=7",
+            ),
+            (vec!["--rate", "2000"], "rate 2000 Hz is outside 50–1000 Hz"),
+            (
+                vec!["--home", "0,0"],
+                "--home has 2 values for the 7-joint robot 'panda'",
+            ),
+            (
+                vec!["--traj", "sin:0.1:1"],
+                "--traj: 1 trajectory entries for 7 joints",
+            ),
+            (
+                vec!["--fault", "4:half@1"],
+                "--fault '4:half@1' is not JOINT:ALPHA@T",
+            ),
+            (
+                vec!["--traj", "hold,hold,hold,sin:2.5:1,hold,hold,hold"],
+                "joint 4 ('panda_joint4'): the reference reaches",
+            ),
+        ],
+    );
 }
 
 /// `supervisor robot sim --fdi observer --comp`: the documented Panda run (docs/ROBOTS.md)
@@ -334,24 +342,22 @@ fn sim_diagnoses_and_compensates_the_panda_and_refuses_two_joint_methods() {
     ] {
         assert!(out.contains(want), "missing {want:?} in\n{out}");
     }
-    for (args, want) in [
-        (vec!["--fdi", "cusum"], "--fdi cusum: a two-joint method"),
-        (vec!["--fdi", "manfis"], "--fdi manfis: a two-joint method"),
-        (vec!["--fdi", "magic"], "--fdi 'magic': unknown"),
-        (
-            vec!["--comp"],
-            "--comp acts on a diagnosis: add --fdi observer",
-        ),
-        (
-            vec!["--fdi", "observer", "--calibration-runs", "0"],
-            "--calibration-runs must be at least 1",
-        ),
-    ] {
-        let mut a = base.to_vec();
-        a.extend(args);
-        let e = error_line(&supervisor(&a));
-        assert!(e.contains(want), "{a:?}: {e}");
-    }
+    refusals(
+        &base,
+        &[
+            (vec!["--fdi", "cusum"], "--fdi cusum: a two-joint method"),
+            (vec!["--fdi", "manfis"], "--fdi manfis: a two-joint method"),
+            (vec!["--fdi", "magic"], "--fdi 'magic': unknown"),
+            (
+                vec!["--comp"],
+                "--comp acts on a diagnosis: add --fdi observer",
+            ),
+            (
+                vec!["--fdi", "observer", "--calibration-runs", "0"],
+                "--calibration-runs must be at least 1",
+            ),
+        ],
+    );
 }
 
 /// A fitted model saved with `--save-model` diagnoses the same run again from the file, names
@@ -501,21 +507,19 @@ fn sim_recognizes_a_payload_and_refuses_bad_payload_values() {
         out.contains("comp peak per joint: 1.000 1.000 1.000 1.000 5.302 1.000 1.000"),
         "{out}"
     );
-    for (args, want) in [
-        (vec!["--payload", "heavy"], "--payload 'heavy' is not KG@T"),
-        (vec!["--payload", "-1@2"], "payload: "),
-        (
-            vec!["--payload-max", "3"],
-            "belong to a diagnosis: add --fdi observer",
-        ),
-        (
-            vec!["--fdi", "observer", "--payload-max", "-1"],
-            "payload_max_kg = -1 is not a mass",
-        ),
-    ] {
-        let mut a = base.to_vec();
-        a.extend(args);
-        let e = error_line(&supervisor(&a));
-        assert!(e.contains(want), "{a:?}: {e}");
-    }
+    refusals(
+        &base,
+        &[
+            (vec!["--payload", "heavy"], "--payload 'heavy' is not KG@T"),
+            (vec!["--payload", "-1@2"], "payload: "),
+            (
+                vec!["--payload-max", "3"],
+                "belong to a diagnosis: add --fdi observer",
+            ),
+            (
+                vec!["--fdi", "observer", "--payload-max", "-1"],
+                "payload_max_kg = -1 is not a mass",
+            ),
+        ],
+    );
 }
