@@ -8,4 +8,5 @@ pub mod mcap;
 pub mod metrics;
 pub mod plots;
 pub mod record;
+pub mod robot_plot;
 pub mod ros2;

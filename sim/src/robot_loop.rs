@@ -29,6 +29,20 @@ pub struct RobotLoopConfig {
     pub fdi: Option<RobotObserverModel>,
     /// The compensation acting on the diagnosis (needs `fdi`).
     pub comp: Option<RobotCompConfig>,
+    /// Keep every tick's tracking error, residual and compensation ([`RobotTrace`]), for plots.
+    pub trace: bool,
+}
+
+/// Per tick, joint-major rows of n values: what the plots of a run draw.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RobotTrace {
+    pub t: Vec<f64>,
+    /// q_d − q (rad or m).
+    pub e: Vec<Vec<f64>>,
+    /// The diagnosis's momentum residual (N·m or N; empty without a diagnosis).
+    pub r: Vec<Vec<f64>>,
+    /// The compensation factor in force (empty without `comp`).
+    pub comp: Vec<Vec<f64>>,
 }
 
 /// What the diagnosis did over a run.
@@ -65,6 +79,7 @@ pub struct RobotRun {
     /// Largest |τ| the controller commanded, per joint.
     pub tau_peak: Vec<f64>,
     pub diagnosis: Option<DiagnosisRun>,
+    pub trace: Option<RobotTrace>,
 }
 
 struct Acc {
@@ -165,6 +180,14 @@ pub fn run_robot_probed(
     let mut payload_changes = Vec::<(f64, f64)>::new();
     let mut fits = Vec::<(f64, f64)>::new();
     let mut last = RobotDiagnosis::default();
+    // Allocated up front: a traced run grows no vector inside the loop.
+    let cap = if cfg.trace { ticks as usize } else { 0 };
+    let mut trace = RobotTrace {
+        t: Vec::with_capacity(cap),
+        e: (0..n).map(|_| Vec::with_capacity(cap)).collect(),
+        r: (0..n).map(|_| Vec::with_capacity(cap)).collect(),
+        comp: (0..n).map(|_| Vec::with_capacity(cap)).collect(),
+    };
     let start = std::time::Instant::now();
     for k in 0..ticks {
         let t = plant.time();
@@ -206,11 +229,23 @@ pub fn run_robot_probed(
             for j in 0..n {
                 tau[j] *= c[j];
                 comp_peak[j] = comp_peak[j].max(c[j]);
+                if cfg.trace {
+                    trace.comp[j].push(c[j]);
+                }
             }
         }
         for j in 0..n {
             e[j] = q_ref[j] - plant.q()[j];
             tau_peak[j] = tau_peak[j].max(tau[j].abs());
+        }
+        if cfg.trace {
+            trace.t.push(t);
+            for j in 0..n {
+                trace.e[j].push(e[j]);
+                if fdi.is_some() {
+                    trace.r[j].push(last.r[j]);
+                }
+            }
         }
         if t >= cfg.settle_s {
             match cfg.split_s {
@@ -233,6 +268,11 @@ pub fn run_robot_probed(
             comp_peak: comp_peak[..n].to_vec(),
             payload_changes,
             fits,
+        }),
+        trace: cfg.trace.then(|| {
+            trace.r.retain(|r| !r.is_empty());
+            trace.comp.retain(|c| !c.is_empty());
+            trace
         }),
     })
 }

@@ -27,6 +27,7 @@ fn panda_loop(rate_hz: f64, faults: Vec<JointFault>, split_s: Option<f64>) -> Ro
         settle_s: 1.0,
         fdi: None,
         comp: None,
+        trace: false,
     }
 }
 
@@ -135,6 +136,7 @@ fn the_ur5_tracks_at_500_hz() {
         settle_s: 1.0,
         fdi: None,
         comp: None,
+        trace: false,
     };
     let r = run_robot(ur5.clone(), ur5, &cfg).unwrap();
     eprintln!(

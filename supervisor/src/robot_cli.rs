@@ -66,8 +66,9 @@ pub enum RobotCmd {
     Fd(TableArgs),
     /// Mass matrix: rows q1..qn → m11..mnn, row-major (CRBA).
     Mass(TableArgs),
-    /// The arm in the in-process closed loop (n-joint plant and CT-PID) at a rate up to 1 kHz.
-    Sim(crate::robot_sim_cli::SimArgs),
+    /// The arm in the in-process closed loop (n-joint plant and CT-PID) at a rate up to 1 kHz,
+    /// with the n-joint diagnosis and compensation, payloads and a plot of the run.
+    Sim(Box<crate::robot_sim_cli::SimArgs>),
 }
 
 pub fn load(m: &ModelArgs) -> anyhow::Result<Robot> {

@@ -65,6 +65,10 @@ pub struct SimArgs {
     /// The arm picks up a point mass of KG at its tip at time T (s): no fault, other dynamics.
     #[arg(long, value_name = "KG@T", allow_hyphen_values = true)]
     pub payload: Option<String>,
+    /// Write a PNG of the run (tracking error, residual against its band, compensation, with the
+    /// events) to FILE.
+    #[arg(long, value_name = "FILE.png")]
+    pub plot: Option<std::path::PathBuf>,
     /// Let the diagnosis tell a payload change of up to KG from a joint fault (0: off).
     #[arg(
         long,
@@ -178,6 +182,7 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
         settle_s: 1.0f64.min(0.25 * a.duration),
         fdi: None,
         comp: None,
+        trace: false,
     };
     let mut fitted = None;
     match a.fdi.as_deref() {
@@ -225,11 +230,63 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
         ),
         Some(m) => bail!("--fdi '{m}': unknown; the n-joint method is 'observer'"),
     }
+    cfg.trace = a.plot.is_some();
     let r = run_robot(robot.clone(), robot.clone(), &cfg).map_err(|e| anyhow::anyhow!(e))?;
     print!("{}", render(&robot, &cfg, &r));
+    if let (Some(path), Some(trace)) = (&a.plot, &r.trace) {
+        plot(path, &robot, &cfg, &r, trace)?;
+    }
     if let (Some(note), Some(d)) = (fitted, &r.diagnosis) {
         print!("{}", render_diagnosis(&robot, &cfg, d, &note));
     }
+    Ok(())
+}
+
+fn plot(
+    path: &std::path::Path,
+    robot: &Robot,
+    cfg: &RobotLoopConfig,
+    r: &sim::robot_loop::RobotRun,
+    trace: &sim::robot_loop::RobotTrace,
+) -> anyhow::Result<()> {
+    let faults: Vec<(f64, usize, f64)> = cfg
+        .plant
+        .faults
+        .iter()
+        .map(|f| (f.start_s, f.joint, f.alpha))
+        .collect();
+    let what = match (faults.first(), cfg.plant.payload) {
+        (Some((t, j, a)), _) => {
+            format!("{:.0} % torque loss on joint {} at {t} s", 100.0 * a, j + 1)
+        }
+        (None, Some(p)) => format!("{} kg payload at {} s, no fault", p.mass_kg, p.start_s),
+        (None, None) => "healthy".into(),
+    };
+    let title = format!(
+        "{} ({} joints), {} Hz, {what}{}{}",
+        robot.name(),
+        robot.dof(),
+        cfg.plant.rate_hz,
+        if cfg.fdi.is_some() {
+            ", momentum diagnosis"
+        } else {
+            ""
+        },
+        if cfg.comp.is_some() { " + comp" } else { "" },
+    );
+    report::robot_plot::render_robot_run(
+        path,
+        &report::robot_plot::RobotPlotInput {
+            title: &title,
+            joint_names: robot.joints().iter().map(|j| j.name.clone()).collect(),
+            trace,
+            bands: cfg.fdi.as_ref().map(|m| m.bands.as_slice()),
+            diagnosis: r.diagnosis.as_ref(),
+            faults,
+            payload_s: cfg.plant.payload.map(|p| p.start_s),
+        },
+    )?;
+    println!("plot: {}", path.display());
     Ok(())
 }
 

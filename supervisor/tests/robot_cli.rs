@@ -523,3 +523,34 @@ fn sim_recognizes_a_payload_and_refuses_bad_payload_values() {
         ],
     );
 }
+
+/// `--plot FILE.png` writes the run's figure (a PNG of the stated size), and says where.
+#[test]
+fn sim_plots_the_run() {
+    let d = dir("plot");
+    let png = d.join("panda.png");
+    let o = supervisor(&[
+        "robot",
+        "sim",
+        "--robot",
+        "panda",
+        "--fault",
+        "4:0.5@2",
+        "--duration",
+        "4",
+        "--fdi",
+        "observer",
+        "--comp",
+        "--plot",
+        png.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stdout).contains(&format!("plot: {}", png.display())));
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    // IHDR: width and height, big endian.
+    let w = u32::from_be_bytes(bytes[16..20].try_into().unwrap());
+    let h = u32::from_be_bytes(bytes[20..24].try_into().unwrap());
+    assert_eq!((w, h), (1600, 1100));
+    let _ = std::fs::remove_dir_all(&d);
+}

@@ -68,5 +68,6 @@ pub fn loop_config(arm: &Arm, seed: u64, duration_s: f64, split_s: Option<f64>) 
         settle_s: 1.0,
         fdi: None,
         comp: None,
+        trace: false,
     }
 }
