@@ -11,8 +11,9 @@ use fdi::robot_observer::RobotObserverModel;
 use ftc::robot_comp::RobotCompConfig;
 use plant::robot_plant::{JointFault, RobotPlantConfig, TipPayload};
 use robot::{JointKind, Robot};
-use sim::robot_calibrate::calibrate_observer;
+use sim::robot_calibrate::{calibrate_observer, calibrate_observer_on};
 use sim::robot_loop::{run_robot, RobotLoopConfig};
+use sim::robot_population::draw;
 use std::fmt::Write as _;
 
 #[derive(Debug, Clone, clap::Args)]
@@ -65,6 +66,15 @@ pub struct SimArgs {
     /// The arm picks up a point mass of KG at its tip at time T (s): no fault, other dynamics.
     #[arg(long, value_name = "KG@T", allow_hyphen_values = true)]
     pub payload: Option<String>,
+    /// Instances of the arm: every body's mass and inertia scaled by its own factor in
+    /// [1 − S, 1 + S]. With S > 0 the bands are fitted on --calibration-runs train instances
+    /// (seeds 100, 101, …) instead of the URDF's arm.
+    #[arg(long, value_name = "S", default_value_t = 0.0)]
+    pub mass_spread: f64,
+    /// Drive instance SEED of that population instead of the URDF's arm (the controller and
+    /// the diagnosis keep the URDF's model).
+    #[arg(long, value_name = "SEED")]
+    pub instance: Option<u64>,
     /// Write a PNG of the run (tracking error, residual against its band, compensation, with the
     /// events) to FILE.
     #[arg(long, value_name = "FILE.png")]
@@ -93,6 +103,8 @@ fn parse_payload(s: &str) -> anyhow::Result<TipPayload> {
 /// least 0.05 N·m (a joint that barely moves has a band too thin for model error).
 const BAND_MARGIN: f64 = 0.5;
 const BAND_FLOOR: f64 = 0.05;
+/// The first seed of the train instances the bands are fitted on under --mass-spread.
+const TRAIN_INSTANCES: u64 = 100;
 
 fn parse_fault(s: &str) -> anyhow::Result<JointFault> {
     let bad = || format!("--fault '{s}' is not JOINT:ALPHA@T (e.g. 4:0.5@3)");
@@ -231,7 +243,31 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
         Some(m) => bail!("--fdi '{m}': unknown; the n-joint method is 'observer'"),
     }
     cfg.trace = a.plot.is_some();
-    let r = run_robot(robot.clone(), robot.clone(), &cfg).map_err(|e| anyhow::anyhow!(e))?;
+    if !(0.0..1.0).contains(&a.mass_spread) {
+        bail!("--mass-spread {} is outside [0, 1)", a.mass_spread);
+    }
+    let truth = match a.instance {
+        Some(seed) => {
+            if a.mass_spread <= 0.0 {
+                bail!("--instance {seed} needs a population: add --mass-spread S (e.g. 0.1)");
+            }
+            let train = TRAIN_INSTANCES..TRAIN_INSTANCES + a.calibration_runs;
+            if a.fdi.is_some() && train.contains(&seed) {
+                bail!(
+                    "--instance {seed} is one the bands are fitted on (train instances {}–{}): \
+                     choose another",
+                    train.start,
+                    train.end - 1
+                );
+            }
+            let i = draw(&robot, seed, a.mass_spread).map_err(anyhow::Error::msg)?;
+            let scales: Vec<String> = i.scales.iter().map(|s| format!("{s:.3}")).collect();
+            println!("instance {seed}: body scales {}", scales.join(" "));
+            i.robot
+        }
+        None => robot.clone(),
+    };
+    let r = run_robot(truth, robot.clone(), &cfg).map_err(|e| anyhow::anyhow!(e))?;
     print!("{}", render(&robot, &cfg, &r));
     if let (Some(path), Some(trace)) = (&a.plot, &r.trace) {
         plot(path, &robot, &cfg, &r, trace)?;
@@ -304,13 +340,31 @@ fn fit(
         .map(|i| a.seed.wrapping_add(i))
         .collect();
     let base = RobotObserverModel::uncalibrated(robot, a.rate);
+    let span = format!("seeds {}–{}", seeds[0], seeds[seeds.len() - 1]);
+    if a.mass_spread > 0.0 {
+        let train = (0..a.calibration_runs)
+            .map(|i| draw(robot, TRAIN_INSTANCES + i, a.mass_spread))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(anyhow::Error::msg)?;
+        let runs: Vec<(&Robot, u64)> = train.iter().map(|i| &i.robot).zip(seeds).collect();
+        let c = calibrate_observer_on(&runs, robot, cfg, &base, BAND_MARGIN, BAND_FLOOR)
+            .map_err(anyhow::Error::msg)?;
+        let note = format!(
+            "bands fitted on {} healthy runs of train instances {}–{} (body masses ±{} %; {span}, \
+             {} samples)",
+            runs.len(),
+            TRAIN_INSTANCES,
+            TRAIN_INSTANCES + a.calibration_runs - 1,
+            100.0 * a.mass_spread,
+            c.samples
+        );
+        return Ok((c.model, note));
+    }
     let c = calibrate_observer(robot, robot, cfg, &base, &seeds, BAND_MARGIN, BAND_FLOOR)
         .map_err(anyhow::Error::msg)?;
     let note = format!(
-        "bands fitted on {} healthy runs (seeds {}–{}, {} samples)",
+        "bands fitted on {} healthy runs ({span}, {} samples)",
         seeds.len(),
-        seeds[0],
-        seeds[seeds.len() - 1],
         c.samples
     );
     Ok((c.model, note))

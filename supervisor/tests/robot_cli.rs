@@ -554,3 +554,58 @@ fn sim_plots_the_run() {
     assert_eq!((w, h), (1600, 1100));
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// `--instance SEED --mass-spread S`: the run drives a drawn instance of the arm, its bands
+/// fitted on train instances; an instance without a population, one of the train instances,
+/// and a spread outside [0, 1) are refused by name.
+#[test]
+fn sim_drives_a_drawn_instance_with_bands_from_a_population() {
+    let base = ["robot", "sim", "--robot", "panda", "--duration", "12"];
+    let mut a = base.to_vec();
+    a.extend([
+        "--instance",
+        "204",
+        "--mass-spread",
+        "0.1",
+        "--fdi",
+        "observer",
+        "--calibration-runs",
+        "20",
+    ]);
+    let o = supervisor(&a);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(out.contains("instance 204: body scales "), "{out}");
+    assert!(
+        out.contains(
+            "bands fitted on 20 healthy runs of train instances 100–119 (body masses ±10 %"
+        ),
+        "{out}"
+    );
+    assert!(out.contains("  no alarm\n"), "{out}");
+    refusals(
+        &base,
+        &[
+            (vec!["--instance", "3"], "--instance 3 needs a population"),
+            (
+                vec![
+                    "--instance",
+                    "102",
+                    "--mass-spread",
+                    "0.1",
+                    "--fdi",
+                    "observer",
+                ],
+                "--instance 102 is one the bands are fitted on (train instances 100–104)",
+            ),
+            (
+                vec!["--mass-spread", "1.5"],
+                "--mass-spread 1.5 is outside [0, 1)",
+            ),
+        ],
+    );
+}
