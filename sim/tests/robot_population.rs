@@ -1,4 +1,5 @@
-//! Diagnosis on arms it was not fitted on: held-out instances of the Panda (1 kHz), each
+//! Diagnosis on arms it was not fitted on: held-out instances of the Panda (1 kHz) and the UR5
+//! (500 Hz), each
 //! body's mass and inertia ±10 % around the URDF's, the controller and the observer keeping the
 //! URDF's nominal model. Bands fitted on the nominal arm alone, against bands fitted on a train
 //! population drawn from other seeds.
@@ -11,25 +12,22 @@ use sim::robot_loop::{run_robot, DiagnosisRun, RobotLoopConfig};
 use sim::robot_population::{draw, Instance};
 
 mod common;
-use common::{loop_config, PANDA};
+use common::{loop_config, Arm, PANDA, UR5};
 
 const SPREAD: f64 = 0.10;
 
-fn panda() -> Robot {
-    common::robot(&PANDA)
-}
-
-fn config(seed: u64) -> RobotLoopConfig {
-    loop_config(&PANDA, seed, 12.0, Some(5.0))
+fn config(arm: &Arm, seed: u64) -> RobotLoopConfig {
+    loop_config(arm, seed, 12.0, Some(5.0))
 }
 
 fn run(
+    arm: &Arm,
     m: &RobotObserverModel,
     truth: &Robot,
     seed: u64,
     fault: Option<(usize, f64)>,
 ) -> DiagnosisRun {
-    let mut cfg = config(seed);
+    let mut cfg = config(arm, seed);
     cfg.fdi = Some(m.clone());
     cfg.plant.faults = fault
         .map(|(joint, alpha)| JointFault {
@@ -39,7 +37,7 @@ fn run(
         })
         .into_iter()
         .collect();
-    run_robot(truth.clone(), panda(), &cfg)
+    run_robot(truth.clone(), common::robot(arm), &cfg)
         .unwrap()
         .diagnosis
         .unwrap()
@@ -48,12 +46,13 @@ fn run(
 /// The joint the diagnosis holds responsible for a fault from 5 s: one isolated at the onset
 /// (a false isolation still latched hides the fault), else the first isolated after it.
 fn first_isolation(
+    arm: &Arm,
     m: &RobotObserverModel,
     truth: &Robot,
     seed: u64,
     (joint, alpha): (usize, f64),
 ) -> Option<usize> {
-    let mut cfg = config(seed);
+    let mut cfg = config(arm, seed);
     cfg.fdi = Some(m.clone());
     cfg.plant.faults = vec![JointFault {
         joint,
@@ -61,7 +60,7 @@ fn first_isolation(
         start_s: 5.0,
     }];
     let mut blamed = None;
-    sim::robot_loop::run_robot_probed(truth.clone(), panda(), &cfg, |t, d| {
+    sim::robot_loop::run_robot_probed(truth.clone(), common::robot(arm), &cfg, |t, d| {
         if blamed.is_none() && t + 1e-9 >= 5.0 {
             blamed = d.isolated;
         }
@@ -70,8 +69,9 @@ fn first_isolation(
     blamed
 }
 
-fn instances(seeds: std::ops::RangeInclusive<u64>) -> Vec<Instance> {
-    seeds.map(|s| draw(&panda(), s, SPREAD).unwrap()).collect()
+fn instances(arm: &Arm, seeds: std::ops::RangeInclusive<u64>) -> Vec<Instance> {
+    let nominal = common::robot(arm);
+    seeds.map(|s| draw(&nominal, s, SPREAD).unwrap()).collect()
 }
 
 /// What one set of bands does on the held-out instances 200–209 (uncertainty seeds 7–16): the
@@ -84,12 +84,15 @@ struct Score {
     faults: Vec<(f64, usize, usize, usize)>,
 }
 
-fn score(m: &RobotObserverModel) -> Score {
-    let test = instances(200..=209);
+fn score(arm: &Arm, m: &RobotObserverModel) -> Score {
+    let test = instances(arm, 200..=209);
     let mut false_alarms = 0;
     let mut faults = Vec::new();
     for (i, inst) in test.iter().enumerate() {
-        if !run(m, &inst.robot, 7 + i as u64, None).alarms_s.is_empty() {
+        if !run(arm, m, &inst.robot, 7 + i as u64, None)
+            .alarms_s
+            .is_empty()
+        {
             false_alarms += 1;
         }
     }
@@ -97,7 +100,7 @@ fn score(m: &RobotObserverModel) -> Score {
         let (mut right, mut wrong, mut missed) = (0, 0, 0);
         for (i, inst) in test.iter().enumerate() {
             for j in [1usize, 3, 5] {
-                match first_isolation(m, &inst.robot, 7 + i as u64, (j, alpha)) {
+                match first_isolation(arm, m, &inst.robot, 7 + i as u64, (j, alpha)) {
                     Some(k) if k == j => right += 1,
                     Some(_) => wrong += 1,
                     None => missed += 1,
@@ -112,39 +115,45 @@ fn score(m: &RobotObserverModel) -> Score {
     }
 }
 
-/// Bands fitted on the nominal arm alone (seeds 2–6) do not transfer: 6 of 10 healthy
-/// instances alarm, and a latched false isolation then blames another joint for 14 of 30
-/// real faults. Bands fitted on 20
-/// train instances (seeds 100–119, each with its own uncertainty seed) raise no alarm on any
-/// held-out instance and isolate every 50 % loss; the price of their width is the weak
-/// faults they miss. Every count is pinned exactly (in-process, deterministic).
-#[test]
-fn bands_fitted_on_a_population_transfer_to_held_out_instances_and_nominal_ones_do_not() {
-    let nominal = panda();
-    let base = RobotObserverModel::uncalibrated(&nominal, 1000.0);
-    let nominal_bands = calibrate_observer(
-        &nominal,
-        &nominal,
-        &config(1),
-        &base,
-        &[2, 3, 4, 5, 6],
-        0.5,
-        0.05,
-    )
-    .unwrap()
-    .model;
-    let train = instances(100..=119);
+/// The two sets of bands on one arm: fitted on the nominal arm (seeds 2–6), and on 20 train
+/// instances (seeds 100–119, each with its own uncertainty seed 20–39).
+fn both_bands(arm: &Arm) -> (Score, Score) {
+    let nominal = common::robot(arm);
+    let base = RobotObserverModel::uncalibrated(&nominal, arm.rate_hz);
+    let cfg = config(arm, 1);
+    let nominal_bands =
+        calibrate_observer(&nominal, &nominal, &cfg, &base, &[2, 3, 4, 5, 6], 0.5, 0.05)
+            .unwrap()
+            .model;
+    let train = instances(arm, 100..=119);
     let runs: Vec<(&Robot, u64)> = train
         .iter()
         .enumerate()
         .map(|(i, t)| (&t.robot, 20 + i as u64))
         .collect();
-    let pop_bands = calibrate_observer_on(&runs, &nominal, &config(1), &base, 0.5, 0.05)
+    let pop_bands = calibrate_observer_on(&runs, &nominal, &cfg, &base, 0.5, 0.05)
         .unwrap()
         .model;
-    let (a, b) = (score(&nominal_bands), score(&pop_bands));
-    eprintln!("nominal bands {:.3?}: {a:?}", nominal_bands.bands);
-    eprintln!("population bands {:.3?}: {b:?}", pop_bands.bands);
+    let (a, b) = (score(arm, &nominal_bands), score(arm, &pop_bands));
+    eprintln!(
+        "{} nominal bands {:.3?}: {a:?}",
+        arm.name, nominal_bands.bands
+    );
+    eprintln!(
+        "{} population bands {:.3?}: {b:?}",
+        arm.name, pop_bands.bands
+    );
+    (a, b)
+}
+
+/// Bands fitted on the nominal arm alone (seeds 2–6) do not transfer: 6 of 10 healthy
+/// instances alarm, and a latched false isolation then blames another joint for 14 of 30
+/// real faults. Bands fitted on 20 train instances raise no alarm on any held-out instance
+/// and isolate every 50 % loss; the price of their width is the weak faults they miss. Every
+/// count is pinned exactly (in-process, deterministic).
+#[test]
+fn panda_bands_fitted_on_a_population_transfer_and_nominal_ones_do_not() {
+    let (a, b) = both_bands(&PANDA);
     assert_eq!(
         a,
         Score {
@@ -157,6 +166,28 @@ fn bands_fitted_on_a_population_transfer_to_held_out_instances_and_nominal_ones_
         Score {
             false_alarms: 0,
             faults: vec![(0.2, 23, 0, 7), (0.5, 30, 0, 0)]
+        }
+    );
+}
+
+/// On the UR5 the mass errors stay inside the nominal bands: no false alarm with either set,
+/// and the population's wider bands cost 2 of the 30 weak losses. Joint 6 (wrist 3, about
+/// 0.01 N·m on this motion) is never seen: 10 of the misses at each α.
+#[test]
+fn ur5_nominal_bands_already_hold_and_a_population_costs_two_weak_faults() {
+    let (a, b) = both_bands(&UR5);
+    assert_eq!(
+        a,
+        Score {
+            false_alarms: 0,
+            faults: vec![(0.2, 12, 0, 18), (0.5, 20, 0, 10)]
+        }
+    );
+    assert_eq!(
+        b,
+        Score {
+            false_alarms: 0,
+            faults: vec![(0.2, 10, 0, 20), (0.5, 20, 0, 10)]
         }
     );
 }
