@@ -54,6 +54,8 @@ pub struct DiagnosisRun {
     pub isolations: Vec<(f64, usize, f64)>,
     /// Per isolation: the fit's R² at its end, and its lowest from 0.5 s after the isolation.
     pub fits: Vec<(f64, f64)>,
+    /// The comp guard's (ticks an isolation was held back, ticks a command was bounded).
+    pub guard_ticks: (u64, u64),
     /// Largest compensation factor per joint (1 without `comp`).
     pub comp_peak: Vec<f64>,
     /// Every payload change the diagnosis recognized: (time s, payload it then believed, kg).
@@ -151,7 +153,14 @@ pub fn run_robot_probed(
         None => None,
     };
     let mut comp = match (cfg.comp, &fdi) {
-        (Some(c), Some(_)) => Some(RobotComp::new(n, cfg.plant.rate_hz, c)?),
+        (Some(c), Some(_)) => {
+            let effort: Vec<f64> = nominal
+                .joints()
+                .iter()
+                .map(|j| j.effort_limit.unwrap_or(f64::INFINITY))
+                .collect();
+            Some(RobotComp::new(n, cfg.plant.rate_hz, c, &effort)?)
+        }
         (Some(_), None) => return Err("the comp rule needs a diagnosis (fdi) to act on".into()),
         (None, _) => None,
     };
@@ -191,46 +200,45 @@ pub fn run_robot_probed(
     let start = std::time::Instant::now();
     for k in 0..ticks {
         let t = plant.time();
-        let c = match fdi.as_mut() {
-            Some(f) => {
-                let tau_prev = (k > 0).then_some(&tau[..n]);
-                let d = f.step(t, plant.q(), plant.qd(), tau_prev);
-                probe(t, &d);
-                if d.alarm && !last.alarm {
-                    alarms_s.push(t);
-                }
-                match (d.isolated, isolations.last_mut()) {
-                    (Some(j), Some(iso)) if last.isolated == Some(j) => {
-                        iso.2 = d.alpha_hat[j];
-                        let f = fits.last_mut().expect("one fit per isolation");
-                        f.0 = d.alpha_fit[j];
-                        if t >= iso.0 + 0.5 {
-                            f.1 = f.1.min(d.alpha_fit[j]);
-                        }
-                    }
-                    (Some(j), _) => {
-                        isolations.push((t, j, d.alpha_hat[j]));
-                        fits.push((d.alpha_fit[j], 1.0));
-                    }
-                    _ => {}
-                }
-                match (d.payload_change_s, payload_changes.last_mut()) {
-                    (Some(tc), Some(p)) if p.0 == tc => p.1 = d.payload_kg,
-                    (Some(tc), _) => payload_changes.push((tc, d.payload_kg)),
-                    _ => {}
-                }
-                last = d;
-                comp.as_mut().map(|c| c.update(&d))
+        if let Some(f) = fdi.as_mut() {
+            let tau_prev = (k > 0).then_some(&tau[..n]);
+            let d = f.step(t, plant.q(), plant.qd(), tau_prev);
+            probe(t, &d);
+            if d.alarm && !last.alarm {
+                alarms_s.push(t);
             }
-            None => None,
-        };
+            match (d.isolated, isolations.last_mut()) {
+                (Some(j), Some(iso)) if last.isolated == Some(j) => {
+                    iso.2 = d.alpha_hat[j];
+                    let f = fits.last_mut().expect("one fit per isolation");
+                    f.0 = d.alpha_fit[j];
+                    if t >= iso.0 + 0.5 {
+                        f.1 = f.1.min(d.alpha_fit[j]);
+                    }
+                }
+                (Some(j), _) => {
+                    isolations.push((t, j, d.alpha_hat[j]));
+                    fits.push((d.alpha_fit[j], 1.0));
+                }
+                _ => {}
+            }
+            match (d.payload_change_s, payload_changes.last_mut()) {
+                (Some(tc), Some(p)) if p.0 == tc => p.1 = d.payload_kg,
+                (Some(tc), _) => payload_changes.push((tc, d.payload_kg)),
+                _ => {}
+            }
+            last = d;
+            if let Some(c) = comp.as_mut() {
+                c.update(t, &d);
+            }
+        }
         ctl.step(t, plant.q(), plant.qd(), &mut tau[..n], &mut q_ref[..n]);
-        if let Some(c) = c {
-            for j in 0..n {
-                tau[j] *= c[j];
-                comp_peak[j] = comp_peak[j].max(c[j]);
+        if let Some(c) = comp.as_mut() {
+            c.apply(&mut tau[..n]);
+            for (j, &f) in c.comp().iter().enumerate() {
+                comp_peak[j] = comp_peak[j].max(f);
                 if cfg.trace {
-                    trace.comp[j].push(c[j]);
+                    trace.comp[j].push(f);
                 }
             }
         }
@@ -268,6 +276,7 @@ pub fn run_robot_probed(
             comp_peak: comp_peak[..n].to_vec(),
             payload_changes,
             fits,
+            guard_ticks: comp.as_ref().map_or((0, 0), |c| c.guard_ticks()),
         }),
         trace: cfg.trace.then(|| {
             trace.r.retain(|r| !r.is_empty());

@@ -8,7 +8,7 @@ use crate::robot_cli::{load, ModelArgs};
 use anyhow::{bail, Context};
 use controller::robot_law::{RobotGains, RobotTrajectory};
 use fdi::robot_observer::RobotObserverModel;
-use ftc::robot_comp::RobotCompConfig;
+use ftc::robot_comp::{RobotCompConfig, RobotGuardConfig};
 use plant::robot_plant::{JointFault, RobotPlantConfig, TipPayload};
 use robot::{JointKind, Robot};
 use sim::robot_calibrate::{calibrate_observer, calibrate_observer_on};
@@ -56,6 +56,10 @@ pub struct SimArgs {
     /// Compensate the isolated joint's torque loss (τ_j / (1 − α̂_j), ramped); needs --fdi.
     #[arg(long)]
     pub comp: bool,
+    /// Guard the compensation: an isolation acts only while f̂ = α̂·τ fits its missing torque
+    /// (R² ≥ 0.9), and a compensated command stops at 90 % of the effort limit.
+    #[arg(long)]
+    pub guard: bool,
     /// Use the diagnosis model in FILE (written by --save-model) instead of fitting bands; it
     /// must name this robot, URDF and rate.
     #[arg(long, value_name = "FILE")]
@@ -234,7 +238,13 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
                 .check(&robot, a.rate)
                 .map_err(|e| anyhow::anyhow!("--payload-max: {e}"))?;
             cfg.fdi = Some(model);
-            cfg.comp = a.comp.then(RobotCompConfig::default);
+            if a.guard && !a.comp {
+                bail!("--guard guards the compensation: add --comp");
+            }
+            cfg.comp = a.comp.then(|| RobotCompConfig {
+                guard: a.guard.then(RobotGuardConfig::default),
+                ..Default::default()
+            });
         }
         Some(m @ ("manfis" | "cusum")) => bail!(
             "--fdi {m}: a two-joint method of the paper's arm; on an n-joint robot use \
@@ -407,6 +417,13 @@ fn render_diagnosis(
         let _ = writeln!(
             s,
             "  payload change recognized at {t:.3} s: the arm now carries {kg:.3} kg (no joint isolated)"
+        );
+    }
+    if let Some(RobotCompConfig { guard: Some(_), .. }) = cfg.comp {
+        let _ = writeln!(
+            s,
+            "  guard: isolations held back {} ticks (fit R² < 0.9), commands bounded {} ticks",
+            d.guard_ticks.0, d.guard_ticks.1
         );
     }
     if cfg.comp.is_some() {

@@ -507,6 +507,19 @@ fn sim_recognizes_a_payload_and_refuses_bad_payload_values() {
         out.contains("comp peak per joint: 1.000 1.000 1.000 1.000 5.302 1.000 1.000"),
         "{out}"
     );
+    // The guard holds the badly fitting isolation back part of the time: a lower peak.
+    a.push("--guard");
+    let out = String::from_utf8_lossy(&supervisor(&a).stdout).to_string();
+    assert!(
+        out.contains(
+            "guard: isolations held back 2634 ticks (fit R² < 0.9), commands bounded 0 ticks"
+        ),
+        "{out}"
+    );
+    assert!(
+        out.contains("comp peak per joint: 1.000 1.000 1.000 1.000 3.026 1.000 1.000"),
+        "{out}"
+    );
     refusals(
         &base,
         &[
@@ -519,6 +532,10 @@ fn sim_recognizes_a_payload_and_refuses_bad_payload_values() {
             (
                 vec!["--fdi", "observer", "--payload-max", "-1"],
                 "payload_max_kg = -1 is not a mass",
+            ),
+            (
+                vec!["--fdi", "observer", "--guard"],
+                "--guard guards the compensation: add --comp",
             ),
         ],
     );
