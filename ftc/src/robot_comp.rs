@@ -310,7 +310,10 @@ mod tests {
     #[test]
     fn the_guard_waits_for_a_fit_that_holds_and_bounds_the_command() {
         let cfg = RobotCompConfig {
-            guard: Some(RobotGuardConfig::default()),
+            guard: Some(RobotGuardConfig {
+                settle_s: 0.2,
+                ..Default::default()
+            }),
             ..Default::default()
         };
         let mut c = RobotComp::new(7, 1000.0, cfg, &[87.0; 7]).unwrap();
