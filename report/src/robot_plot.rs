@@ -15,7 +15,7 @@ use std::path::Path;
 const W: u32 = 1600;
 const H: u32 = 1100;
 const FONT: &str = "sans-serif";
-const LEGEND_W: u32 = 300;
+const LEGEND_W: u32 = 340;
 /// tab10: distinguishable for up to 8 joints.
 const COLORS: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
@@ -248,7 +248,7 @@ fn legend(side: &Area, p: &RobotPlotInput) -> Result<()> {
         for (t, j, a) in &d.isolations {
             ev.push((
                 RGBColor(0, 140, 0).stroke_width(3),
-                format!("joint {} isolated {t:.3} s, α̂ {a:.3}", j + 1),
+                format!("joint {} isolated {t:.3} s, est. α {a:.3}", j + 1),
             ));
         }
         for (t, kg) in &d.payload_changes {
