@@ -8,5 +8,6 @@ pub mod mcap;
 pub mod metrics;
 pub mod plots;
 pub mod record;
+pub mod robot_bag;
 pub mod robot_plot;
 pub mod ros2;

@@ -201,13 +201,25 @@ pub fn encode_joint_state(
     effort: &[f64; 2],
     buf: &mut Vec<u8>,
 ) -> Result<(), Ros2Error> {
+    encode_joint_state_of(stamp_ns, &JOINT_NAMES, q, qd, effort, buf)
+}
+
+/// Any arm's joint state (one name and value per joint) as a `JointState` body, into `buf`.
+pub fn encode_joint_state_of(
+    stamp_ns: u64,
+    names: &[&str],
+    q: &[f64],
+    qd: &[f64],
+    effort: &[f64],
+    buf: &mut Vec<u8>,
+) -> Result<(), Ros2Error> {
     encode(
         &JointStateRef {
             header: HeaderRef {
                 stamp: Time::from_ns(stamp_ns),
                 frame_id: FRAME_ID,
             },
-            name: &JOINT_NAMES,
+            name: names,
             position: q,
             velocity: qd,
             effort,
@@ -218,13 +230,19 @@ pub fn encode_joint_state(
 
 /// A torque command as a `Float64MultiArray` body, into `buf` (cleared first).
 pub fn encode_effort_command(tau: &[f64; 2], buf: &mut Vec<u8>) -> Result<(), Ros2Error> {
+    encode_effort_command_of(tau, buf)
+}
+
+/// Any arm's torque command (one entry per joint) as a `Float64MultiArray` body, into `buf`.
+pub fn encode_effort_command_of(tau: &[f64], buf: &mut Vec<u8>) -> Result<(), Ros2Error> {
+    let n = tau.len() as u32;
     encode(
         &MultiArrayRef {
             layout: LayoutRef {
                 dim: &[DimRef {
                     label: COMMAND_DIM,
-                    size: 2,
-                    stride: 2,
+                    size: n,
+                    stride: n,
                 }],
                 data_offset: 0,
             },

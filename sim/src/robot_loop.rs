@@ -43,6 +43,13 @@ pub struct RobotTrace {
     pub r: Vec<Vec<f64>>,
     /// The compensation factor in force (empty without `comp`).
     pub comp: Vec<Vec<f64>>,
+    /// The measured state at the tick (rad or m, rad/s or m/s).
+    pub q: Vec<Vec<f64>>,
+    pub qd: Vec<Vec<f64>>,
+    /// The command sent for the tick, after any compensation (N·m or N).
+    pub tau: Vec<Vec<f64>>,
+    /// The torque the drives delivered over the tick (after the limit and the faults).
+    pub effort: Vec<Vec<f64>>,
 }
 
 /// What the diagnosis did over a run.
@@ -196,6 +203,10 @@ pub fn run_robot_probed(
         e: (0..n).map(|_| Vec::with_capacity(cap)).collect(),
         r: (0..n).map(|_| Vec::with_capacity(cap)).collect(),
         comp: (0..n).map(|_| Vec::with_capacity(cap)).collect(),
+        q: (0..n).map(|_| Vec::with_capacity(cap)).collect(),
+        qd: (0..n).map(|_| Vec::with_capacity(cap)).collect(),
+        tau: (0..n).map(|_| Vec::with_capacity(cap)).collect(),
+        effort: (0..n).map(|_| Vec::with_capacity(cap)).collect(),
     };
     let start = std::time::Instant::now();
     for k in 0..ticks {
@@ -250,6 +261,12 @@ pub fn run_robot_probed(
             trace.t.push(t);
             for j in 0..n {
                 trace.e[j].push(e[j]);
+                trace.q[j].push(plant.q()[j]);
+                trace.qd[j].push(plant.qd()[j]);
+                trace.tau[j].push(tau[j]);
+                // What the drives delivered over the tick that ended here (0 before the first),
+                // as a joint state reports its effort.
+                trace.effort[j].push(plant.tau_applied()[j]);
                 if fdi.is_some() {
                     trace.r[j].push(last.r[j]);
                 }

@@ -79,6 +79,10 @@ pub struct SimArgs {
     /// the diagnosis keep the URDF's model).
     #[arg(long, value_name = "SEED")]
     pub instance: Option<u64>,
+    /// Write the run as a ROS 2 bag (MCAP): /joint_states and /effort_command with the URDF's
+    /// joint names, stamped in simulated time.
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<std::path::PathBuf>,
     /// Write a PNG of the run (tracking error, residual against its band, compensation, with the
     /// events) to FILE.
     #[arg(long, value_name = "FILE.png")]
@@ -252,7 +256,7 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
         ),
         Some(m) => bail!("--fdi '{m}': unknown; the n-joint method is 'observer'"),
     }
-    cfg.trace = a.plot.is_some();
+    cfg.trace = a.plot.is_some() || a.record.is_some();
     if !(0.0..1.0).contains(&a.mass_spread) {
         bail!("--mass-spread {} is outside [0, 1)", a.mass_spread);
     }
@@ -281,6 +285,14 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
     print!("{}", render(&robot, &cfg, &r));
     if let (Some(path), Some(trace)) = (&a.plot, &r.trace) {
         plot(path, &robot, &cfg, &r, trace)?;
+    }
+    if let (Some(path), Some(trace)) = (&a.record, &r.trace) {
+        let names: Vec<String> = robot.joints().iter().map(|j| j.name.clone()).collect();
+        let n = report::robot_bag::write_robot_bag(path, &names, trace)?;
+        println!(
+            "recording: {} ({n} joint states, a ROS 2 bag)",
+            path.display()
+        );
     }
     if let (Some(note), Some(d)) = (fitted, &r.diagnosis) {
         print!("{}", render_diagnosis(&robot, &cfg, d, &note));

@@ -1,0 +1,97 @@
+//! An n-joint in-process run (`supervisor robot sim --record FILE.mcap`) as a ROS 2 bag: the same
+//! standard topics as the stack's recording.mcap, for any arm's joints, so that `rosbags`,
+//! `ros2 bag` or Foxglove open it.
+//!
+//! - `/joint_states` (`sensor_msgs/msg/JointState`): the URDF's joint names, the measured
+//!   position and velocity at each tick, and as effort what the drives delivered over the tick
+//!   that ended there;
+//! - `/effort_command` (`std_msgs/msg/Float64MultiArray`): the command sent for the tick.
+//!
+//! Stamps are the run's simulated time (ns from 0), not wall time: the run is not in real time.
+
+use crate::ros2;
+use anyhow::{Context, Result};
+use sim::robot_loop::RobotTrace;
+use std::collections::BTreeMap;
+use std::io::BufWriter;
+use std::path::Path;
+
+/// Writes `trace` to `path`; returns the messages written per topic.
+pub fn write_robot_bag(path: &Path, joint_names: &[String], trace: &RobotTrace) -> Result<u64> {
+    let n = joint_names.len();
+    if trace.q.len() != n || trace.tau.len() != n {
+        anyhow::bail!(
+            "the trace has {} joints, the robot {n} names",
+            trace.q.len()
+        );
+    }
+    let file =
+        std::fs::File::create(path).with_context(|| format!("cannot create {}", path.display()))?;
+    let mut w = ::mcap::WriteOptions::new()
+        .compression(Some(::mcap::Compression::Zstd))
+        .profile("ros2")
+        .create(BufWriter::new(file))?;
+    let meta = BTreeMap::from([("offered_qos_profiles".to_string(), String::new())]);
+    let js = w.add_schema(
+        ros2::JOINT_STATE_TYPE,
+        "ros2msg",
+        ros2::JOINT_STATE_MSGDEF.as_bytes(),
+    )?;
+    let js = w.add_channel(js, ros2::JOINT_STATES, "cdr", &meta)?;
+    let ec = w.add_schema(
+        ros2::FLOAT64_MULTI_ARRAY_TYPE,
+        "ros2msg",
+        ros2::FLOAT64_MULTI_ARRAY_MSGDEF.as_bytes(),
+    )?;
+    let ec = w.add_channel(ec, ros2::EFFORT_COMMAND, "cdr", &meta)?;
+    let names: Vec<&str> = joint_names.iter().map(|s| s.as_str()).collect();
+    let (mut q, mut qd, mut eff, mut tau) =
+        (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut buf = Vec::new();
+    for (k, t) in trace.t.iter().enumerate() {
+        for j in 0..n {
+            q[j] = trace.q[j][k];
+            qd[j] = trace.qd[j][k];
+            eff[j] = trace.effort[j][k];
+            tau[j] = trace.tau[j][k];
+        }
+        let stamp = (t * 1e9).round() as u64;
+        let header = |channel_id, sequence| ::mcap::records::MessageHeader {
+            channel_id,
+            sequence,
+            log_time: stamp,
+            publish_time: stamp,
+        };
+        ros2::encode_joint_state_of(stamp, &names, &q, &qd, &eff, &mut buf)?;
+        w.write_to_known_channel(&header(js, k as u32), &buf)?;
+        ros2::encode_effort_command_of(&tau, &mut buf)?;
+        w.write_to_known_channel(&header(ec, k as u32), &buf)?;
+    }
+    w.finish()?;
+    Ok(trace.t.len() as u64)
+}
+
+/// Reads the `/joint_states` and `/effort_command` of such a bag back with this crate's own
+/// decoder: (stamps ns, joint states, commands), in file order.
+pub fn read_robot_bag(
+    path: &Path,
+) -> Result<(
+    Vec<u64>,
+    Vec<ros2::JointState>,
+    Vec<ros2::Float64MultiArray>,
+)> {
+    let data = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let (mut stamps, mut states, mut commands) = (Vec::new(), Vec::new(), Vec::new());
+    for m in ::mcap::MessageStream::new(&data)? {
+        let m = m?;
+        match m.channel.topic.as_str() {
+            ros2::JOINT_STATES => {
+                stamps.push(m.log_time);
+                states.push(ros2::decode_joint_state(&m.data)?);
+            }
+            ros2::EFFORT_COMMAND => commands.push(ros2::decode_float64_multi_array(&m.data)?),
+            _ => {}
+        }
+    }
+    Ok((stamps, states, commands))
+}
