@@ -12,7 +12,6 @@ use sim::robot_loop::{run_robot, RobotLoopConfig, RobotRun};
 mod common;
 use common::{loop_config, robot, Arm, PANDA, UR5};
 
-const CAL_SEEDS: [u64; 5] = [2, 3, 4, 5, 6];
 const DURATION_S: f64 = 12.0;
 const FAULT_S: f64 = 5.0;
 
@@ -23,20 +22,9 @@ fn config(arm: &Arm, seed: u64, faults: Vec<JointFault>) -> RobotLoopConfig {
 }
 
 fn calibrated(arm: &Arm) -> RobotObserverModel {
-    let r = robot(arm);
-    let base = RobotObserverModel::uncalibrated(&r, arm.rate_hz);
-    let c = calibrate_observer(
-        &r,
-        &r,
-        &config(arm, 1, vec![]),
-        &base,
-        &CAL_SEEDS,
-        0.5,
-        0.05,
-    )
-    .unwrap();
-    eprintln!("{} bands {:.3?}", arm.name, c.model.bands);
-    c.model
+    let m = common::nominal_bands(arm);
+    eprintln!("{} bands {:.3?}", arm.name, m.bands);
+    m
 }
 
 fn run(

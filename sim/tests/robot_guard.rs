@@ -3,28 +3,11 @@
 
 use fdi::robot_observer::RobotObserverModel;
 use ftc::robot_comp::{RobotCompConfig, RobotGuardConfig};
-use plant::robot_plant::{JointFault, TipPayload};
-use sim::robot_calibrate::calibrate_observer;
+use plant::robot_plant::TipPayload;
 use sim::robot_loop::{run_robot, RobotRun};
 
 mod common;
 use common::{loop_config, robot, Arm, PANDA, UR5};
-
-fn bands(arm: &Arm) -> RobotObserverModel {
-    let r = robot(arm);
-    let base = RobotObserverModel::uncalibrated(&r, arm.rate_hz);
-    calibrate_observer(
-        &r,
-        &r,
-        &loop_config(arm, 1, 12.0, None),
-        &base,
-        &[2, 3, 4, 5, 6],
-        0.5,
-        0.05,
-    )
-    .unwrap()
-    .model
-}
 
 /// rule: None = no comp; Some(false) raw comp; Some(true) guarded.
 fn run(
@@ -35,14 +18,7 @@ fn run(
     rule: Option<bool>,
 ) -> RobotRun {
     let mut cfg = loop_config(arm, 1, 12.0, Some(5.0));
-    cfg.plant.faults = fault
-        .map(|(joint, alpha)| JointFault {
-            joint,
-            alpha,
-            start_s: 5.0,
-        })
-        .into_iter()
-        .collect();
+    cfg.plant.faults = common::faults(fault, 5.0);
     cfg.plant.payload = payload.then_some(TipPayload {
         mass_kg: 0.2 * arm.rated_kg,
         com: [0.0; 3],
@@ -67,7 +43,7 @@ fn total(r: &RobotRun) -> f64 {
 /// payload hypothesis, which isolates a healthy joint: `expected` = (raw RMS / none, raw comp
 /// peak, guarded RMS / none, guarded comp peak, ticks held), measured, ±5e-4.
 fn guard_costs_nothing_on_real_losses(arm: &Arm, expected: (f64, f64, f64, f64, u64)) {
-    let m = bands(arm);
+    let m = common::nominal_bands(arm);
     for j in 0..arm.home.len() {
         for alpha in [0.2, 0.5] {
             let none = total(&run(arm, &m, Some((j, alpha)), false, None));

@@ -7,7 +7,6 @@
 use fdi::robot_observer::RobotObserverModel;
 use ftc::robot_comp::RobotCompConfig;
 use plant::robot_plant::{JointFault, TipPayload};
-use sim::robot_calibrate::calibrate_observer;
 use sim::robot_loop::{run_robot, DiagnosisRun, RobotLoopConfig};
 
 mod common;
@@ -20,22 +19,6 @@ fn payload_kg(arm: &Arm) -> f64 {
 
 fn config(arm: &Arm, seed: u64, duration_s: f64) -> RobotLoopConfig {
     loop_config(arm, seed, duration_s, None)
-}
-
-fn bands(arm: &Arm) -> RobotObserverModel {
-    let r = robot(arm);
-    let base = RobotObserverModel::uncalibrated(&r, arm.rate_hz);
-    calibrate_observer(
-        &r,
-        &r,
-        &config(arm, 1, 12.0),
-        &base,
-        &[2, 3, 4, 5, 6],
-        0.5,
-        0.05,
-    )
-    .unwrap()
-    .model
 }
 
 struct Case {
@@ -113,7 +96,7 @@ fn isolated(d: &DiagnosisRun) -> Vec<(usize, f64)> {
 /// rests on (the UR5's +15 % from comp, the mass 1.5–2.4 % low).
 fn payload_is_not_a_fault(arm: &Arm, expected: (usize, f64, f64, f64, f64, f64)) {
     let (joint, a_hat, fit, comp_ratio, change_s, kg) = expected;
-    let m = bands(arm);
+    let m = common::nominal_bands(arm);
     let (off, rms_off) = run(arm, &m, case(Some(5.0), None, 0.0));
     eprintln!("{} payload, hypothesis off: {}", arm.name, fmt(&off));
     let got = isolated(&off);
@@ -186,7 +169,7 @@ fn the_ur5_takes_its_payload_for_a_payload_with_the_hypothesis_and_for_a_fault_w
 /// tests/robot_diagnosis.rs), and 10 held-out healthy runs raise nothing.
 fn faults_still_isolate(arm: &Arm, after_payload: (f64, f64, f64), isolations: &[Option<u64>]) {
     let (change_s, kg, a_hat) = after_payload;
-    let m = bands(arm);
+    let m = common::nominal_bands(arm);
     let c = Case {
         duration_s: 14.0,
         ..case(Some(4.0), Some((3, 0.5, 8.0)), arm.rated_kg)

@@ -7,7 +7,7 @@
 use fdi::robot_observer::RobotObserverModel;
 use plant::robot_plant::JointFault;
 use robot::Robot;
-use sim::robot_calibrate::{calibrate_observer, calibrate_observer_on};
+use sim::robot_calibrate::calibrate_observer_on;
 use sim::robot_loop::{run_robot, DiagnosisRun, RobotLoopConfig};
 use sim::robot_population::{draw, Instance};
 
@@ -29,14 +29,7 @@ fn run(
 ) -> DiagnosisRun {
     let mut cfg = config(arm, seed);
     cfg.fdi = Some(m.clone());
-    cfg.plant.faults = fault
-        .map(|(joint, alpha)| JointFault {
-            joint,
-            alpha,
-            start_s: 5.0,
-        })
-        .into_iter()
-        .collect();
+    cfg.plant.faults = common::faults(fault, 5.0);
     run_robot(truth.clone(), common::robot(arm), &cfg)
         .unwrap()
         .diagnosis
@@ -121,10 +114,7 @@ fn both_bands(arm: &Arm) -> (Score, Score) {
     let nominal = common::robot(arm);
     let base = RobotObserverModel::uncalibrated(&nominal, arm.rate_hz);
     let cfg = config(arm, 1);
-    let nominal_bands =
-        calibrate_observer(&nominal, &nominal, &cfg, &base, &[2, 3, 4, 5, 6], 0.5, 0.05)
-            .unwrap()
-            .model;
+    let nominal_bands = common::nominal_bands(arm);
     let train = instances(arm, 100..=119);
     let runs: Vec<(&Robot, u64)> = train
         .iter()

@@ -6,8 +6,10 @@
 
 use controller::robot_law::{RobotGains, RobotTrajectory};
 use controller::Gains;
-use plant::robot_plant::RobotPlantConfig;
+use fdi::robot_observer::RobotObserverModel;
+use plant::robot_plant::{JointFault, RobotPlantConfig};
 use robot::{Options, Robot};
+use sim::robot_calibrate::calibrate_observer;
 use sim::robot_loop::RobotLoopConfig;
 
 pub struct Arm {
@@ -70,4 +72,27 @@ pub fn loop_config(arm: &Arm, seed: u64, duration_s: f64, split_s: Option<f64>) 
         comp: None,
         trace: false,
     }
+}
+
+/// The diagnosis's bands fitted on the URDF's arm: healthy 12 s runs under uncertainty seeds
+/// 2–6 (the watched runs use seed 1 or held-out ones), the CLI's margin 0.5 and floor 0.05 N·m.
+pub fn nominal_bands(arm: &Arm) -> RobotObserverModel {
+    let r = robot(arm);
+    let base = RobotObserverModel::uncalibrated(&r, arm.rate_hz);
+    let cfg = loop_config(arm, 1, 12.0, None);
+    calibrate_observer(&r, &r, &cfg, &base, &[2, 3, 4, 5, 6], 0.5, 0.05)
+        .unwrap()
+        .model
+}
+
+/// One torque loss (0-based joint, α) from `start_s`, or none.
+pub fn faults(fault: Option<(usize, f64)>, start_s: f64) -> Vec<JointFault> {
+    fault
+        .map(|(joint, alpha)| JointFault {
+            joint,
+            alpha,
+            start_s,
+        })
+        .into_iter()
+        .collect()
 }
