@@ -6,9 +6,10 @@
 //! model cannot explain through the lag K_O/(s + K_O), one component per joint.
 //!
 //! Ṁq̇ is the derivative of M along the motion: a central difference of two CRBAs at q ± δ·q̇
-//! (δ = [`MDOT_STEP_S`]). Its truncation error is O(δ²) and its round-off O(ε/δ), both near 1e-10
-//! of M's scale, orders below any torque a fault takes away; the exact alternative (the Coriolis
-//! matrix by a Christoffel pass over the tree) costs more code for no residual the detector sees.
+//! (δ = [`MDOT_STEP_S`]). Its truncation error is O(δ²) and its round-off O(ε/δ); on the paper's
+//! arm the residual agrees with the closed form's within 1e-7 of its scale (the test below), far
+//! below any torque a fault takes away. The exact alternative (the Coriolis matrix by a
+//! Christoffel pass over the tree) costs more code for no residual the detector sees.
 //! The τ-free part is evaluated once per tick and kept for the next tick's trapezoid, so a tick
 //! costs two CRBAs, one RNEA and one more CRBA for p.
 

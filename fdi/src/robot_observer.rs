@@ -406,9 +406,8 @@ impl RobotObserver {
         if let Some(dm) = payload {
             // The window's estimate now; then a fit over alpha_tau_s from fresh sums. The
             // payload's residual rose from the pick-up through K_O's lag while r_u had been
-            // running all along, so the window's ticks read a fraction of the mass (a 1 s fit
-            // that kept them read 4–5 % low on the Panda and the UR5); 0.1 s after the alarm
-            // that lag has decayed to e^(−K_O·0.1).
+            // running all along, so the window's ticks read a fraction of the mass; 0.1 s after
+            // the alarm that lag has decayed to e^(−K_O·0.1).
             self.out.payload_kg = self.payload_base + dm;
             self.hyp = Hypotheses::default();
             self.out.alarm = false;

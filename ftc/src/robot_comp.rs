@@ -40,11 +40,9 @@ impl Default for RobotCompConfig {
 pub struct RobotGuardConfig {
     /// The fit's R² below which an isolation does not act.
     pub min_fit: f64,
-    /// How long after an isolation it may act (s). 0 by default: 0.2 s raised the RMS ratio
-    /// over none of the real losses in sim/tests/robot_guard.rs by up to 0.13 (Panda) and 0.17
-    /// (UR5), measured once, since the compensation's first moments matter most; the fit's R²,
-    /// near 1 for whatever its first ticks fit, drops within a second where the isolation is
-    /// wrong.
+    /// How long after an isolation it may act (s). 0 by default: a wait delays the compensation
+    /// of every real loss, whose first moments matter most, while the fit's R² (near 1 for
+    /// whatever its first ticks fit) drops within a second where the isolation is wrong.
     pub settle_s: f64,
     /// The fraction of the effort limit compensation may push a command to.
     pub effort_margin: f64,

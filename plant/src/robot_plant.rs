@@ -127,8 +127,6 @@ pub struct RobotPlant {
     substeps: u32,
     unc: Uncertainty,
     friction: bool,
-    damping: [f64; MAX_JOINTS],
-    coulomb: [f64; MAX_JOINTS],
     effort: [f64; MAX_JOINTS],
     /// Per joint (start, α); α = 0 for a healthy joint.
     faults: [(f64, f64); MAX_JOINTS],
@@ -168,7 +166,6 @@ impl RobotPlant {
         let mut qd = [0.0; MAX_JOINTS];
         qd[..cfg.qd0.len()].copy_from_slice(&cfg.qd0);
         let mut q = [0.0; MAX_JOINTS];
-        let (mut damping, mut coulomb) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
         let mut effort = [f64::INFINITY; MAX_JOINTS];
         for (i, j) in robot.joints().iter().enumerate() {
             let q0 = cfg.q0[i];
@@ -183,8 +180,6 @@ impl RobotPlant {
                 });
             }
             q[i] = q0;
-            damping[i] = j.damping;
-            coulomb[i] = j.friction;
             effort[i] = j.effort_limit.unwrap_or(f64::INFINITY);
         }
         let mut faults = [(f64::INFINITY, 0.0); MAX_JOINTS];
@@ -240,8 +235,6 @@ impl RobotPlant {
             substeps: cfg.substeps,
             unc,
             friction: cfg.friction,
-            damping,
-            coulomb,
             effort,
             faults,
             q,
@@ -301,7 +294,7 @@ impl RobotPlant {
         let mut tau = [0.0; MAX_JOINTS];
         for j in 0..n {
             let f = if self.friction {
-                self.damping[j] * qd[j] + self.coulomb[j] * (qd[j] / COULOMB_SMOOTHING).tanh()
+                self.robot.joints()[j].friction_torque(qd[j])
             } else {
                 0.0
             };
