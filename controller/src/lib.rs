@@ -5,6 +5,7 @@
 pub mod law;
 pub mod process;
 pub mod robot_law;
+pub mod robot_process;
 pub mod trajectory;
 
 pub use law::{ControllerCore, Gains};

@@ -6,12 +6,17 @@ use controller::process::{self, ControllerProcessConfig};
 use controller::{Gains, Trajectory};
 use node::cli::CommonArgs;
 
+mod robot_cmd;
+
 #[derive(Debug, Parser)]
 #[command(
     name = "controller",
-    about = "Computed-torque PID of eq. (3) as an event-driven iceoryx2 process"
+    about = "Computed-torque PID of eq. (3) as an event-driven iceoryx2 process",
+    args_conflicts_with_subcommands = true
 )]
 struct Args {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
     #[command(flatten)]
     common: CommonArgs,
     /// Reference: shape:amp:omega[:phase] for joint 1, then joint 2 (default: eq. 10).
@@ -31,8 +36,17 @@ struct Args {
     kv: Option<[f64; 2]>,
 }
 
+#[derive(Debug, clap::Subcommand)]
+enum Cmd {
+    /// Any URDF arm's computed-torque PID at the run's rate (wire contract v3).
+    Robot(Box<robot_cmd::RobotArgs>),
+}
+
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
+    if let Some(Cmd::Robot(r)) = &a.cmd {
+        return robot_cmd::run(r);
+    }
     a.common.setup("controller").map_err(anyhow::Error::msg)?;
     let trajectory = Trajectory::parse(&a.trajectory).map_err(anyhow::Error::msg)?;
     let mut gains = Gains::preset(&a.gains).ok_or_else(|| {

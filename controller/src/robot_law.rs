@@ -204,6 +204,15 @@ impl RobotCtPid {
         &self.trajectory
     }
 
+    /// New gains from the next step on (the supervisor's, checked by the receiver); the
+    /// integral carries over, as in the two-joint law's gain schedule.
+    pub fn set_gains(&mut self, kp: &[f64], ki: &[f64], kv: &[f64]) {
+        let n = self.n;
+        self.kp[..n].copy_from_slice(&kp[..n]);
+        self.ki[..n].copy_from_slice(&ki[..n]);
+        self.kv[..n].copy_from_slice(&kv[..n]);
+    }
+
     /// The torque for the state measured at time t; `q_ref` receives the reference.
     pub fn step(&mut self, t: f64, q: &[f64], qd: &[f64], tau: &mut [f64], q_ref: &mut [f64]) {
         let n = self.n;

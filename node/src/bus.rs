@@ -642,7 +642,10 @@ stamped!(
     ipc_types::GainsSample,
     ipc_types::FaultCommand,
     ipc_types::ControlRequest,
-    ipc_types::ControlResponse
+    ipc_types::ControlResponse,
+    ipc_types::StateSampleV3,
+    ipc_types::TorqueSampleV3,
+    ipc_types::GainsSampleV3
 );
 
 /// iceoryx2 logs at Info by default, and warns about a missing config file on every start; keep

@@ -12,6 +12,7 @@ pub mod noise;
 pub mod process;
 pub mod profile;
 pub mod robot_plant;
+pub mod robot_process;
 pub mod safety;
 pub mod sensing;
 pub mod sim;

@@ -8,6 +8,8 @@ use plant::{limits, PlantConfig};
 use std::sync::LazyLock;
 use std::time::Duration;
 
+mod robot_cmd;
+
 /// The defaults of the pair options, in the form `parse_pair` reads (from `PlantConfig`, the one
 /// source of the plant's defaults).
 static Q0_DEFAULT: LazyLock<String> = LazyLock::new(|| pair_arg(PlantConfig::default().q0));
@@ -20,9 +22,12 @@ fn pair_arg(v: [f64; 2]) -> String {
 #[derive(Debug, Parser)]
 #[command(
     name = "plant",
-    about = "Two-link arm of eq. (6) as an iceoryx2 process that owns the 100 Hz tick"
+    about = "Two-link arm of eq. (6) as an iceoryx2 process that owns the 100 Hz tick",
+    args_conflicts_with_subcommands = true
 )]
 struct Args {
+    #[command(subcommand)]
+    cmd: Option<Cmd>,
     #[command(flatten)]
     common: CommonArgs,
     /// Seed of the eq. (8) uncertainty.
@@ -73,6 +78,12 @@ struct Args {
     faults: Vec<(u32, f64, f64)>,
 }
 
+#[derive(Debug, clap::Subcommand)]
+enum Cmd {
+    /// Any URDF arm at the run's rate (wire contract v3).
+    Robot(Box<robot_cmd::RobotArgs>),
+}
+
 fn parse_fault(s: &str) -> Result<(u32, f64, f64), String> {
     let f: Vec<&str> = s.split(':').collect();
     if f.len() != 3 {
@@ -92,6 +103,9 @@ fn parse_fault(s: &str) -> Result<(u32, f64, f64), String> {
 
 fn main() -> anyhow::Result<()> {
     let a = Args::parse();
+    if let Some(Cmd::Robot(r)) = &a.cmd {
+        return robot_cmd::run(r);
+    }
     a.common.setup("plant").map_err(anyhow::Error::msg)?;
     limits::uncertainty(a.uncertainty).map_err(|e| anyhow::anyhow!("--uncertainty {e}"))?;
     limits::substeps(a.substeps).map_err(|e| anyhow::anyhow!("--substeps {e}"))?;

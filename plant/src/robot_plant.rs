@@ -41,6 +41,44 @@ pub struct TipPayload {
     pub start_s: f64,
 }
 
+impl JointFault {
+    /// `JOINT:ALPHA@T` with the joint 1-based, as a user names it (e.g. `4:0.5@3`).
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let bad = || format!("fault '{s}' is not JOINT:ALPHA@T (e.g. 4:0.5@3)");
+        let (ja, t) = s.split_once('@').ok_or_else(bad)?;
+        let (j, a) = ja.split_once(':').ok_or_else(bad)?;
+        let joint: usize = j.parse().ok().filter(|j| *j >= 1).ok_or_else(bad)?;
+        Ok(Self {
+            joint: joint - 1,
+            alpha: a.parse().ok().ok_or_else(bad)?,
+            start_s: t.parse().ok().ok_or_else(bad)?,
+        })
+    }
+
+    /// The inverse of [`Self::parse`], bit for bit.
+    pub fn to_arg(&self) -> String {
+        format!("{}:{:?}@{:?}", self.joint + 1, self.alpha, self.start_s)
+    }
+}
+
+impl TipPayload {
+    /// `KG@T`: a point mass at the tip frame's origin from time T (s).
+    pub fn parse(s: &str) -> Result<Self, String> {
+        let bad = || format!("payload '{s}' is not KG@T (e.g. 0.6@5)");
+        let (m, t) = s.split_once('@').ok_or_else(bad)?;
+        Ok(Self {
+            mass_kg: m.parse().ok().ok_or_else(bad)?,
+            com: [0.0; 3],
+            start_s: t.parse().ok().ok_or_else(bad)?,
+        })
+    }
+
+    /// The inverse of [`Self::parse`] for a payload at the tip frame's origin.
+    pub fn to_arg(&self) -> String {
+        format!("{:?}@{:?}", self.mass_kg, self.start_s)
+    }
+}
+
 #[derive(Debug, Clone, PartialEq)]
 pub struct RobotPlantConfig {
     /// Tick rate (Hz): the torque is held for one period.
@@ -262,6 +300,13 @@ impl RobotPlant {
     }
     pub fn tick(&self) -> u64 {
         self.tick
+    }
+    /// The fault factor α in force per joint at [`Self::time`] (0: healthy), as ground truth.
+    pub fn fault_alpha(&self, out: &mut [f64]) {
+        let t = self.time();
+        for (o, &(start, alpha)) in out.iter_mut().zip(&self.faults[..self.n]) {
+            *o = if t >= start { alpha } else { 0.0 };
+        }
     }
     /// The time at the start of the next tick (s).
     pub fn time(&self) -> f64 {

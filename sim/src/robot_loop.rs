@@ -91,28 +91,36 @@ pub struct RobotRun {
     pub trace: Option<RobotTrace>,
 }
 
-struct Acc {
+/// RMS and peak of the tracking error as ticks come: one accumulation for the in-process loop
+/// and the multiprocess run (`supervisor robot run`), so their figures agree to the bit.
+pub struct TrackingAcc {
     sq: [f64; MAX_JOINTS],
     peak: [f64; MAX_JOINTS],
     ticks: u64,
 }
 
-impl Acc {
-    fn new() -> Self {
+impl Default for TrackingAcc {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl TrackingAcc {
+    pub fn new() -> Self {
         Self {
             sq: [0.0; MAX_JOINTS],
             peak: [0.0; MAX_JOINTS],
             ticks: 0,
         }
     }
-    fn add(&mut self, e: &[f64]) {
+    pub fn add(&mut self, e: &[f64]) {
         for (j, e) in e.iter().enumerate() {
             self.sq[j] += e * e;
             self.peak[j] = self.peak[j].max(e.abs());
         }
         self.ticks += 1;
     }
-    fn done(&self, n: usize) -> Tracking {
+    pub fn done(&self, n: usize) -> Tracking {
         let k = self.ticks.max(1) as f64;
         Tracking {
             rms: (0..n).map(|j| (self.sq[j] / k).sqrt()).collect(),
@@ -188,7 +196,7 @@ pub fn run_robot_probed(
     }
     let mut plant = RobotPlant::new(truth, &pc).map_err(|e| e.to_string())?;
     let ticks = (cfg.duration_s * cfg.plant.rate_hz).round() as u64;
-    let (mut before, mut after) = (Acc::new(), Acc::new());
+    let (mut before, mut after) = (TrackingAcc::new(), TrackingAcc::new());
     let (mut tau, mut q_ref, mut e) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
     let mut tau_peak = [0.0f64; MAX_JOINTS];
     let mut comp_peak = [1.0f64; MAX_JOINTS];

@@ -6,6 +6,8 @@ pub mod config;
 pub mod ctl;
 pub mod replay;
 pub mod robot_cli;
+pub mod robot_run;
+pub mod robot_setup;
 pub mod robot_sim_cli;
 pub mod role;
 pub mod run;

@@ -5,44 +5,11 @@
 //! significant digits, so that any other tool can compare them bit for bit where it can.
 
 use anyhow::{bail, Context};
-use robot::{Options, Robot, Workspace, MAX_JOINTS};
+use robot::{Robot, Workspace, MAX_JOINTS};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-/// Which robot: a URDF file or a shipped robot's name, and the tip and gravity.
-#[derive(Debug, Clone, clap::Args)]
-pub struct ModelArgs {
-    /// A URDF file.
-    #[arg(
-        long,
-        value_name = "FILE",
-        conflicts_with = "robot",
-        required_unless_present = "robot"
-    )]
-    pub urdf: Option<PathBuf>,
-    /// A robot shipped with the project (paper-2link, panda, ur5), from any directory.
-    #[arg(long, value_name = "NAME")]
-    pub robot: Option<String>,
-    /// The chain's tip link (default: a shipped robot's own; for a file, the leaf with the
-    /// most movable joints from the root).
-    #[arg(long, value_name = "LINK")]
-    pub tip: Option<String>,
-    /// Gravity in the root frame, m/s² (default 0,0,-9.81).
-    #[arg(long, value_name = "X,Y,Z", value_parser = parse_gravity, allow_hyphen_values = true)]
-    pub gravity: Option<[f64; 3]>,
-}
-
-fn parse_gravity(s: &str) -> Result<[f64; 3], String> {
-    let v: Vec<f64> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|e| format!("'{s}' is not X,Y,Z: {e}"))?;
-    match v.as_slice() {
-        [x, y, z] if v.iter().all(|g| g.is_finite()) => Ok([*x, *y, *z]),
-        _ => Err(format!("'{s}' is not three finite numbers X,Y,Z")),
-    }
-}
+pub use node::robot_args::ModelArgs;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct TableArgs {
@@ -69,19 +36,13 @@ pub enum RobotCmd {
     /// The arm in the in-process closed loop (n-joint plant and CT-PID) at a rate up to 1 kHz,
     /// with the n-joint diagnosis and compensation, payloads and a plot of the run.
     Sim(Box<crate::robot_sim_cli::SimArgs>),
+    /// The arm as the multiprocess stack: the n-joint plant and controller processes over
+    /// iceoryx2 (wire contract v3), realtime at the rate or lockstep; report.json and a CSV.
+    Run(Box<crate::robot_run::RunArgs>),
 }
 
 pub fn load(m: &ModelArgs) -> anyhow::Result<Robot> {
-    let opts = Options {
-        tip: m.tip.clone(),
-        gravity: m.gravity.unwrap_or(robot::DEFAULT_GRAVITY),
-    };
-    let r = match (&m.urdf, &m.robot) {
-        (Some(path), _) => Robot::from_urdf_file(path, &opts)?,
-        (None, Some(name)) => Robot::shipped(name, &opts)?,
-        (None, None) => bail!("give --urdf FILE or --robot NAME"),
-    };
-    Ok(r)
+    m.load()
 }
 
 pub fn run(cmd: &RobotCmd) -> anyhow::Result<()> {
@@ -94,6 +55,7 @@ pub fn run(cmd: &RobotCmd) -> anyhow::Result<()> {
         RobotCmd::Fd(t) => table(t, Kind::Fd),
         RobotCmd::Mass(t) => table(t, Kind::Mass),
         RobotCmd::Sim(a) => crate::robot_sim_cli::run(a),
+        RobotCmd::Run(a) => crate::robot_run::run(a),
     }
 }
 

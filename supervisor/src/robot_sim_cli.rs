@@ -4,13 +4,11 @@
 //! fitted first on healthy runs of the same arm under other uncertainty seeds, and with `--comp`
 //! the compensation acting on its isolation.
 
-use crate::robot_cli::{load, ModelArgs};
-use anyhow::{bail, Context};
-use controller::robot_law::{RobotGains, RobotTrajectory};
+use crate::robot_setup::LoopArgs;
+use anyhow::bail;
 use fdi::robot_observer::RobotObserverModel;
 use ftc::robot_comp::{RobotCompConfig, RobotGuardConfig};
-use plant::robot_plant::{JointFault, RobotPlantConfig, TipPayload};
-use robot::{JointKind, Robot};
+use robot::Robot;
 use sim::robot_calibrate::{calibrate_observer, calibrate_observer_on};
 use sim::robot_loop::{run_robot, RobotLoopConfig};
 use sim::robot_population::draw;
@@ -19,33 +17,7 @@ use std::fmt::Write as _;
 #[derive(Debug, Clone, clap::Args)]
 pub struct SimArgs {
     #[command(flatten)]
-    pub model: ModelArgs,
-    /// Tick rate (Hz), 50 to 1000.
-    #[arg(long, default_value_t = 1000.0)]
-    pub rate: f64,
-    /// Simulated time (s).
-    #[arg(long, default_value_t = 10.0)]
-    pub duration: f64,
-    /// Home pose, one value per joint, comma-separated (default: the middle of each joint's
-    /// limits, 0 for a continuous joint).
-    #[arg(long, value_name = "Q1,..,QN", allow_hyphen_values = true)]
-    pub home: Option<String>,
-    /// Reference per joint around home, comma-separated `shape:amp:omega[:phase]` or `hold`
-    /// (default: sin with a quarter of each joint's half range, at most 0.3 rad, ω 0.5 + 0.1·j).
-    #[arg(long, value_name = "SPEC,..", allow_hyphen_values = true)]
-    pub traj: Option<String>,
-    /// A torque loss `JOINT:ALPHA@T` (joint 1-based), repeatable.
-    #[arg(long = "fault", value_name = "J:ALPHA@T")]
-    pub faults: Vec<String>,
-    /// Gain preset for every joint: damped or paper-literal.
-    #[arg(long, default_value = "damped")]
-    pub gains: String,
-    /// Eq. (8)'s uncertainty bound (0: the plant is the nominal model).
-    #[arg(long, default_value_t = 0.05)]
-    pub uncertainty: f64,
-    /// Seed of eq. (8)'s uncertainty draw for this run.
-    #[arg(long, default_value_t = 1)]
-    pub seed: u64,
+    pub lp: LoopArgs,
     /// Diagnosis watching the loop: `observer` (the generalized-momentum residual, the n-joint
     /// method). M-ANFIS and cusum are two-joint methods of the paper's arm.
     #[arg(long, value_name = "METHOD")]
@@ -97,16 +69,6 @@ pub struct SimArgs {
     pub payload_max: f64,
 }
 
-fn parse_payload(s: &str) -> anyhow::Result<TipPayload> {
-    let bad = || format!("--payload '{s}' is not KG@T (e.g. 0.6@5)");
-    let (m, t) = s.split_once('@').with_context(bad)?;
-    Ok(TipPayload {
-        mass_kg: m.parse().ok().with_context(bad)?,
-        com: [0.0; 3],
-        start_s: t.parse().ok().with_context(bad)?,
-    })
-}
-
 /// Band widening of the n-joint calibration: half the healthy band's width on each side, at
 /// least 0.05 N·m (a joint that barely moves has a band too thin for model error).
 const BAND_MARGIN: f64 = 0.5;
@@ -114,96 +76,8 @@ const BAND_FLOOR: f64 = 0.05;
 /// The first seed of the train instances the bands are fitted on under --mass-spread.
 const TRAIN_INSTANCES: u64 = 100;
 
-fn parse_fault(s: &str) -> anyhow::Result<JointFault> {
-    let bad = || format!("--fault '{s}' is not JOINT:ALPHA@T (e.g. 4:0.5@3)");
-    let (ja, t) = s.split_once('@').with_context(bad)?;
-    let (j, a) = ja.split_once(':').with_context(bad)?;
-    let joint: usize = j.parse().ok().filter(|j| *j >= 1).with_context(bad)?;
-    Ok(JointFault {
-        joint: joint - 1,
-        alpha: a.parse().ok().with_context(bad)?,
-        start_s: t.parse().ok().with_context(bad)?,
-    })
-}
-
-fn default_home(r: &Robot) -> Vec<f64> {
-    r.joints()
-        .iter()
-        .map(|j| match j.kind {
-            JointKind::Continuous => 0.0,
-            _ => 0.5 * (j.lower + j.upper),
-        })
-        .collect()
-}
-
-fn default_traj(r: &Robot) -> Vec<String> {
-    r.joints()
-        .iter()
-        .enumerate()
-        .map(|(i, j)| {
-            let half = match j.kind {
-                JointKind::Continuous => f64::INFINITY,
-                _ => 0.5 * (j.upper - j.lower),
-            };
-            format!("sin:{}:{}", (0.25 * half).min(0.3), 0.5 + 0.1 * i as f64)
-        })
-        .collect()
-}
-
 pub fn run(a: &SimArgs) -> anyhow::Result<()> {
-    let robot = load(&a.model)?;
-    let n = robot.dof();
-    let home = match &a.home {
-        Some(s) => s
-            .split(',')
-            .map(|x| x.trim().parse::<f64>())
-            .collect::<Result<Vec<_>, _>>()
-            .map_err(|e| anyhow::anyhow!("--home '{s}': {e}"))?,
-        None => default_home(&robot),
-    };
-    if home.len() != n {
-        bail!(
-            "--home has {} values for the {n}-joint robot '{}'",
-            home.len(),
-            robot.name()
-        );
-    }
-    let specs: Vec<String> = match &a.traj {
-        Some(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
-        None => default_traj(&robot),
-    };
-    let specs: Vec<&str> = specs.iter().map(|s| s.as_str()).collect();
-    let trajectory =
-        RobotTrajectory::parse(&home, &specs).map_err(|e| anyhow::anyhow!("--traj: {e}"))?;
-    let preset = controller::Gains::preset(&a.gains)
-        .with_context(|| format!("--gains '{}': damped or paper-literal", a.gains))?;
-    let faults = a
-        .faults
-        .iter()
-        .map(|s| parse_fault(s))
-        .collect::<anyhow::Result<Vec<_>>>()?;
-    let payload = a.payload.as_deref().map(parse_payload).transpose()?;
-    let split_s = faults
-        .iter()
-        .map(|f| f.start_s)
-        .chain(payload.map(|p| p.start_s))
-        .reduce(f64::min);
-    let mut plant = RobotPlantConfig::at(a.rate, &home);
-    plant.uncertainty_bound = a.uncertainty;
-    plant.uncertainty_seed = a.seed;
-    plant.faults = faults;
-    plant.payload = payload;
-    let mut cfg = RobotLoopConfig {
-        plant,
-        trajectory,
-        gains: RobotGains::uniform(n, &preset),
-        duration_s: a.duration,
-        split_s,
-        settle_s: 1.0f64.min(0.25 * a.duration),
-        fdi: None,
-        comp: None,
-        trace: false,
-    };
+    let (robot, mut cfg) = a.lp.setup()?;
     let mut fitted = None;
     match a.fdi.as_deref() {
         None if a.comp => bail!("--comp acts on a diagnosis: add --fdi observer"),
@@ -222,7 +96,7 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
                     }
                     let (m, note) =
                         fdi::robot_model_file::load(path).map_err(anyhow::Error::msg)?;
-                    m.check(&robot, a.rate)
+                    m.check(&robot, a.lp.rate)
                         .map_err(|e| anyhow::anyhow!("--fdi-model {}: {e}", path.display()))?;
                     fitted = Some(format!("from {} ({note})", path.display()));
                     m
@@ -239,7 +113,7 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
             let mut model = model;
             model.payload_max_kg = a.payload_max;
             model
-                .check(&robot, a.rate)
+                .check(&robot, a.lp.rate)
                 .map_err(|e| anyhow::anyhow!("--payload-max: {e}"))?;
             cfg.fdi = Some(model);
             if a.guard && !a.comp {
@@ -359,9 +233,9 @@ fn fit(
         bail!("--calibration-runs must be at least 1: the bands come from healthy runs");
     }
     let seeds: Vec<u64> = (1..=a.calibration_runs)
-        .map(|i| a.seed.wrapping_add(i))
+        .map(|i| a.lp.seed.wrapping_add(i))
         .collect();
-    let base = RobotObserverModel::uncalibrated(robot, a.rate);
+    let base = RobotObserverModel::uncalibrated(robot, a.lp.rate);
     let span = format!("seeds {}–{}", seeds[0], seeds[seeds.len() - 1]);
     if a.mass_spread > 0.0 {
         let train = (0..a.calibration_runs)
@@ -457,38 +331,7 @@ fn render(robot: &Robot, cfg: &RobotLoopConfig, r: &sim::robot_loop::RobotRun) -
         cfg.plant.substeps,
         100.0 * cfg.plant.uncertainty_bound
     );
-    let end = cfg.duration_s;
-    let windows = match cfg.split_s {
-        Some(t) => format!(
-            "{:>18}  {:>18}",
-            format!("RMS {}–{t} s (rad)", cfg.settle_s),
-            format!("RMS {t}–{end} s (rad)")
-        ),
-        None => format!("{:>18}", format!("RMS {}–{end} s (rad)", cfg.settle_s)),
-    };
-    let _ = writeln!(
-        s,
-        "  joint  name                  {windows}  peak |τ| / limit (N·m)"
-    );
-    for (j, info) in robot.joints().iter().enumerate() {
-        let lim = info
-            .effort_limit
-            .map(|e| format!("{e}"))
-            .unwrap_or("none".into());
-        let aft = if cfg.split_s.is_some() {
-            format!("  {:>18.3e}", r.after.rms[j])
-        } else {
-            String::new()
-        };
-        let _ = writeln!(
-            s,
-            "  {:>5}  {:<20}  {:>18.3e}{aft}  {:>8.2} / {lim}",
-            j + 1,
-            info.name,
-            r.before.rms[j],
-            r.tau_peak[j]
-        );
-    }
+    s += &crate::robot_setup::tracking_table(robot, cfg, &r.before, &r.after, &r.tau_peak);
     let period_ns = 1e9 / cfg.plant.rate_hz;
     let _ = writeln!(
         s,

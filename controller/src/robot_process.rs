@@ -1,0 +1,104 @@
+//! The n-joint controller process (wire contract v3): wakes on the plant's state notification,
+//! takes the supervisor's newest gains at the tick boundary, answers with torque k from
+//! [`RobotCtPid`] (the step function `sim::robot_loop` calls in process) and wakes the plant.
+
+use crate::robot_law::RobotCtPid;
+use ipc_types::samples_v3::{header_v3, MAX_JOINTS};
+use ipc_types::services::{Inbox, Topic};
+use ipc_types::validate::TickOrder;
+use ipc_types::{validate_v3, GainsSampleV3, StateSampleV3, TorqueSampleV3};
+use node::bus::{self, Bus};
+use node::signals;
+use node::time::monotonic_ns;
+use std::time::Duration;
+
+pub struct RobotControllerConfig {
+    pub namespace: String,
+    pub wake: node::wake::WakeBackend,
+    pub rate_hz: f64,
+    pub law: RobotCtPid,
+    /// Joints of the robot the law drives.
+    pub joints: usize,
+}
+
+#[derive(Debug, Default, Clone, Copy)]
+pub struct RobotControllerStats {
+    pub ticks: u64,
+    pub rejected: u64,
+    pub skipped: u64,
+    /// The first refused sample's reason, for the log (a peer of another robot says so here).
+    pub first_refusal: Option<validate_v3::SampleErrorV3>,
+}
+
+/// Longest wait on the inbox before the loop checks for termination; an idle wake, not a poll.
+const IDLE_WAKE: Duration = Duration::from_millis(200);
+
+pub fn run(mut cfg: RobotControllerConfig) -> anyhow::Result<RobotControllerStats> {
+    let n = cfg.joints;
+    let bus = Bus::with_wake(&cfg.namespace, "controller", cfg.wake)?;
+    let state_sub = bus.subscriber::<StateSampleV3>(Topic::State)?;
+    let gains_sub = bus.subscriber::<GainsSampleV3>(Topic::Gains)?;
+    let torque_out = bus.outlet::<TorqueSampleV3>(Topic::Torque, &[Inbox::Plant])?;
+    let inbox = bus.listener(Inbox::Controller)?;
+    let mut order = TickOrder::default();
+    let mut stats = RobotControllerStats::default();
+    let refuse = |stats: &mut RobotControllerStats, e| {
+        stats.rejected += 1;
+        stats.first_refusal.get_or_insert(e);
+    };
+    let (mut gains_seq, mut pending): (u64, Option<GainsSampleV3>) = (0, None);
+    while !signals::termination_requested() {
+        let _ = bus::wait(&inbox, IDLE_WAKE);
+        let mut newest: Option<StateSampleV3> = None;
+        while let Ok(Some(s)) = state_sub.receive() {
+            let s = *s;
+            if let Err(e) = validate_v3::state(&s, n, cfg.rate_hz) {
+                refuse(&mut stats, e);
+                continue;
+            }
+            if newest.replace(s).is_some() {
+                stats.skipped += 1;
+            }
+        }
+        let Some(s) = newest else {
+            torque_out.update_connections();
+            continue;
+        };
+        // Gains after the state: the supervisor publishes the gains for tick k before the
+        // plant publishes state k, so once state k is here so are they.
+        while let Ok(Some(g)) = gains_sub.receive() {
+            match validate_v3::gains(&g, n) {
+                Ok(()) => pending = Some(*g),
+                Err(e) => refuse(&mut stats, e),
+            }
+        }
+        let k = s.header.tick;
+        if let Some(g) = pending.filter(|g| g.effective_tick <= k) {
+            cfg.law.set_gains(&g.kp, &g.ki, &g.kv);
+            gains_seq = g.seq;
+            pending = None;
+        }
+        if order.accept(k).is_err() {
+            stats.rejected += 1;
+            continue;
+        }
+        let c0 = monotonic_ns();
+        let mut t = TorqueSampleV3 {
+            header: header_v3(k),
+            state_stamp_ns: s.header.stamp_ns,
+            joints: n as u64,
+            gains_seq,
+            ..Default::default()
+        };
+        let (mut tau, mut q_ref) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
+        cfg.law
+            .step(s.t, &s.q[..n], &s.qd[..n], &mut tau[..n], &mut q_ref[..n]);
+        t.tau = tau;
+        t.q_ref = q_ref;
+        t.compute_ns = monotonic_ns() - c0;
+        // Wakes the plant only (docs/ARCHITECTURE.md, rule 3).
+        torque_out.send(t).map_err(anyhow::Error::msg)?;
+        stats.ticks += 1;
+    }
+    Ok(stats)
+}

@@ -1,0 +1,195 @@
+//! What a closed loop of a URDF arm is made of, from the options `supervisor robot sim` and
+//! `supervisor robot run` share: the robot, the rate, the reference per joint around a home
+//! pose, the gains, eq. (8)'s uncertainty, the faults and a payload. One resolution for both, so
+//! that the multiprocess run and the in-process loop start from the same configuration.
+
+use crate::robot_cli::ModelArgs;
+use anyhow::{bail, Context};
+use controller::robot_law::{RobotGains, RobotTrajectory};
+use plant::robot_plant::{JointFault, RobotPlantConfig, TipPayload};
+use robot::{JointKind, Robot};
+use sim::robot_loop::{RobotLoopConfig, Tracking};
+use std::fmt::Write as _;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct LoopArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Tick rate (Hz), 50 to 1000.
+    #[arg(long, default_value_t = 1000.0)]
+    pub rate: f64,
+    /// Simulated time (s).
+    #[arg(long, default_value_t = 10.0)]
+    pub duration: f64,
+    /// Home pose, one value per joint, comma-separated (default: the middle of each joint's
+    /// limits, 0 for a continuous joint).
+    #[arg(long, value_name = "Q1,..,QN", allow_hyphen_values = true)]
+    pub home: Option<String>,
+    /// Reference per joint around home, comma-separated `shape:amp:omega[:phase]` or `hold`
+    /// (default: sin with a quarter of each joint's half range, at most 0.3 rad, ω 0.5 + 0.1·j).
+    #[arg(long, value_name = "SPEC,..", allow_hyphen_values = true)]
+    pub traj: Option<String>,
+    /// A torque loss `JOINT:ALPHA@T` (joint 1-based), repeatable.
+    #[arg(long = "fault", value_name = "J:ALPHA@T")]
+    pub faults: Vec<String>,
+    /// Gain preset for every joint: damped or paper-literal.
+    #[arg(long, default_value = "damped")]
+    pub gains: String,
+    /// Eq. (8)'s uncertainty bound (0: the plant is the nominal model).
+    #[arg(long, default_value_t = 0.05)]
+    pub uncertainty: f64,
+    /// Seed of eq. (8)'s uncertainty draw for this run.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The arm picks up a point mass of KG at its tip at time T (s): no fault, other dynamics.
+    #[arg(long, value_name = "KG@T", allow_hyphen_values = true)]
+    pub payload: Option<String>,
+}
+
+/// The resolved loop with the pieces a process needs as text.
+pub struct Setup {
+    pub robot: Robot,
+    pub cfg: RobotLoopConfig,
+    pub home: Vec<f64>,
+    pub traj: Vec<String>,
+}
+
+impl LoopArgs {
+    pub fn setup(&self) -> anyhow::Result<(Robot, RobotLoopConfig)> {
+        let s = self.resolve()?;
+        Ok((s.robot, s.cfg))
+    }
+
+    pub fn resolve(&self) -> anyhow::Result<Setup> {
+        let robot = self.model.load()?;
+        let n = robot.dof();
+        let home = match &self.home {
+            Some(s) => {
+                node::robot_args::parse_list(s).map_err(|e| anyhow::anyhow!("--home '{s}': {e}"))?
+            }
+            None => default_home(&robot),
+        };
+        if home.len() != n {
+            bail!(
+                "--home has {} values for the {n}-joint robot '{}'",
+                home.len(),
+                robot.name()
+            );
+        }
+        let traj: Vec<String> = match &self.traj {
+            Some(s) => s.split(',').map(|x| x.trim().to_string()).collect(),
+            None => default_traj(&robot),
+        };
+        let specs: Vec<&str> = traj.iter().map(|s| s.as_str()).collect();
+        let trajectory =
+            RobotTrajectory::parse(&home, &specs).map_err(|e| anyhow::anyhow!("--traj: {e}"))?;
+        let preset = controller::Gains::preset(&self.gains)
+            .with_context(|| format!("--gains '{}': damped or paper-literal", self.gains))?;
+        let faults = self
+            .faults
+            .iter()
+            .map(|s| JointFault::parse(s).map_err(|e| anyhow::anyhow!("--{e}")))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let payload = self
+            .payload
+            .as_deref()
+            .map(|s| TipPayload::parse(s).map_err(|e| anyhow::anyhow!("--{e}")))
+            .transpose()?;
+        let split_s = faults
+            .iter()
+            .map(|f| f.start_s)
+            .chain(payload.map(|p| p.start_s))
+            .reduce(f64::min);
+        let mut plant = RobotPlantConfig::at(self.rate, &home);
+        plant.uncertainty_bound = self.uncertainty;
+        plant.uncertainty_seed = self.seed;
+        plant.faults = faults;
+        plant.payload = payload;
+        let cfg = RobotLoopConfig {
+            plant,
+            trajectory,
+            gains: RobotGains::uniform(n, &preset),
+            duration_s: self.duration,
+            split_s,
+            settle_s: 1.0f64.min(0.25 * self.duration),
+            fdi: None,
+            comp: None,
+            trace: false,
+        };
+        Ok(Setup {
+            robot,
+            cfg,
+            home,
+            traj,
+        })
+    }
+}
+
+fn default_home(r: &Robot) -> Vec<f64> {
+    r.joints()
+        .iter()
+        .map(|j| match j.kind {
+            JointKind::Continuous => 0.0,
+            _ => 0.5 * (j.lower + j.upper),
+        })
+        .collect()
+}
+
+fn default_traj(r: &Robot) -> Vec<String> {
+    r.joints()
+        .iter()
+        .enumerate()
+        .map(|(i, j)| {
+            let half = match j.kind {
+                JointKind::Continuous => f64::INFINITY,
+                _ => 0.5 * (j.upper - j.lower),
+            };
+            format!("sin:{}:{}", (0.25 * half).min(0.3), 0.5 + 0.1 * i as f64)
+        })
+        .collect()
+}
+
+/// Per joint: the RMS tracking error before and after the split (a fault's or payload's onset)
+/// and the peak torque against the effort limit.
+pub fn tracking_table(
+    robot: &Robot,
+    cfg: &RobotLoopConfig,
+    before: &Tracking,
+    after: &Tracking,
+    tau_peak: &[f64],
+) -> String {
+    let mut s = String::new();
+    let end = cfg.duration_s;
+    let windows = match cfg.split_s {
+        Some(t) => format!(
+            "{:>18}  {:>18}",
+            format!("RMS {}–{t} s (rad)", cfg.settle_s),
+            format!("RMS {t}–{end} s (rad)")
+        ),
+        None => format!("{:>18}", format!("RMS {}–{end} s (rad)", cfg.settle_s)),
+    };
+    let _ = writeln!(
+        s,
+        "  joint  name                  {windows}  peak |τ| / limit (N·m)"
+    );
+    for (j, info) in robot.joints().iter().enumerate() {
+        let lim = info
+            .effort_limit
+            .map(|e| format!("{e}"))
+            .unwrap_or("none".into());
+        let aft = if cfg.split_s.is_some() {
+            format!("  {:>18.3e}", after.rms[j])
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            s,
+            "  {:>5}  {:<20}  {:>18.3e}{aft}  {:>8.2} / {lim}",
+            j + 1,
+            info.name,
+            before.rms[j],
+            tau_peak[j]
+        );
+    }
+    s
+}
