@@ -101,6 +101,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn gravity_option_parses_three_finite_numbers() {
+        assert_eq!(parse_gravity("0,0,-9.81").unwrap(), [0.0, 0.0, -9.81]);
+        assert!(parse_gravity("0,0").unwrap_err().contains("three"));
+        assert!(parse_gravity("0,0,inf").is_err());
+        assert!(parse_gravity("a,b,c").unwrap_err().contains("'a,b,c'"));
+    }
+
+    #[test]
     fn a_list_round_trips_exactly() {
         let v = [0.1, -1.0 / 3.0, 2.5e-300, 0.0];
         assert_eq!(parse_list(&list_arg(&v)).unwrap(), v);

@@ -281,14 +281,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn gravity_option_parses_three_finite_numbers() {
-        assert_eq!(parse_gravity("0,0,-9.81").unwrap(), [0.0, 0.0, -9.81]);
-        assert!(parse_gravity("0,0").unwrap_err().contains("three"));
-        assert!(parse_gravity("0,0,inf").is_err());
-        assert!(parse_gravity("a,b,c").unwrap_err().contains("'a,b,c'"));
-    }
-
-    #[test]
     fn columns_are_named_as_the_issue_says() {
         let (i, o) = columns(Kind::Mass, 2);
         assert_eq!(i, ["q1", "q2"]);

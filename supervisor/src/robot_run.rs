@@ -371,8 +371,8 @@ fn figures(
     let (b, af): (Tracking, Tracking) = (before.done(n), after.done(n));
     let mut tau_peak = vec![0.0f64; n];
     for t in torques {
-        for j in 0..n {
-            tau_peak[j] = tau_peak[j].max(t.tau[j].abs());
+        for (p, tau) in tau_peak.iter_mut().zip(&t.tau[..n]) {
+            *p = p.max(tau.abs());
         }
     }
     let realtime = clock == Clock::Realtime;

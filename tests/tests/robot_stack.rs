@@ -1,0 +1,248 @@
+//! Any URDF arm as the multiprocess stack (`supervisor robot run`): the n-joint plant and
+//! controller processes over iceoryx2, wire contract v3.
+//!
+//! Realtime and lockstep runs of real processes: `#[ignore]`d in phase 1, run alone in phase 2
+//! of scripts/test.
+
+use node::robot_args::ModelArgs;
+use sim::robot_loop::run_robot;
+use stack_tests::*;
+use supervisor::robot_setup::LoopArgs;
+
+fn panda(duration: f64, faults: &[&str]) -> LoopArgs {
+    LoopArgs {
+        model: ModelArgs {
+            urdf: None,
+            robot: Some("panda".into()),
+            tip: None,
+            gravity: None,
+        },
+        rate: 1000.0,
+        duration,
+        home: None,
+        traj: None,
+        faults: faults.iter().map(|s| s.to_string()).collect(),
+        gains: "damped".into(),
+        uncertainty: 0.05,
+        seed: 1,
+        payload: None,
+    }
+}
+
+fn robot_run(test: &str, extra: &[&str]) -> (std::process::Output, std::path::PathBuf) {
+    let out = out_dir(test);
+    let ns = namespace(test);
+    let mut args = vec!["robot", "run", "--robot", "panda", "--rate", "1000"];
+    args.extend(["--namespace", &ns, "--out", out.to_str().unwrap()]);
+    args.extend(extra);
+    let o = supervisor(&args);
+    assert!(
+        nodes_of(&ns).is_empty(),
+        "iceoryx2 nodes left behind: {:?}",
+        nodes_of(&ns)
+    );
+    (o, out)
+}
+
+/// Column `name` of recording.csv, every row.
+fn column(out: &std::path::Path, name: &str) -> Vec<f64> {
+    let text = std::fs::read_to_string(out.join("recording.csv")).expect("recording.csv");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let i = header.iter().position(|h| *h == name).expect(name);
+    lines
+        .map(|l| l.split(',').nth(i).unwrap().parse().unwrap())
+        .collect()
+}
+
+/// The processes run the step functions of the in-process loop: in lockstep every joint's
+/// every sample, the tracking figures and the peak torques are those of `run_robot`, to the bit.
+#[test]
+#[ignore = "multiprocess: phase 2 of scripts/test"]
+fn a_lockstep_panda_run_over_iceoryx2_is_the_in_process_loop_bit_for_bit() {
+    let (o, out) = robot_run(
+        "robot-lockstep",
+        &[
+            "--clock",
+            "lockstep",
+            "--duration",
+            "2",
+            "--fault",
+            "4:0.5@1",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = report(&out);
+    assert_eq!(r["ticks_seen"], 2000);
+    assert_eq!(r["torques_seen"], 2000);
+    assert_eq!(r["deadline_misses"], 0);
+
+    let (robot, mut cfg) = panda(2.0, &["4:0.5@1"]).setup().unwrap();
+    cfg.trace = true;
+    let run = run_robot(robot.clone(), robot, &cfg).unwrap();
+    let trace = run.trace.as_ref().unwrap();
+    for j in 0..7 {
+        let pj = &r["per_joint"][j];
+        assert_eq!(
+            pj["rms_before_rad"].as_f64(),
+            Some(run.before.rms[j]),
+            "joint {j}"
+        );
+        assert_eq!(
+            pj["rms_after_rad"].as_f64(),
+            Some(run.after.rms[j]),
+            "joint {j}"
+        );
+        assert_eq!(pj["tau_peak"].as_f64(), Some(run.tau_peak[j]), "joint {j}");
+        assert_eq!(
+            column(&out, &format!("q{}", j + 1)),
+            trace.q[j],
+            "q{}",
+            j + 1
+        );
+        assert_eq!(
+            column(&out, &format!("qd{}", j + 1)),
+            trace.qd[j],
+            "qd{}",
+            j + 1
+        );
+        assert_eq!(
+            column(&out, &format!("tau{}", j + 1)),
+            trace.tau[j],
+            "tau{}",
+            j + 1
+        );
+    }
+    // The fault reached joint 4 at 1 s and no other joint: the plant's ground truth.
+    let alpha4 = column(&out, "alpha4");
+    assert_eq!(alpha4[999], 0.0);
+    assert_eq!(alpha4[1000], 0.5);
+    assert!(column(&out, "alpha3").iter().all(|a| *a == 0.0));
+}
+
+/// A 7-joint arm at 1 kHz on the real clock: every tick reaches the supervisor, every child is
+/// reaped and its iceoryx2 nodes gone, and the arm tracks as in process.
+#[test]
+#[ignore = "realtime: phase 2 of scripts/test"]
+fn a_realtime_panda_at_1_khz_loses_no_tick_and_tracks() {
+    let (o, out) = robot_run("robot-realtime", &["--duration", "3"]);
+    assert!(o.status.success(), "{}; {}", stderr(&o), host_context(&out));
+    let r = report(&out);
+    assert_eq!(r["clock"], "realtime");
+    assert_eq!(r["ticks_seen"], 3000, "{}", host_context(&out));
+    assert_eq!(r["torques_seen"], 3000, "{}", host_context(&out));
+    // A miss is a torque later than half a tick (500 µs); measured: 0 in 5 s, round trip p99
+    // 27 µs. 1 % of the ticks leaves room for a host that stalls, not for a broken wake-up.
+    let misses = r["deadline_misses"].as_u64().unwrap();
+    assert!(misses <= 30, "{misses} misses; {}", host_context(&out));
+    // In process the same run tracks within 4e-4 rad on every joint (the lockstep test above
+    // pins the equality); 2e-3 rad is the in-process tests' bound (sim/tests/robot_loop.rs).
+    for j in 0..7 {
+        let rms = r["per_joint"][j]["rms_before_rad"].as_f64().unwrap();
+        assert!(rms < 2e-3, "joint {}: RMS {rms} rad", j + 1);
+    }
+    assert!(r["tick_jitter_us"]["p50"].as_f64().is_some());
+    assert!(
+        r["round_trip_us"]["p99"].as_f64().unwrap() < 500.0,
+        "{}",
+        host_context(&out)
+    );
+}
+
+/// A peer configured for another robot, or of the two-joint contract, is refused by name.
+#[test]
+#[ignore = "multiprocess: phase 2 of scripts/test"]
+fn a_peer_of_another_robot_or_contract_is_refused_by_name() {
+    let out = out_dir("robot-peers");
+    let ns = namespace("robot-peers");
+    let mut run = std::process::Command::new(bin("supervisor"))
+        .args(["robot", "run", "--robot", "panda", "--rate", "1000"])
+        .args(["--duration", "600", "--namespace", &ns, "--out"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_until(
+        "the plant's node",
+        &out,
+        std::time::Duration::from_secs(30),
+        || {
+            nodes_of(&ns)
+                .iter()
+                .any(|n| n.ends_with(".plant"))
+                .then_some(())
+        },
+    );
+    // The plant ticks once the controller and the supervisor subscribe: a second of ticks.
+    std::thread::sleep(std::time::Duration::from_secs(1));
+    let v2 = std::process::Command::new(bin("controller"))
+        .args(["--namespace", &ns])
+        .output()
+        .unwrap();
+    let ur5 = std::process::Command::new("timeout")
+        .args(["-s", "TERM", "1"])
+        .arg(bin("controller"))
+        .args([
+            "robot",
+            "--namespace",
+            &ns,
+            "--robot",
+            "ur5",
+            "--rate",
+            "1000",
+        ])
+        .args([
+            "--home",
+            "0,0,0,0,0,0",
+            "--traj",
+            "hold,hold,hold,hold,hold,hold",
+        ])
+        .output()
+        .unwrap();
+    unsafe { libc::kill(run.id() as i32, libc::SIGTERM) };
+    let _ = run.wait();
+    assert!(!v2.status.success());
+    assert!(
+        stderr(&v2).contains("exists with another sample type or size"),
+        "{}",
+        stderr(&v2)
+    );
+    assert!(
+        stderr(&ur5).contains("(first refusal: sample has 7 joints, this process drives 6)"),
+        "{}",
+        stderr(&ur5)
+    );
+}
+
+/// Bad options are one line from the supervisor, before any process starts.
+#[test]
+fn a_robot_run_refuses_bad_options_before_spawning() {
+    for (args, want) in [
+        (vec!["--rate", "2000"], "rate 2000 Hz is outside 50–1000 Hz"),
+        (vec!["--fault", "9:0.5@1"], "fault on joint 9"),
+        (
+            vec!["--duration", "0"],
+            "--duration 0 s is not a positive time",
+        ),
+        (vec!["--namespace", "a b"], "namespace"),
+    ] {
+        let out = out_dir("robot-refusals");
+        let mut a = vec![
+            "robot",
+            "run",
+            "--robot",
+            "panda",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend(&args);
+        let o = supervisor(&a);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
+        assert!(
+            !out.join("logs/plant.log").exists(),
+            "{args:?} spawned a plant"
+        );
+    }
+}
