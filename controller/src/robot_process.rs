@@ -47,8 +47,16 @@ pub fn run(mut cfg: RobotControllerConfig) -> anyhow::Result<RobotControllerStat
         stats.first_refusal.get_or_insert(e);
     };
     let (mut gains_seq, mut pending): (u64, Option<GainsSampleV3>) = (0, None);
+    let period = (1e9 / cfg.rate_hz).round() as u64;
+    // When to loan the next torque's slot: halfway through the slack of the tick just
+    // answered, as the two-joint controller does; a loan right after the send would sit in the
+    // plant's round trip (the two share a core at equal priority).
+    let mut loan_at: Option<u64> = None;
     while !signals::termination_requested() {
-        let _ = bus::wait(&inbox, IDLE_WAKE);
+        let wait = loan_at.map_or(IDLE_WAKE, |t| {
+            Duration::from_nanos(t.saturating_sub(monotonic_ns())).min(IDLE_WAKE)
+        });
+        let _ = bus::wait(&inbox, wait);
         let mut newest: Option<StateSampleV3> = None;
         while let Ok(Some(s)) = state_sub.receive() {
             let s = *s;
@@ -61,6 +69,10 @@ pub fn run(mut cfg: RobotControllerConfig) -> anyhow::Result<RobotControllerStat
             }
         }
         let Some(s) = newest else {
+            if loan_at.is_some_and(|t| monotonic_ns() >= t) {
+                torque_out.loan_ahead();
+                loan_at = None;
+            }
             torque_out.update_connections();
             continue;
         };
@@ -99,6 +111,7 @@ pub fn run(mut cfg: RobotControllerConfig) -> anyhow::Result<RobotControllerStat
         // Wakes the plant only (docs/ARCHITECTURE.md, rule 3).
         torque_out.send(t).map_err(anyhow::Error::msg)?;
         stats.ticks += 1;
+        loan_at = Some(s.deadline_ns + period / 2);
     }
     Ok(stats)
 }

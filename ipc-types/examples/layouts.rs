@@ -214,4 +214,99 @@ fn main() {
             (message, "[u8; 128]", "outcome, UTF-8"),
         ]
     );
+    v3();
+}
+
+/// Wire contract v3 (n joints): joint arrays of MAX_JOINTS = 8 entries, `joints` in use.
+fn v3() {
+    const J: &str = "[f64; 8]";
+    println!("\n## Wire contract v3 (n joints)");
+    table!(
+        StateSampleV3,
+        "ftc.StateSample.v3",
+        [
+            (header, "Header", "layout_version 3"),
+            (
+                deadline_ns,
+                "u64",
+                "absolute deadline of tick k, CLOCK_MONOTONIC ns"
+            ),
+            (wake_ns, "u64", "plant wake time, ns"),
+            (t, "f64", "simulated time k / rate_hz, s"),
+            (rate_hz, "f64", "the run's tick rate, Hz"),
+            (
+                joints,
+                "u64",
+                "joints in use n, 1–8, URDF chain order root to tip"
+            ),
+            (
+                q,
+                J,
+                "measured joint positions, rad or m; entries ≥ n are 0"
+            ),
+            (qd, J, "measured joint velocities, rad/s or m/s"),
+            (
+                tau_cmd_prev,
+                J,
+                "torque commanded over the last interval, N·m or N"
+            ),
+            (
+                tau_applied_prev,
+                J,
+                "ground truth: torque the drives delivered over the last interval, N·m or N"
+            ),
+            (
+                fault_alpha,
+                J,
+                "ground truth: fault factor α in force (recording only)"
+            ),
+            (
+                torque_tick_prev,
+                "u64",
+                "tick of the torque used over the last interval (u64::MAX: none)"
+            ),
+            (deadline_misses, "u64", "misses since plant start"),
+            (
+                compute_ns,
+                "u64",
+                "plant integration time of the last tick, ns"
+            ),
+            (
+                rtt_prev_ns,
+                "u64",
+                "state→torque round trip of the last tick, ns"
+            ),
+        ]
+    );
+    table!(
+        TorqueSampleV3,
+        "ftc.TorqueSample.v3",
+        [
+            (header, "Header", "layout_version 3"),
+            (state_stamp_ns, "u64", "stamp of the state answered, ns"),
+            (joints, "u64", "joints in use"),
+            (tau, J, "commanded torque τ_k, N·m or N"),
+            (q_ref, J, "reference q_d(t_k), rad or m"),
+            (gains_seq, "u64", "sequence number of the gains in force"),
+            (compute_ns, "u64", "controller compute time, ns"),
+        ]
+    );
+    table!(
+        GainsSampleV3,
+        "ftc.GainsSample.v3",
+        [
+            (header, "Header", "layout_version 3"),
+            (seq, "u64", "gain set sequence number (0 = start-up)"),
+            (effective_tick, "u64", "first tick the gains apply"),
+            (joints, "u64", "joints in use"),
+            (kp, J, "Kp per joint, 1/s²"),
+            (ki, J, "Ki per joint, 1/s³"),
+            (kv, J, "Kv per joint, 1/s"),
+            (
+                comp,
+                J,
+                "torque-loss compensation factor per joint (1 = none)"
+            ),
+        ]
+    );
 }
