@@ -229,3 +229,30 @@ impl RobotCtPid {
             .inverse_dynamics(&mut self.ws, q, qd, &acc[..n], tau);
     }
 }
+
+/// Multiplies the command by the compensation factors; with `effort_margin` (the compensation's
+/// guard), a compensated command stops at that fraction of the joint's effort limit, or at the
+/// baseline's own command where that is larger. Returns how many joints it bounded. One rule
+/// for the FTC crate's in-process loop and the controller process, which apply the same factors.
+pub fn compensate(
+    tau: &mut [f64],
+    comp: &[f64],
+    effort_margin: Option<f64>,
+    effort_limit: &[f64],
+) -> u64 {
+    let mut bounded = 0;
+    for j in 0..tau.len() {
+        let c = tau[j] * comp[j];
+        tau[j] = match effort_margin {
+            Some(m) if comp[j] != 1.0 => {
+                let cap = (m * effort_limit[j]).max(tau[j].abs());
+                if c.abs() > cap {
+                    bounded += 1;
+                }
+                c.clamp(-cap, cap)
+            }
+            _ => c,
+        };
+    }
+    bounded
+}

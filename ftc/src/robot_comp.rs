@@ -135,19 +135,19 @@ impl RobotComp {
     /// compensated command to `effort_margin` of the limit, or to the baseline's own command
     /// where that is larger.
     pub fn apply(&mut self, tau: &mut [f64]) {
-        for j in 0..self.n {
-            let c = tau[j] * self.comp[j];
-            tau[j] = match self.guard {
-                Some(g) if self.comp[j] != 1.0 => {
-                    let cap = (g.effort_margin * self.effort[j]).max(tau[j].abs());
-                    if c.abs() > cap {
-                        self.bounded += 1;
-                    }
-                    c.clamp(-cap, cap)
-                }
-                _ => c,
-            };
-        }
+        let n = self.n;
+        self.bounded += controller::robot_law::compensate(
+            &mut tau[..n],
+            &self.comp[..n],
+            self.guard.map(|g| g.effort_margin),
+            &self.effort[..n],
+        );
+    }
+
+    /// The guard's bound on a compensated command, as a fraction of the effort limit (None:
+    /// unguarded).
+    pub fn effort_margin(&self) -> Option<f64> {
+        self.guard.map(|g| g.effort_margin)
     }
 
     /// The factors in force, one per joint (1 = none).

@@ -299,6 +299,7 @@ fn v3() {
             (seq, "u64", "gain set sequence number (0 = start-up)"),
             (effective_tick, "u64", "first tick the gains apply"),
             (joints, "u64", "joints in use"),
+            (effort_margin, "f64", "under the comp guard, the fraction of the effort limit a compensated command may reach (0: none)"),
             (kp, J, "Kp per joint, 1/s²"),
             (ki, J, "Ki per joint, 1/s³"),
             (kv, J, "Kv per joint, 1/s"),
@@ -307,6 +308,40 @@ fn v3() {
                 J,
                 "torque-loss compensation factor per joint (1 = none)"
             ),
+        ]
+    );
+    table!(
+        FdiSampleV3,
+        "ftc.FdiSample.v3",
+        [
+            (header, "Header", "layout_version 3"),
+            (state_stamp_ns, "u64", "stamp of the state diagnosed, ns"),
+            (joints, "u64", "joints in use"),
+            (r, J, "generalized-momentum residual r, N·m or N (f̂ = −r)"),
+            (alpha_hat, J, "α̂ of the isolated joint (0 elsewhere)"),
+            (
+                alpha_fit,
+                J,
+                "R² of f̂ = α̂·τ on the isolated joint (0 elsewhere)"
+            ),
+            (
+                payload_kg,
+                "f64",
+                "payload the diagnosis believes the arm carries, kg"
+            ),
+            (alarm, "u32", "1 while an alarm is up"),
+            (isolated_joint, "u32", "isolated joint, 1-based (0: none)"),
+            (
+                alarm_s,
+                "f64",
+                "time the alarm in force was raised, s (−1: none)"
+            ),
+            (
+                payload_change_s,
+                "f64",
+                "time of the latest payload change, s (−1: none)"
+            ),
+            (compute_ns, "u64", "fdi compute time, ns"),
         ]
     );
 }

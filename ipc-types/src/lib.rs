@@ -14,7 +14,7 @@ pub mod validate;
 pub mod validate_v3;
 
 pub use samples::*;
-pub use samples_v3::{GainsSampleV3, StateSampleV3, TorqueSampleV3};
+pub use samples_v3::{FdiSampleV3, GainsSampleV3, StateSampleV3, TorqueSampleV3};
 
 /// Bumped whenever any sample's layout or meaning changes. Every sample carries it and every
 /// receiver refuses a sample of another version; the iceoryx2 type names carry it too, so a peer

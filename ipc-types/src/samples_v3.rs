@@ -100,12 +100,44 @@ pub struct GainsSampleV3 {
     /// First tick at which these gains apply.
     pub effective_tick: u64,
     pub joints: u64,
+    /// Under the compensation's guard, the fraction of each joint's effort limit a compensated
+    /// command may reach (0: no bound but the drive's).
+    pub effort_margin: f64,
     /// Proportional (1/s²), integral (1/s³) and derivative (1/s) gain per joint.
     pub kp: [f64; MAX_JOINTS],
     pub ki: [f64; MAX_JOINTS],
     pub kv: [f64; MAX_JOINTS],
     /// Torque-loss compensation factor per joint (1 = none).
     pub comp: [f64; MAX_JOINTS],
+}
+
+/// fdi → supervisor, once per tick: the n-joint diagnosis of state k.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ftc.FdiSample.v3")]
+#[repr(C)]
+pub struct FdiSampleV3 {
+    pub header: Header,
+    /// `stamp_ns` of the state sample this output answers.
+    pub state_stamp_ns: u64,
+    pub joints: u64,
+    /// The generalized-momentum residual r (N·m or N); f̂ = −r is the torque not delivered.
+    pub r: [f64; MAX_JOINTS],
+    /// α̂ of the isolated joint (0 elsewhere).
+    pub alpha_hat: [f64; MAX_JOINTS],
+    /// R² of the fit f̂ = α̂·τ on the isolated joint (0 elsewhere).
+    pub alpha_fit: [f64; MAX_JOINTS],
+    /// The payload the diagnosis believes the arm carries (kg).
+    pub payload_kg: f64,
+    /// 1 while an alarm is up.
+    pub alarm: u32,
+    /// The isolated joint, 1-based (0: none).
+    pub isolated_joint: u32,
+    /// Time the alarm in force was raised (s; NaN-free: −1 without an alarm).
+    pub alarm_s: f64,
+    /// Time the latest payload change was recognized (s; −1: none).
+    pub payload_change_s: f64,
+    /// fdi compute time for this tick (ns).
+    pub compute_ns: u64,
 }
 
 #[cfg(test)]
@@ -129,8 +161,14 @@ mod tests {
         assert_eq!(offset_of!(TorqueSampleV3, tau), 40);
         assert_eq!(offset_of!(TorqueSampleV3, q_ref), 104);
         assert_eq!(offset_of!(TorqueSampleV3, compute_ns), 176);
-        assert_eq!(size_of::<GainsSampleV3>(), 304);
-        assert_eq!(offset_of!(GainsSampleV3, kp), 48);
-        assert_eq!(offset_of!(GainsSampleV3, comp), 240);
+        assert_eq!(size_of::<GainsSampleV3>(), 312);
+        assert_eq!(offset_of!(GainsSampleV3, effort_margin), 48);
+        assert_eq!(offset_of!(GainsSampleV3, kp), 56);
+        assert_eq!(offset_of!(GainsSampleV3, comp), 248);
+        assert_eq!(size_of::<FdiSampleV3>(), 272);
+        assert_eq!(offset_of!(FdiSampleV3, r), 40);
+        assert_eq!(offset_of!(FdiSampleV3, alpha_fit), 168);
+        assert_eq!(offset_of!(FdiSampleV3, alarm), 240);
+        assert_eq!(offset_of!(FdiSampleV3, compute_ns), 264);
     }
 }

@@ -4,7 +4,7 @@
 //! garbage).
 
 use crate::samples_v3::{
-    GainsSampleV3, StateSampleV3, TorqueSampleV3, LAYOUT_VERSION_V3, MAX_JOINTS,
+    FdiSampleV3, GainsSampleV3, StateSampleV3, TorqueSampleV3, LAYOUT_VERSION_V3, MAX_JOINTS,
 };
 use crate::validate::{MAX_ANGLE, MAX_GAIN, MAX_RATE, MAX_TORQUE};
 use crate::Header;
@@ -135,6 +135,14 @@ pub fn gains(s: &GainsSampleV3, n: usize) -> Result<(), SampleErrorV3> {
     array("ki", &s.ki, n, MAX_GAIN)?;
     array("kv", &s.kv, n, MAX_GAIN)?;
     array("comp", &s.comp, n, 10.0)?;
+    if !(0.0..=1.0).contains(&s.effort_margin) {
+        return Err(SampleErrorV3::Absurd {
+            field: "effort_margin",
+            joint: 0,
+            value: s.effort_margin,
+            limit: 1.0,
+        });
+    }
     if let Some(j) = s.kp[..n]
         .iter()
         .chain(&s.ki[..n])
@@ -154,6 +162,48 @@ pub fn gains(s: &GainsSampleV3, n: usize) -> Result<(), SampleErrorV3> {
             joint: j + 1,
             value: s.comp[j],
             limit: 10.0,
+        });
+    }
+    Ok(())
+}
+
+pub fn fdi(s: &FdiSampleV3, n: usize) -> Result<(), SampleErrorV3> {
+    header(&s.header)?;
+    let n = joints(s.joints, n)?;
+    array("r", &s.r, n, MAX_TORQUE)?;
+    array("alpha_hat", &s.alpha_hat, n, 1.0)?;
+    array("alpha_fit", &s.alpha_fit, n, 1.0)?;
+    for (field, v, limit) in [
+        ("payload_kg", s.payload_kg, 1e4),
+        ("alarm_s", s.alarm_s, 1e9),
+        ("payload_change_s", s.payload_change_s, 1e9),
+    ] {
+        if !v.is_finite() {
+            return Err(SampleErrorV3::NotFinite {
+                field,
+                joint: 0,
+                value: v,
+            });
+        }
+        if v.abs() > limit {
+            return Err(SampleErrorV3::Absurd {
+                field,
+                joint: 0,
+                value: v,
+                limit,
+            });
+        }
+    }
+    if s.isolated_joint as usize > n || s.alarm > 1 {
+        return Err(SampleErrorV3::Absurd {
+            field: if s.alarm > 1 {
+                "alarm"
+            } else {
+                "isolated_joint"
+            },
+            joint: 0,
+            value: f64::from(s.isolated_joint.max(s.alarm)),
+            limit: n as f64,
         });
     }
     Ok(())
@@ -272,12 +322,50 @@ mod tests {
             "field 'kv' of joint 2 = -1 is outside the plausible range ±10000000"
         );
         g.kv[1] = 20.0;
+        g.effort_margin = f64::NAN;
+        assert!(gains(&g, 2).is_err());
+        g.effort_margin = 0.9;
         g.comp[0] = 0.5;
         assert!(matches!(
             gains(&g, 2),
             Err(SampleErrorV3::Absurd {
                 field: "comp",
                 joint: 1,
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn an_fdi_sample_names_a_joint_it_has() {
+        let mut f = FdiSampleV3 {
+            header: header_v3(5),
+            joints: 7,
+            alarm: 1,
+            isolated_joint: 4,
+            alarm_s: 5.009,
+            payload_change_s: -1.0,
+            ..Default::default()
+        };
+        f.alpha_hat[3] = 0.5;
+        assert_eq!(fdi(&f, 7), Ok(()));
+        f.isolated_joint = 8;
+        assert!(matches!(
+            fdi(&f, 7),
+            Err(SampleErrorV3::Absurd {
+                field: "isolated_joint",
+                ..
+            })
+        ));
+        f.isolated_joint = 4;
+        f.alpha_hat[3] = 1.5;
+        assert!(fdi(&f, 7).is_err());
+        f.alpha_hat[3] = 0.5;
+        f.alarm_s = f64::NAN;
+        assert!(matches!(
+            fdi(&f, 7),
+            Err(SampleErrorV3::NotFinite {
+                field: "alarm_s",
                 ..
             })
         ));

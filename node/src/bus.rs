@@ -645,7 +645,8 @@ stamped!(
     ipc_types::ControlResponse,
     ipc_types::StateSampleV3,
     ipc_types::TorqueSampleV3,
-    ipc_types::GainsSampleV3
+    ipc_types::GainsSampleV3,
+    ipc_types::FdiSampleV3
 );
 
 /// iceoryx2 logs at Info by default, and warns about a missing config file on every start; keep

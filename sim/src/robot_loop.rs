@@ -2,9 +2,10 @@
 //! CT-PID called once per tick at the run's rate, with per-joint tracking figures. The step
 //! functions are the ones a multiprocess stack for n joints would drive. Optionally the n-joint
 //! momentum diagnosis (`fdi::robot_observer`) watches the loop and the `comp` rule
-//! (`ftc::robot_comp`) acts on its isolation. Order within tick k, as in the stack's lockstep:
-//! the fdi sees state k and the torque held over tick k − 1, the rule updates the compensation,
-//! the controller computes τ_k and the compensation multiplies it.
+//! (`ftc::robot_comp`) acts on its isolation. Order within tick k, as in the stack's lockstep
+//! (`supervisor robot run`): the fdi sees state k and the torque held over tick k − 1, the
+//! controller computes τ_k and the compensation in force (the rule's answer to tick k − 1)
+//! multiplies it, then the rule takes the diagnosis of tick k.
 
 // The loops index several per-joint arrays by joint number.
 #![allow(clippy::needless_range_loop)]
@@ -247,9 +248,6 @@ pub fn run_robot_probed(
                 _ => {}
             }
             last = d;
-            if let Some(c) = comp.as_mut() {
-                c.update(t, &d);
-            }
         }
         ctl.step(t, plant.q(), plant.qd(), &mut tau[..n], &mut q_ref[..n]);
         if let Some(c) = comp.as_mut() {
@@ -260,6 +258,9 @@ pub fn run_robot_probed(
                     trace.comp[j].push(f);
                 }
             }
+            // The rule's answer to the diagnosis of tick k acts from tick k + 1: in the stack
+            // the controller answers state k while the fdi and the supervisor are still at it.
+            c.update(t, &last);
         }
         for j in 0..n {
             e[j] = q_ref[j] - plant.q()[j];

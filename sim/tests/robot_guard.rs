@@ -100,5 +100,5 @@ fn panda_guard_costs_nothing_on_real_losses_and_holds_back_a_wrong_isolation() {
 /// healthy joint, 1.155× the RMS of none. The payload hypothesis is what catches this one.
 #[test]
 fn ur5_guard_costs_nothing_on_real_losses_and_misses_its_wrong_isolation() {
-    guard_costs_nothing_on_real_losses(&UR5, (1.1547, 9.0627, 1.1547, 9.0627, 1));
+    guard_costs_nothing_on_real_losses(&UR5, (1.1546, 9.0633, 1.1546, 9.0633, 1));
 }

@@ -338,7 +338,7 @@ fn sim_diagnoses_and_compensates_the_panda_and_refuses_two_joint_methods() {
         "  alarm at 5.009 s\n",
         "  joint 4 (panda_joint4) isolated at 5.109 s, α̂ 0.507 (fit R² 1.000)\n",
         "comp peak per joint: 1.000 1.000 1.000 2.013 1.000 1.000 1.000",
-        "      4  panda_joint4                    3.620e-4            1.071e-1",
+        "      4  panda_joint4                    3.620e-4            1.072e-1",
     ] {
         assert!(out.contains(want), "missing {want:?} in\n{out}");
     }
