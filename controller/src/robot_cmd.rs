@@ -31,6 +31,11 @@ pub fn run(a: &RobotArgs) -> anyhow::Result<()> {
     a.common.setup("controller").map_err(anyhow::Error::msg)?;
     let robot = a.model.load()?;
     let n = robot.dof();
+    let effort_limit = robot
+        .joints()
+        .iter()
+        .map(|j| j.effort_limit.unwrap_or(f64::INFINITY))
+        .collect();
     let specs: Vec<&str> = a.traj.split(',').map(str::trim).collect();
     let trajectory =
         RobotTrajectory::parse(&a.home, &specs).map_err(|e| anyhow::anyhow!("--traj: {e}"))?;
@@ -45,13 +50,16 @@ pub fn run(a: &RobotArgs) -> anyhow::Result<()> {
         rate_hz: a.rate,
         law,
         joints: n,
+        effort_limit,
     })
     .context("controller failed")?;
     eprintln!(
-        "controller: {} ticks, {} rejected samples, {} skipped stale states{}",
+        "controller: {} ticks, {} rejected samples, {} skipped stale states, {} commands \
+         bounded by the compensation's guard{}",
         stats.ticks,
         stats.rejected,
         stats.skipped,
+        stats.bounded,
         stats
             .first_refusal
             .map(|e| format!(" (first refusal: {e})"))

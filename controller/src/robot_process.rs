@@ -1,6 +1,7 @@
 //! The n-joint controller process (wire contract v3): wakes on the plant's state notification,
-//! takes the supervisor's newest gains at the tick boundary, answers with torque k from
-//! [`RobotCtPid`] (the step function `sim::robot_loop` calls in process) and wakes the plant.
+//! takes the supervisor's newest gains and compensation at the tick boundary, answers with
+//! torque k from [`RobotCtPid`] and [`crate::robot_law::compensate`] (the step functions
+//! `sim::robot_loop` calls in process) and wakes the plant.
 
 use crate::robot_law::RobotCtPid;
 use ipc_types::samples_v3::{header_v3, MAX_JOINTS};
@@ -19,6 +20,9 @@ pub struct RobotControllerConfig {
     pub law: RobotCtPid,
     /// Joints of the robot the law drives.
     pub joints: usize,
+    /// Each joint's effort limit (∞ where the URDF gives none), for the guard's bound on a
+    /// compensated command.
+    pub effort_limit: Vec<f64>,
 }
 
 #[derive(Debug, Default, Clone, Copy)]
@@ -26,6 +30,8 @@ pub struct RobotControllerStats {
     pub ticks: u64,
     pub rejected: u64,
     pub skipped: u64,
+    /// Commands the compensation's guard bounded (joint-ticks).
+    pub bounded: u64,
     /// The first refused sample's reason, for the log (a peer of another robot says so here).
     pub first_refusal: Option<validate_v3::SampleErrorV3>,
 }
@@ -46,7 +52,12 @@ pub fn run(mut cfg: RobotControllerConfig) -> anyhow::Result<RobotControllerStat
         stats.rejected += 1;
         stats.first_refusal.get_or_insert(e);
     };
+    if cfg.effort_limit.len() != n {
+        anyhow::bail!("{} effort limits for {n} joints", cfg.effort_limit.len());
+    }
     let (mut gains_seq, mut pending): (u64, Option<GainsSampleV3>) = (0, None);
+    // The supervisor's compensation in force (1: none) and its guard's margin.
+    let (mut comp, mut margin) = ([1.0; MAX_JOINTS], None);
     let period = (1e9 / cfg.rate_hz).round() as u64;
     // When to loan the next torque's slot: halfway through the slack of the tick just
     // answered, as the two-joint controller does; a loan right after the send would sit in the
@@ -87,6 +98,8 @@ pub fn run(mut cfg: RobotControllerConfig) -> anyhow::Result<RobotControllerStat
         let k = s.header.tick;
         if let Some(g) = pending.filter(|g| g.effective_tick <= k) {
             cfg.law.set_gains(&g.kp, &g.ki, &g.kv);
+            comp = g.comp;
+            margin = (g.effort_margin > 0.0).then_some(g.effort_margin);
             gains_seq = g.seq;
             pending = None;
         }
@@ -105,8 +118,11 @@ pub fn run(mut cfg: RobotControllerConfig) -> anyhow::Result<RobotControllerStat
         let (mut tau, mut q_ref) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
         cfg.law
             .step(s.t, &s.q[..n], &s.qd[..n], &mut tau[..n], &mut q_ref[..n]);
+        stats.bounded +=
+            crate::robot_law::compensate(&mut tau[..n], &comp[..n], margin, &cfg.effort_limit);
         t.tau = tau;
         t.q_ref = q_ref;
+        t.comp_bounded = stats.bounded;
         t.compute_ns = monotonic_ns() - c0;
         // Wakes the plant only (docs/ARCHITECTURE.md, rule 3).
         torque_out.send(t).map_err(anyhow::Error::msg)?;

@@ -25,5 +25,6 @@ pub mod robot_model_file;
 pub mod robot_momentum;
 pub mod robot_observer;
 pub mod robot_payload;
+pub mod robot_process;
 
 pub use diagnoser::{no_torque, Diagnoser};

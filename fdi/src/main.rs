@@ -25,6 +25,8 @@ struct Cli {
 enum Cmd {
     /// Run as the fdi process of the stack.
     Serve(fdi::process::ServeArgs),
+    /// Run as the n-joint fdi process (any URDF arm, wire contract v3): the momentum observer.
+    Robot(Box<fdi::robot_process::RobotServeArgs>),
     #[command(external_subcommand)]
     Lab(Vec<String>),
 }
@@ -33,6 +35,7 @@ fn main() {
     let cli = Cli::parse();
     let r = match cli.cmd {
         Cmd::Serve(args) => fdi::process::serve(&args),
+        Cmd::Robot(args) => fdi::robot_process::serve(&args),
         Cmd::Lab(args) => forward_to_lab(&args),
     };
     if let Err(e) = r {

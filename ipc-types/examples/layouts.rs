@@ -288,6 +288,11 @@ fn v3() {
             (tau, J, "commanded torque τ_k, N·m or N"),
             (q_ref, J, "reference q_d(t_k), rad or m"),
             (gains_seq, "u64", "sequence number of the gains in force"),
+            (
+                comp_bounded,
+                "u64",
+                "joint-ticks since start the compensation's guard bounded the command"
+            ),
             (compute_ns, "u64", "controller compute time, ns"),
         ]
     );

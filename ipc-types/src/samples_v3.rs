@@ -84,6 +84,8 @@ pub struct TorqueSampleV3 {
     pub q_ref: [f64; MAX_JOINTS],
     /// Sequence number of the gains sample in force (0 = the start-up gains).
     pub gains_seq: u64,
+    /// Joint-ticks since start at which the compensation's guard bounded the command.
+    pub comp_bounded: u64,
     /// Controller compute time for this tick (ns).
     pub compute_ns: u64,
 }
@@ -157,10 +159,10 @@ mod tests {
         assert_eq!(offset_of!(StateSampleV3, fault_alpha), 320);
         assert_eq!(offset_of!(StateSampleV3, torque_tick_prev), 384);
         assert_eq!(offset_of!(StateSampleV3, rtt_prev_ns), 408);
-        assert_eq!(size_of::<TorqueSampleV3>(), 184);
+        assert_eq!(size_of::<TorqueSampleV3>(), 192);
         assert_eq!(offset_of!(TorqueSampleV3, tau), 40);
         assert_eq!(offset_of!(TorqueSampleV3, q_ref), 104);
-        assert_eq!(offset_of!(TorqueSampleV3, compute_ns), 176);
+        assert_eq!(offset_of!(TorqueSampleV3, compute_ns), 184);
         assert_eq!(size_of::<GainsSampleV3>(), 312);
         assert_eq!(offset_of!(GainsSampleV3, effort_margin), 48);
         assert_eq!(offset_of!(GainsSampleV3, kp), 56);

@@ -3,6 +3,7 @@
 //! lockstep clock imposes on the processes, with no IPC in between.
 
 pub mod closed_loop;
+pub mod diagnosis_log;
 pub mod robot_calibrate;
 pub mod robot_loop;
 pub mod robot_population;

@@ -10,6 +10,7 @@
 // The loops index several per-joint arrays by joint number.
 #![allow(clippy::needless_range_loop)]
 
+use crate::diagnosis_log::DiagnosisLog;
 use controller::robot_law::{RobotCtPid, RobotGains, RobotTrajectory};
 use fdi::robot_observer::{RobotDiagnosis, RobotObserver, RobotObserverModel};
 use ftc::robot_comp::{RobotComp, RobotCompConfig};
@@ -201,10 +202,7 @@ pub fn run_robot_probed(
     let (mut tau, mut q_ref, mut e) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
     let mut tau_peak = [0.0f64; MAX_JOINTS];
     let mut comp_peak = [1.0f64; MAX_JOINTS];
-    let (mut alarms_s, mut isolations) = (Vec::new(), Vec::<(f64, usize, f64)>::new());
-    let mut payload_changes = Vec::<(f64, f64)>::new();
-    let mut fits = Vec::<(f64, f64)>::new();
-    let mut last = RobotDiagnosis::default();
+    let mut log = DiagnosisLog::default();
     // Allocated up front: a traced run grows no vector inside the loop.
     let cap = if cfg.trace { ticks as usize } else { 0 };
     let mut trace = RobotTrace {
@@ -224,30 +222,7 @@ pub fn run_robot_probed(
             let tau_prev = (k > 0).then_some(&tau[..n]);
             let d = f.step(t, plant.q(), plant.qd(), tau_prev);
             probe(t, &d);
-            if d.alarm && !last.alarm {
-                alarms_s.push(t);
-            }
-            match (d.isolated, isolations.last_mut()) {
-                (Some(j), Some(iso)) if last.isolated == Some(j) => {
-                    iso.2 = d.alpha_hat[j];
-                    let f = fits.last_mut().expect("one fit per isolation");
-                    f.0 = d.alpha_fit[j];
-                    if t >= iso.0 + 0.5 {
-                        f.1 = f.1.min(d.alpha_fit[j]);
-                    }
-                }
-                (Some(j), _) => {
-                    isolations.push((t, j, d.alpha_hat[j]));
-                    fits.push((d.alpha_fit[j], 1.0));
-                }
-                _ => {}
-            }
-            match (d.payload_change_s, payload_changes.last_mut()) {
-                (Some(tc), Some(p)) if p.0 == tc => p.1 = d.payload_kg,
-                (Some(tc), _) => payload_changes.push((tc, d.payload_kg)),
-                _ => {}
-            }
-            last = d;
+            log.record(t, &d);
         }
         ctl.step(t, plant.q(), plant.qd(), &mut tau[..n], &mut q_ref[..n]);
         if let Some(c) = comp.as_mut() {
@@ -260,7 +235,7 @@ pub fn run_robot_probed(
             }
             // The rule's answer to the diagnosis of tick k acts from tick k + 1: in the stack
             // the controller answers state k while the fdi and the supervisor are still at it.
-            c.update(t, &last);
+            c.update(t, log.last());
         }
         for j in 0..n {
             e[j] = q_ref[j] - plant.q()[j];
@@ -277,7 +252,7 @@ pub fn run_robot_probed(
                 // as a joint state reports its effort.
                 trace.effort[j].push(plant.tau_applied()[j]);
                 if fdi.is_some() {
-                    trace.r[j].push(last.r[j]);
+                    trace.r[j].push(log.last().r[j]);
                 }
             }
         }
@@ -296,13 +271,11 @@ pub fn run_robot_probed(
         after: after.done(n),
         step_ns,
         tau_peak: tau_peak[..n].to_vec(),
-        diagnosis: fdi.map(|_| DiagnosisRun {
-            alarms_s,
-            isolations,
-            comp_peak: comp_peak[..n].to_vec(),
-            payload_changes,
-            fits,
-            guard_ticks: comp.as_ref().map_or((0, 0), |c| c.guard_ticks()),
+        diagnosis: fdi.map(|_| {
+            log.finish(
+                comp_peak[..n].to_vec(),
+                comp.as_ref().map_or((0, 0), |c| c.guard_ticks()),
+            )
         }),
         trace: cfg.trace.then(|| {
             trace.r.retain(|r| !r.is_empty());

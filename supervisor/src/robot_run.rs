@@ -5,14 +5,17 @@
 //!
 //! In lockstep the plant waits for the supervisor's gains for k + 1 before it integrates tick
 //! k, so the supervisor sees every tick and the run equals `supervisor robot sim` (the same
-//! step functions in one process) bit for bit. The diagnosis and the FTC rule of the n-joint
-//! arm run in process only so far (`robot sim --fdi observer --comp`).
+//! step functions in one process) bit for bit. With `--fdi observer` the n-joint fdi process
+//! (`fdi robot`) diagnoses every tick and the supervisor's `comp` rule answers it with the
+//! compensation it sends to the controller with the gains, from the next tick on; in lockstep
+//! the supervisor acknowledges tick k once it has the diagnosis of k.
 
 use crate::robot_setup::{tracking_table, LoopArgs, Setup};
 use anyhow::{bail, Context};
+use ftc::robot_comp::{RobotComp, RobotCompConfig, RobotGuardConfig};
 use ipc_types::samples_v3::{header_v3, MAX_JOINTS};
 use ipc_types::services::{Inbox, Topic};
-use ipc_types::{validate_v3, GainsSampleV3, StateSampleV3, TorqueSampleV3};
+use ipc_types::{validate_v3, FdiSampleV3, GainsSampleV3, StateSampleV3, TorqueSampleV3};
 use node::bus::{self, Bus};
 use node::cli::Clock;
 use node::robot_args::list_arg;
@@ -21,7 +24,8 @@ use node::spawn::{self, ChildProc};
 use plant::robot_plant::RobotPlant;
 use plant::robot_process::period_ns;
 use serde::Serialize;
-use sim::robot_loop::{Tracking, TrackingAcc};
+use sim::diagnosis_log::DiagnosisLog;
+use sim::robot_loop::{DiagnosisRun, Tracking, TrackingAcc};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -43,6 +47,27 @@ pub struct RunArgs {
     /// SCHED_FIFO and mlockall for the plant and the controller (warns where refused).
     #[arg(long)]
     pub rt: bool,
+    /// The fdi process: `observer` (the n-joint momentum diagnosis, `fdi robot`).
+    #[arg(long, value_name = "METHOD")]
+    pub fdi: Option<String>,
+    /// The diagnosis model (from `robot sim --save-model`); without it the bands are fitted
+    /// first on --calibration-runs healthy runs in process, as `robot sim` does.
+    #[arg(long, value_name = "FILE")]
+    pub fdi_model: Option<PathBuf>,
+    /// Healthy runs the bands are fitted on (seeds after --seed).
+    #[arg(long, default_value_t = 5)]
+    pub calibration_runs: u64,
+    /// The supervisor's compensation of the isolated joint (τ_j / (1 − α̂_j), ramped), sent
+    /// to the controller with the gains; needs --fdi.
+    #[arg(long)]
+    pub comp: bool,
+    /// Guard the compensation (fit R² ≥ 0.9 to act; compensated commands within 90 % of the
+    /// effort limit).
+    #[arg(long)]
+    pub guard: bool,
+    /// Let the diagnosis tell a payload change of up to KG from a joint fault (0: off).
+    #[arg(long, value_name = "KG", default_value_t = 0.0)]
+    pub payload_max: f64,
 }
 
 /// Idle wake of the supervisor's wait: how soon it notices a child that died.
@@ -101,7 +126,33 @@ struct Report {
     round_trip_us: Option<Percentiles>,
     plant_compute_us: Option<Percentiles>,
     controller_compute_us: Option<Percentiles>,
+    /// With an fdi: publish of state k → receipt of the diagnosis of k (µs).
+    state_to_fdi_us: Option<Percentiles>,
+    fdi_compute_us: Option<Percentiles>,
+    diagnosis: Option<DiagnosisReport>,
     wall_s: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Isolation {
+    t_s: f64,
+    /// 1-based.
+    joint: usize,
+    name: String,
+    alpha_hat: f64,
+    fit_r2: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct DiagnosisReport {
+    fitted_on: String,
+    fdi_samples_seen: u64,
+    alarms_s: Vec<f64>,
+    isolations: Vec<Isolation>,
+    payload_changes: Vec<(f64, f64)>,
+    comp_peak: Option<Vec<f64>>,
+    guard_held_ticks: Option<u64>,
+    guard_bounded_joint_ticks: Option<u64>,
 }
 
 struct Children {
@@ -118,7 +169,8 @@ impl Drop for Children {
 
 pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     ipc_types::services::validate_namespace(&a.namespace).map_err(anyhow::Error::msg)?;
-    let setup = a.lp.resolve()?;
+    let mut setup = a.lp.resolve()?;
+    let fitted = diagnosis_setup(a, &mut setup)?;
     let Setup {
         robot, cfg, home, ..
     } = &setup;
@@ -140,7 +192,6 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         bail!("--duration {} s is not a positive time", cfg.duration_s);
     }
     let ticks = (cfg.duration_s * cfg.plant.rate_hz).round() as u64;
-    let _ = home;
 
     signals::install_termination_handler();
     let cores = node::rt::online_cores();
@@ -161,7 +212,23 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let lockstep = a.clock == Clock::Lockstep;
     let gains_out =
         bus.outlet::<GainsSampleV3>(Topic::Gains, if lockstep { &[Inbox::Plant] } else { &[] })?;
+    let fdi_sub = bus.subscriber::<FdiSampleV3>(Topic::Fdi)?;
     let inbox = bus.listener(Inbox::Supervisor)?;
+    let model_path = a.out.join("fdi-model.json");
+    if let (Some(m), Some(note)) = (&cfg.fdi, &fitted) {
+        fdi::robot_model_file::save(&model_path, m, note).map_err(anyhow::Error::msg)?;
+    }
+    let mut comp = match cfg.comp {
+        Some(c) => {
+            let effort: Vec<f64> = robot
+                .joints()
+                .iter()
+                .map(|j| j.effort_limit.unwrap_or(f64::INFINITY))
+                .collect();
+            Some(RobotComp::new(n, cfg.plant.rate_hz, c, &effort).map_err(anyhow::Error::msg)?)
+        }
+        None => None,
+    };
     let mut gains = GainsSampleV3 {
         header: header_v3(0),
         joints: n as u64,
@@ -172,6 +239,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     gains.ki[..n].copy_from_slice(&g.ki);
     gains.kv[..n].copy_from_slice(&g.kv);
     gains.comp[..n].fill(1.0);
+    gains.effort_margin = comp.as_ref().and_then(|c| c.effort_margin()).unwrap_or(0.0);
     validate_v3::gains(&gains, n)?;
     gains_out.send(gains).map_err(anyhow::Error::msg)?;
 
@@ -217,7 +285,9 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         "--max-ticks".into(),
         ticks.to_string(),
         "--wait-subscribers".into(),
-        "2".into(),
+        // The controller, the supervisor, and the fdi: an fdi that joins late would see a gap
+        // and restart its observer.
+        if cfg.fdi.is_some() { "3" } else { "2" }.into(),
     ]);
     pl.extend(
         cfg.plant
@@ -238,6 +308,22 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         &ctl,
         &logs.join("controller.log"),
     )?);
+    if cfg.fdi.is_some() {
+        let mut f = common(sup_core);
+        f.extend(a.lp.model.to_args()?);
+        f.extend([
+            "--rate".into(),
+            format!("{:?}", cfg.plant.rate_hz),
+            "--fdi-model".into(),
+            std::path::absolute(&model_path)?.display().to_string(),
+        ]);
+        kids.list.push(ChildProc::spawn(
+            "fdi",
+            &spawn::stack_binary("fdi")?,
+            &f,
+            &logs.join("fdi.log"),
+        )?);
+    }
     kids.list.push(ChildProc::spawn(
         "plant",
         &spawn::stack_binary("plant")?,
@@ -249,6 +335,12 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     // are computed once the run is over.
     let mut states: Vec<StateSampleV3> = Vec::with_capacity(ticks as usize);
     let mut torques: Vec<TorqueSampleV3> = Vec::with_capacity(ticks as usize);
+    let with_fdi = cfg.fdi.is_some();
+    let mut fdis: Vec<FdiSampleV3> = Vec::with_capacity(if with_fdi { ticks as usize } else { 0 });
+    let mut log = DiagnosisLog::default();
+    let mut comp_peak = [1.0f64; MAX_JOINTS];
+    // The plant's own time base: t_k = k · (1 / rate), bit for bit.
+    let dt = 1.0 / cfg.plant.rate_hz;
     let (mut refused, mut first_refusal) = (0u64, None);
     let started = Instant::now();
     let mut last_progress = Instant::now();
@@ -276,7 +368,39 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                 }
             }
         }
-        if lockstep {
+        while let Ok(Some(f)) = fdi_sub.receive() {
+            match validate_v3::fdi(&f, n) {
+                Ok(()) if fdis.len() < fdis.capacity() => {
+                    let f = *f;
+                    fdis.push(f);
+                    let k = f.header.tick;
+                    let t = k as f64 * dt;
+                    let d = fdi::robot_process::from_sample(&f);
+                    log.record(t, &d);
+                    if let Some(c) = comp.as_mut() {
+                        // The factors in force for τ_k, then the answer to the diagnosis of k,
+                        // which the controller applies from k + 1.
+                        for (p, &c) in comp_peak.iter_mut().zip(c.comp()) {
+                            *p = p.max(c);
+                        }
+                        gains.comp[..n].copy_from_slice(c.update(t, &d));
+                    }
+                    if comp.is_some() || lockstep {
+                        gains.header = header_v3(k);
+                        gains.seq += 1;
+                        gains.effective_tick = k + 1;
+                        gains_out.send(gains).map_err(anyhow::Error::msg)?;
+                    }
+                }
+                Ok(()) => {}
+                Err(e) => {
+                    refused += 1;
+                    first_refusal.get_or_insert(e);
+                }
+            }
+        }
+        // Without an fdi the acknowledgement of tick k is due once state k is here.
+        if lockstep && !with_fdi {
             if let Some(s) = states.last() {
                 let k = s.header.tick;
                 if gains.effective_tick <= k {
@@ -313,7 +437,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                 "no tick for {} s after {} ticks: the plant's log ends:\n{}",
                 STALL.as_secs(),
                 states.len(),
-                kids.list[1].log_tail(8)
+                kids.list.last().map(|p| p.log_tail(8)).unwrap_or_default()
             );
         }
     }
@@ -324,13 +448,46 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     if let Some(e) = first_refusal {
         eprintln!("supervisor: refused {refused} samples; the first: {e}");
     }
-    let r = figures(&setup, a.clock, ticks, &states, &torques, wall_s);
+    let diagnosis = cfg.fdi.as_ref().map(|_| {
+        log.finish(
+            comp_peak[..n].to_vec(),
+            comp.as_ref().map_or((0, 0), |c| {
+                (
+                    c.guard_ticks().0,
+                    torques.last().map_or(0, |t| t.comp_bounded),
+                )
+            }),
+        )
+    });
+    let mut r = figures(&setup, a.clock, ticks, &states, &torques, wall_s);
+    if let Some(d) = &diagnosis {
+        r.diagnosis = Some(diagnosis_report(
+            &setup,
+            d,
+            fitted.clone().unwrap_or_default(),
+            &fdis,
+        ));
+        let mut lat: Vec<u64> = fdis
+            .iter()
+            .filter(|f| f.state_stamp_ns > 0)
+            .map(|f| f.header.stamp_ns.saturating_sub(f.state_stamp_ns))
+            .collect();
+        r.state_to_fdi_us = percentiles_us(&mut lat);
+        let mut c: Vec<u64> = fdis.iter().map(|f| f.compute_ns).collect();
+        r.fdi_compute_us = percentiles_us(&mut c);
+    }
     std::fs::write(
         a.out.join("report.json"),
         serde_json::to_string_pretty(&r)? + "\n",
     )?;
     write_recording(&a.out.join("recording.csv"), &setup, &states, &torques)?;
     print!("{}", render(&setup, &r));
+    if let (Some(d), Some(note)) = (&diagnosis, &fitted) {
+        print!(
+            "{}",
+            crate::robot_sim_cli::render_diagnosis(&setup.robot, &setup.cfg, d, note)
+        );
+    }
     println!(
         "report: {}, recording: {}",
         a.out.join("report.json").display(),
@@ -343,6 +500,84 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         bail!("the supervisor saw {} of {ticks} ticks", states.len());
     }
     Ok(())
+}
+
+/// The diagnosis of `--fdi`: the model from `--fdi-model` or bands fitted in process, the
+/// payload hypothesis and the compensation, put into the loop's configuration (which the
+/// in-process loop would run with). Returns what the bands were fitted on.
+fn diagnosis_setup(a: &RunArgs, setup: &mut Setup) -> anyhow::Result<Option<String>> {
+    let rate = setup.cfg.plant.rate_hz;
+    match a.fdi.as_deref() {
+        None if a.comp => bail!("--comp acts on a diagnosis: add --fdi observer"),
+        None if a.fdi_model.is_some() || a.payload_max != 0.0 => {
+            bail!("--fdi-model and --payload-max belong to a diagnosis: add --fdi observer")
+        }
+        None => Ok(None),
+        Some("observer") => {
+            let (mut m, note) = match &a.fdi_model {
+                Some(path) => {
+                    let (m, note) =
+                        fdi::robot_model_file::load(path).map_err(anyhow::Error::msg)?;
+                    m.check(&setup.robot, rate)
+                        .map_err(|e| anyhow::anyhow!("--fdi-model {}: {e}", path.display()))?;
+                    (m, format!("from {} ({note})", path.display()))
+                }
+                None => crate::robot_sim_cli::fit_bands(
+                    a.calibration_runs,
+                    0.0,
+                    &setup.robot,
+                    &setup.cfg,
+                )?,
+            };
+            m.payload_max_kg = a.payload_max;
+            m.check(&setup.robot, rate)
+                .map_err(|e| anyhow::anyhow!("--payload-max: {e}"))?;
+            setup.cfg.fdi = Some(m);
+            if a.guard && !a.comp {
+                bail!("--guard guards the compensation: add --comp");
+            }
+            setup.cfg.comp = a.comp.then(|| RobotCompConfig {
+                guard: a.guard.then(RobotGuardConfig::default),
+                ..Default::default()
+            });
+            Ok(Some(note))
+        }
+        Some(m @ ("manfis" | "cusum")) => bail!(
+            "--fdi {m}: a two-joint method of the paper's arm; on an n-joint robot use \
+             --fdi observer"
+        ),
+        Some(m) => bail!("--fdi '{m}': unknown; the n-joint method is 'observer'"),
+    }
+}
+
+fn diagnosis_report(
+    setup: &Setup,
+    d: &DiagnosisRun,
+    fitted_on: String,
+    fdis: &[FdiSampleV3],
+) -> DiagnosisReport {
+    let comp = setup.cfg.comp;
+    DiagnosisReport {
+        fitted_on,
+        fdi_samples_seen: fdis.len() as u64,
+        alarms_s: d.alarms_s.clone(),
+        isolations: d
+            .isolations
+            .iter()
+            .zip(&d.fits)
+            .map(|(&(t_s, j, alpha_hat), &(fit_r2, _))| Isolation {
+                t_s,
+                joint: j + 1,
+                name: setup.robot.joints()[j].name.clone(),
+                alpha_hat,
+                fit_r2,
+            })
+            .collect(),
+        payload_changes: d.payload_changes.clone(),
+        comp_peak: comp.map(|_| d.comp_peak.clone()),
+        guard_held_ticks: comp.and_then(|c| c.guard).map(|_| d.guard_ticks.0),
+        guard_bounded_joint_ticks: comp.and_then(|c| c.guard).map(|_| d.guard_ticks.1),
+    }
 }
 
 fn figures(
@@ -422,6 +657,9 @@ fn figures(
         round_trip_us: percentiles_us(&mut rtt),
         plant_compute_us: percentiles_us(&mut plant_c),
         controller_compute_us: percentiles_us(&mut ctl_c),
+        state_to_fdi_us: None,
+        fdi_compute_us: None,
+        diagnosis: None,
         wall_s,
     }
 }
@@ -469,6 +707,8 @@ fn render(setup: &Setup, r: &Report) -> String {
     line(&mut s, "state → torque", &r.round_trip_us);
     line(&mut s, "plant compute", &r.plant_compute_us);
     line(&mut s, "controller compute", &r.controller_compute_us);
+    line(&mut s, "state → fdi", &r.state_to_fdi_us);
+    line(&mut s, "fdi compute", &r.fdi_compute_us);
     let _ = writeln!(
         s,
         "  {:.2} s of wall time for {} s simulated (period {} µs)",

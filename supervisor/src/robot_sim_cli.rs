@@ -229,17 +229,29 @@ fn fit(
     robot: &Robot,
     cfg: &RobotLoopConfig,
 ) -> anyhow::Result<(RobotObserverModel, String)> {
-    if a.calibration_runs == 0 {
+    fit_bands(a.calibration_runs, a.mass_spread, robot, cfg)
+}
+
+/// The diagnosis's bands from `calibration_runs` healthy runs of the loop `cfg` under the
+/// uncertainty seeds after its own (on train instances of the population with `mass_spread`
+/// > 0), and a note saying what they were fitted on.
+pub(crate) fn fit_bands(
+    calibration_runs: u64,
+    mass_spread: f64,
+    robot: &Robot,
+    cfg: &RobotLoopConfig,
+) -> anyhow::Result<(RobotObserverModel, String)> {
+    if calibration_runs == 0 {
         bail!("--calibration-runs must be at least 1: the bands come from healthy runs");
     }
-    let seeds: Vec<u64> = (1..=a.calibration_runs)
-        .map(|i| a.lp.seed.wrapping_add(i))
+    let seeds: Vec<u64> = (1..=calibration_runs)
+        .map(|i| cfg.plant.uncertainty_seed.wrapping_add(i))
         .collect();
-    let base = RobotObserverModel::uncalibrated(robot, a.lp.rate);
+    let base = RobotObserverModel::uncalibrated(robot, cfg.plant.rate_hz);
     let span = format!("seeds {}–{}", seeds[0], seeds[seeds.len() - 1]);
-    if a.mass_spread > 0.0 {
-        let train = (0..a.calibration_runs)
-            .map(|i| draw(robot, TRAIN_INSTANCES + i, a.mass_spread))
+    if mass_spread > 0.0 {
+        let train = (0..calibration_runs)
+            .map(|i| draw(robot, TRAIN_INSTANCES + i, mass_spread))
             .collect::<Result<Vec<_>, _>>()
             .map_err(anyhow::Error::msg)?;
         let runs: Vec<(&Robot, u64)> = train.iter().map(|i| &i.robot).zip(seeds).collect();
@@ -250,8 +262,8 @@ fn fit(
              {} samples)",
             runs.len(),
             TRAIN_INSTANCES,
-            TRAIN_INSTANCES + a.calibration_runs - 1,
-            100.0 * a.mass_spread,
+            TRAIN_INSTANCES + calibration_runs - 1,
+            100.0 * mass_spread,
             c.samples
         );
         return Ok((c.model, note));
@@ -266,7 +278,7 @@ fn fit(
     Ok((c.model, note))
 }
 
-fn render_diagnosis(
+pub(crate) fn render_diagnosis(
     robot: &Robot,
     cfg: &RobotLoopConfig,
     d: &sim::robot_loop::DiagnosisRun,
