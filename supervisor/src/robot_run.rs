@@ -514,6 +514,9 @@ fn diagnosis_setup(a: &RunArgs, setup: &mut Setup) -> anyhow::Result<Option<Stri
         }
         None => Ok(None),
         Some("observer") => {
+            if a.guard && !a.comp {
+                bail!("--guard guards the compensation: add --comp");
+            }
             let (mut m, note) = match &a.fdi_model {
                 Some(path) => {
                     let (m, note) =
@@ -533,9 +536,6 @@ fn diagnosis_setup(a: &RunArgs, setup: &mut Setup) -> anyhow::Result<Option<Stri
             m.check(&setup.robot, rate)
                 .map_err(|e| anyhow::anyhow!("--payload-max: {e}"))?;
             setup.cfg.fdi = Some(m);
-            if a.guard && !a.comp {
-                bail!("--guard guards the compensation: add --comp");
-            }
             setup.cfg.comp = a.comp.then(|| RobotCompConfig {
                 guard: a.guard.then(RobotGuardConfig::default),
                 ..Default::default()

@@ -120,6 +120,102 @@ fn a_lockstep_panda_run_over_iceoryx2_is_the_in_process_loop_bit_for_bit() {
     assert!(column(&out, "alpha3").iter().all(|a| *a == 0.0));
 }
 
+/// With the n-joint fdi process and the supervisor's comp rule: in lockstep the processes
+/// diagnose and compensate as the in-process loop with the same model does, to the bit.
+#[test]
+#[ignore = "multiprocess: phase 2 of scripts/test"]
+fn a_lockstep_panda_run_with_the_fdi_process_and_comp_is_the_in_process_loop() {
+    let (o, out) = robot_run(
+        "robot-fdi",
+        &[
+            "--clock",
+            "lockstep",
+            "--duration",
+            "7",
+            "--fault",
+            "4:0.5@5",
+            "--fdi",
+            "observer",
+            "--comp",
+            "--guard",
+            "--calibration-runs",
+            "2",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = report(&out);
+    let d = &r["diagnosis"];
+    assert_eq!(d["fdi_samples_seen"], 7000);
+
+    // The model the run fitted and handed to its fdi process, in process.
+    let (model, _) = fdi::robot_model_file::load(&out.join("fdi-model.json")).unwrap();
+    let (robot, mut cfg) = panda(7.0, &["4:0.5@5"]).setup().unwrap();
+    cfg.fdi = Some(model);
+    cfg.comp = Some(ftc::robot_comp::RobotCompConfig {
+        guard: Some(ftc::robot_comp::RobotGuardConfig::default()),
+        ..Default::default()
+    });
+    cfg.trace = true;
+    let run = run_robot(robot.clone(), robot, &cfg).unwrap();
+    let want = run.diagnosis.as_ref().unwrap();
+    let trace = run.trace.as_ref().unwrap();
+    let alarms: Vec<f64> = d["alarms_s"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(alarms, want.alarms_s);
+    let isolations: Vec<(f64, usize, f64)> = d["isolations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| {
+            (
+                i["t_s"].as_f64().unwrap(),
+                i["joint"].as_u64().unwrap() as usize - 1,
+                i["alpha_hat"].as_f64().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(isolations, want.isolations);
+    // The fault is found on joint 4 within 0.2 s, and compensated.
+    assert_eq!(isolations.len(), 1, "{isolations:?}");
+    assert_eq!(isolations[0].1, 3);
+    assert!(isolations[0].0 < 5.2, "{isolations:?}");
+    let comp: Vec<f64> = d["comp_peak"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    assert_eq!(comp, want.comp_peak);
+    assert!(comp[3] > 1.5, "{comp:?}");
+    assert_eq!(d["guard_held_ticks"].as_u64(), Some(want.guard_ticks.0));
+    assert_eq!(
+        d["guard_bounded_joint_ticks"].as_u64(),
+        Some(want.guard_ticks.1)
+    );
+    for j in 0..7 {
+        assert_eq!(
+            column(&out, &format!("q{}", j + 1)),
+            trace.q[j],
+            "q{}",
+            j + 1
+        );
+        assert_eq!(
+            column(&out, &format!("tau{}", j + 1)),
+            trace.tau[j],
+            "tau{}",
+            j + 1
+        );
+        assert_eq!(
+            r["per_joint"][j]["rms_after_rad"].as_f64(),
+            Some(run.after.rms[j])
+        );
+    }
+}
+
 /// A 7-joint arm at 1 kHz on the real clock: every tick reaches the supervisor, every child is
 /// reaped and its iceoryx2 nodes gone, and the arm tracks as in process.
 #[test]
@@ -141,7 +237,13 @@ fn a_realtime_panda_at_1_khz_loses_no_tick_and_tracks() {
         let rms = r["per_joint"][j]["rms_before_rad"].as_f64().unwrap();
         assert!(rms < 2e-3, "joint {}: RMS {rms} rad", j + 1);
     }
-    assert!(r["tick_jitter_us"]["p50"].as_f64().is_some());
+    // Measured p99 44–211 µs over 20 s runs (scripts/contract-cost): a period is 5× that.
+    let jitter = r["tick_jitter_us"]["p99"].as_f64().unwrap();
+    assert!(
+        jitter < 1000.0,
+        "jitter p99 {jitter} µs; {}",
+        host_context(&out)
+    );
     assert!(
         r["round_trip_us"]["p99"].as_f64().unwrap() < 500.0,
         "{}",
@@ -226,6 +328,15 @@ fn a_robot_run_refuses_bad_options_before_spawning() {
             "--duration 0 s is not a positive time",
         ),
         (vec!["--namespace", "a b"], "namespace"),
+        (
+            vec!["--comp"],
+            "--comp acts on a diagnosis: add --fdi observer",
+        ),
+        (vec!["--fdi", "cusum"], "--fdi cusum: a two-joint method"),
+        (
+            vec!["--fdi", "observer", "--guard"],
+            "--guard guards the compensation",
+        ),
     ] {
         let out = out_dir("robot-refusals");
         let mut a = vec![
