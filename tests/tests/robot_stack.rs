@@ -216,39 +216,57 @@ fn a_lockstep_panda_run_with_the_fdi_process_and_comp_is_the_in_process_loop() {
     }
 }
 
-/// A 7-joint arm at 1 kHz on the real clock: every tick reaches the supervisor, every child is
-/// reaped and its iceoryx2 nodes gone, and the arm tracks as in process.
+/// A 7-joint arm at 1 kHz on the real clock, with the fdi process and the comp rule: every
+/// tick and every diagnosis reaches the supervisor, every child is reaped and its iceoryx2 nodes
+/// gone, the arm tracks as in process and the loss is isolated and compensated.
 #[test]
 #[ignore = "realtime: phase 2 of scripts/test"]
-fn a_realtime_panda_at_1_khz_loses_no_tick_and_tracks() {
-    let (o, out) = robot_run("robot-realtime", &["--duration", "3"]);
+fn a_realtime_panda_at_1_khz_loses_no_tick_tracks_and_compensates() {
+    let (o, out) = robot_run(
+        "robot-realtime",
+        &[
+            "--duration",
+            "3",
+            "--fault",
+            "4:0.5@2",
+            "--fdi",
+            "observer",
+            "--comp",
+            "--calibration-runs",
+            "2",
+        ],
+    );
     assert!(o.status.success(), "{}; {}", stderr(&o), host_context(&out));
     let r = report(&out);
     assert_eq!(r["clock"], "realtime");
     assert_eq!(r["ticks_seen"], 3000, "{}", host_context(&out));
     assert_eq!(r["torques_seen"], 3000, "{}", host_context(&out));
-    // A miss is a torque later than half a tick (500 µs); measured: 0 in 5 s, round trip p99
-    // 27 µs. 1 % of the ticks leaves room for a host that stalls, not for a broken wake-up.
+    assert_eq!(r["diagnosis"]["fdi_samples_seen"], 3000, "{}", host_context(&out));
+    // A miss is a torque later than half a tick (500 µs); measured: 0–3 in 20 000 ticks, round
+    // trip p99 27–43 µs. 1 % of the ticks leaves room for a host that stalls, not for a broken
+    // wake-up.
     let misses = r["deadline_misses"].as_u64().unwrap();
     assert!(misses <= 30, "{misses} misses; {}", host_context(&out));
-    // In process the same run tracks within 4e-4 rad on every joint (the lockstep test above
-    // pins the equality); 2e-3 rad is the in-process tests' bound (sim/tests/robot_loop.rs).
+    // In process the same run tracks within 4e-4 rad on every joint before the fault (the
+    // lockstep tests above pin the equality); 2e-3 rad is the in-process tests' bound
+    // (sim/tests/robot_loop.rs).
     for j in 0..7 {
         let rms = r["per_joint"][j]["rms_before_rad"].as_f64().unwrap();
         assert!(rms < 2e-3, "joint {}: RMS {rms} rad", j + 1);
     }
     // Measured p99 44–211 µs over 20 s runs (scripts/contract-cost): a period is 5× that.
     let jitter = r["tick_jitter_us"]["p99"].as_f64().unwrap();
-    assert!(
-        jitter < 1000.0,
-        "jitter p99 {jitter} µs; {}",
-        host_context(&out)
-    );
-    assert!(
-        r["round_trip_us"]["p99"].as_f64().unwrap() < 500.0,
-        "{}",
-        host_context(&out)
-    );
+    assert!(jitter < 1000.0, "jitter p99 {jitter} µs; {}", host_context(&out));
+    assert!(r["round_trip_us"]["p99"].as_f64().unwrap() < 500.0, "{}", host_context(&out));
+    // The diagnosis of tick k reaches the supervisor 90–330 µs (p99, measured) after state k:
+    // within a period, so its compensation acts from k + 1 as in lockstep.
+    let fdi = r["state_to_fdi_us"]["p99"].as_f64().unwrap();
+    assert!(fdi < 1000.0, "state → fdi p99 {fdi} µs; {}", host_context(&out));
+    let iso = &r["diagnosis"]["isolations"];
+    assert_eq!(iso.as_array().unwrap().len(), 1, "{iso}");
+    assert_eq!(iso[0]["joint"], 4, "{iso}");
+    let comp = r["diagnosis"]["comp_peak"][3].as_f64().unwrap();
+    assert!(comp > 1.5, "comp peak on joint 4: {comp}");
 }
 
 /// A peer configured for another robot, or of the two-joint contract, is refused by name.
