@@ -25,7 +25,7 @@ use plant::robot_plant::RobotPlant;
 use plant::robot_process::period_ns;
 use serde::Serialize;
 use sim::diagnosis_log::DiagnosisLog;
-use sim::robot_loop::{DiagnosisRun, Tracking, TrackingAcc};
+use sim::robot_loop::{DiagnosisRun, RobotTrace, Tracking, TrackingAcc};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -481,6 +481,17 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         serde_json::to_string_pretty(&r)? + "\n",
     )?;
     write_recording(&a.out.join("recording.csv"), &setup, &states, &torques)?;
+    let names: Vec<String> = setup
+        .robot
+        .joints()
+        .iter()
+        .map(|j| j.name.clone())
+        .collect();
+    report::robot_bag::write_robot_bag(
+        &a.out.join("recording.mcap"),
+        &names,
+        &trace_of(n, &states, &torques),
+    )?;
     print!("{}", render(&setup, &r));
     if let (Some(d), Some(note)) = (&diagnosis, &fitted) {
         print!(
@@ -489,9 +500,10 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         );
     }
     println!(
-        "report: {}, recording: {}",
+        "report: {}, recording: {} and {} (a ROS 2 bag)",
         a.out.join("report.json").display(),
-        a.out.join("recording.csv").display()
+        a.out.join("recording.csv").display(),
+        a.out.join("recording.mcap").display()
     );
     if interrupted {
         bail!("stopped by a signal after {} ticks", states.len());
@@ -717,6 +729,36 @@ fn render(setup: &Setup, r: &Report) -> String {
         period_ns(r.rate_hz) as f64 / 1e3
     );
     s
+}
+
+/// The run as the in-process loop's trace, for the ROS 2 bag: per tick the measured state, the
+/// command for the tick (the last one before it where none came) and what the drives delivered
+/// over the tick before.
+fn trace_of(n: usize, states: &[StateSampleV3], torques: &[TorqueSampleV3]) -> RobotTrace {
+    let col = || vec![Vec::with_capacity(states.len()); n];
+    let mut tr = RobotTrace {
+        t: Vec::with_capacity(states.len()),
+        q: col(),
+        qd: col(),
+        tau: col(),
+        effort: col(),
+        ..Default::default()
+    };
+    let mut ti = torques.iter().peekable();
+    let mut tau = [0.0; MAX_JOINTS];
+    for s in states {
+        while let Some(t) = ti.next_if(|t| t.header.tick <= s.header.tick) {
+            tau = t.tau;
+        }
+        tr.t.push(s.t);
+        for j in 0..n {
+            tr.q[j].push(s.q[j]);
+            tr.qd[j].push(s.qd[j]);
+            tr.tau[j].push(tau[j]);
+            tr.effort[j].push(s.tau_applied_prev[j]);
+        }
+    }
+    tr
 }
 
 /// One row per tick: time, then per joint the measured q and q̇, the reference, the torque

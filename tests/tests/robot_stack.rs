@@ -113,6 +113,26 @@ fn a_lockstep_panda_run_over_iceoryx2_is_the_in_process_loop_bit_for_bit() {
             j + 1
         );
     }
+    // The run's ROS 2 bag is the in-process run's, byte for byte (tests/tests/robot_bag.rs has
+    // the rosbags package read that one).
+    let sim_bag = out.join("sim.mcap");
+    let o = supervisor(&[
+        "robot",
+        "sim",
+        "--robot",
+        "panda",
+        "--duration",
+        "2",
+        "--fault",
+        "4:0.5@1",
+        "--record",
+        sim_bag.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        std::fs::read(out.join("recording.mcap")).unwrap() == std::fs::read(&sim_bag).unwrap(),
+        "recording.mcap differs from robot sim --record"
+    );
     // The fault reached joint 4 at 1 s and no other joint: the plant's ground truth.
     let alpha4 = column(&out, "alpha4");
     assert_eq!(alpha4[999], 0.0);
@@ -241,7 +261,12 @@ fn a_realtime_panda_at_1_khz_loses_no_tick_tracks_and_compensates() {
     assert_eq!(r["clock"], "realtime");
     assert_eq!(r["ticks_seen"], 3000, "{}", host_context(&out));
     assert_eq!(r["torques_seen"], 3000, "{}", host_context(&out));
-    assert_eq!(r["diagnosis"]["fdi_samples_seen"], 3000, "{}", host_context(&out));
+    assert_eq!(
+        r["diagnosis"]["fdi_samples_seen"],
+        3000,
+        "{}",
+        host_context(&out)
+    );
     // A miss is a torque later than half a tick (500 µs); measured: 0–3 in 20 000 ticks, round
     // trip p99 27–43 µs. 1 % of the ticks leaves room for a host that stalls, not for a broken
     // wake-up.
@@ -256,12 +281,24 @@ fn a_realtime_panda_at_1_khz_loses_no_tick_tracks_and_compensates() {
     }
     // Measured p99 44–211 µs over 20 s runs (scripts/contract-cost): a period is 5× that.
     let jitter = r["tick_jitter_us"]["p99"].as_f64().unwrap();
-    assert!(jitter < 1000.0, "jitter p99 {jitter} µs; {}", host_context(&out));
-    assert!(r["round_trip_us"]["p99"].as_f64().unwrap() < 500.0, "{}", host_context(&out));
+    assert!(
+        jitter < 1000.0,
+        "jitter p99 {jitter} µs; {}",
+        host_context(&out)
+    );
+    assert!(
+        r["round_trip_us"]["p99"].as_f64().unwrap() < 500.0,
+        "{}",
+        host_context(&out)
+    );
     // The diagnosis of tick k reaches the supervisor 90–330 µs (p99, measured) after state k:
     // within a period, so its compensation acts from k + 1 as in lockstep.
     let fdi = r["state_to_fdi_us"]["p99"].as_f64().unwrap();
-    assert!(fdi < 1000.0, "state → fdi p99 {fdi} µs; {}", host_context(&out));
+    assert!(
+        fdi < 1000.0,
+        "state → fdi p99 {fdi} µs; {}",
+        host_context(&out)
+    );
     let iso = &r["diagnosis"]["isolations"];
     assert_eq!(iso.as_array().unwrap().len(), 1, "{iso}");
     assert_eq!(iso[0]["joint"], 4, "{iso}");
