@@ -63,6 +63,9 @@ pub struct StateSampleV3 {
     pub torque_tick_prev: u64,
     /// Deadline misses since the plant started.
     pub deadline_misses: u64,
+    /// Over the previous interval: 0 = the controller's torque, 1 = holding the last torque,
+    /// 2 = braking (safe state).
+    pub safety_mode: u64,
     /// Plant compute time of the previous tick's integration (ns).
     pub compute_ns: u64,
     /// The previous tick's state→torque round trip as the plant saw it (ns; 0 if none).
@@ -150,7 +153,7 @@ mod tests {
     // The offsets docs/INTERFACES.md gives a peer in another language.
     #[test]
     fn v3_layouts_are_pinned() {
-        assert_eq!(size_of::<StateSampleV3>(), 416);
+        assert_eq!(size_of::<StateSampleV3>(), 424);
         assert_eq!(offset_of!(StateSampleV3, joints), 56);
         assert_eq!(offset_of!(StateSampleV3, q), 64);
         assert_eq!(offset_of!(StateSampleV3, qd), 128);
@@ -158,7 +161,8 @@ mod tests {
         assert_eq!(offset_of!(StateSampleV3, tau_applied_prev), 256);
         assert_eq!(offset_of!(StateSampleV3, fault_alpha), 320);
         assert_eq!(offset_of!(StateSampleV3, torque_tick_prev), 384);
-        assert_eq!(offset_of!(StateSampleV3, rtt_prev_ns), 408);
+        assert_eq!(offset_of!(StateSampleV3, safety_mode), 400);
+        assert_eq!(offset_of!(StateSampleV3, rtt_prev_ns), 416);
         assert_eq!(size_of::<TorqueSampleV3>(), 192);
         assert_eq!(offset_of!(TorqueSampleV3, tau), 40);
         assert_eq!(offset_of!(TorqueSampleV3, q_ref), 104);

@@ -117,6 +117,14 @@ pub fn state(s: &StateSampleV3, n: usize, rate_hz: f64) -> Result<(), SampleErro
     array("tau_cmd_prev", &s.tau_cmd_prev, n, MAX_TORQUE)?;
     array("tau_applied_prev", &s.tau_applied_prev, n, MAX_TORQUE)?;
     array("fault_alpha", &s.fault_alpha, n, 1.0)?;
+    if s.safety_mode > 2 {
+        return Err(SampleErrorV3::Absurd {
+            field: "safety_mode",
+            joint: 0,
+            value: s.safety_mode as f64,
+            limit: 2.0,
+        });
+    }
     Ok(())
 }
 
@@ -248,6 +256,15 @@ mod tests {
             state(&v2, 7, 1000.0),
             Err(SampleErrorV3::LayoutVersion { got: 2 })
         );
+        let mut brake = s;
+        brake.safety_mode = 3;
+        assert!(matches!(
+            state(&brake, 7, 1000.0),
+            Err(SampleErrorV3::Absurd {
+                field: "safety_mode",
+                ..
+            })
+        ));
         let mut nine = s;
         nine.joints = 9;
         assert!(matches!(

@@ -13,6 +13,7 @@ pub mod process;
 pub mod profile;
 pub mod robot_plant;
 pub mod robot_process;
+pub mod robot_safety;
 pub mod safety;
 pub mod sensing;
 pub mod sim;

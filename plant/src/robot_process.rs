@@ -4,11 +4,12 @@
 //! integrates [t_k, t_{k+1}] with [`RobotPlant`], the step function `sim::robot_loop` drives in
 //! process, so a lockstep run is the in-process run bit for bit.
 //!
-//! A tick whose torque does not come holds the last one (counted in `deadline_misses`); the
-//! n-joint brake is not built yet.
+//! A tick whose torque does not come is a deadline miss: the last torque is held for 50 ms,
+//! then the plant brakes ([`crate::robot_safety`]); `safety_mode` in the state says which.
 
 use crate::process::TorqueBudget;
 use crate::robot_plant::{RobotPlant, RobotPlantConfig};
+use crate::robot_safety::RobotSafety;
 use ipc_types::samples_v3::{header_v3, MAX_JOINTS};
 use ipc_types::services::{Inbox, Topic};
 use ipc_types::validate::TickOrder;
@@ -103,8 +104,9 @@ pub fn run(cfg: &RobotProcessConfig) -> anyhow::Result<RobotPlantStats> {
     let mut stats = RobotPlantStats::default();
     let mut order = TickOrder::default();
     let mut tau = [0.0; MAX_JOINTS];
+    let mut safety = RobotSafety::new(rate);
     let mut torque_tick_prev = u64::MAX;
-    let (mut compute_ns, mut rtt_prev) = (0u64, 0u64);
+    let (mut compute_ns, mut rtt_prev, mut mode) = (0u64, 0u64, 0u64);
     let t0 = monotonic_ns() + 2 * period;
     while !signals::termination_requested() {
         let k = plant.tick();
@@ -137,6 +139,7 @@ pub fn run(cfg: &RobotProcessConfig) -> anyhow::Result<RobotPlantStats> {
             joints: n as u64,
             torque_tick_prev,
             deadline_misses: stats.misses,
+            safety_mode: mode,
             compute_ns,
             rtt_prev_ns: rtt_prev,
             ..Default::default()
@@ -158,14 +161,20 @@ pub fn run(cfg: &RobotProcessConfig) -> anyhow::Result<RobotPlantStats> {
         let got = await_torque(&p, cfg, n, k, stamp, wake, budget, &mut order, &mut stats);
         stats.stalls += u64::from(got.stalled || wake > deadline + STALL_NS);
         rtt_prev = got.rtt;
-        match got.torque {
-            Some(t) => {
-                tau[..n].copy_from_slice(&t[..n]);
-                torque_tick_prev = k;
-            }
-            // The last torque is held (torque_tick_prev says which).
-            None => stats.misses += 1,
+        if got.torque.is_some() {
+            torque_tick_prev = k;
+        } else {
+            stats.misses += 1;
         }
+        let (q, qd) = (s.q, s.qd);
+        safety.choose(
+            got.torque.as_ref().map(|t| &t[..n]),
+            &mut tau[..n],
+            &q[..n],
+            &qd[..n],
+            &cfg.robot,
+        );
+        mode = safety.mode() as u64;
         let c0 = monotonic_ns();
         plant.advance(&tau[..n]);
         compute_ns = monotonic_ns() - c0;

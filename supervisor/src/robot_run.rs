@@ -25,9 +25,9 @@ use plant::robot_plant::RobotPlant;
 use plant::robot_process::period_ns;
 use serde::Serialize;
 use sim::diagnosis_log::DiagnosisLog;
-use sim::robot_loop::{DiagnosisRun, RobotTrace, Tracking, TrackingAcc};
+use sim::robot_loop::{DiagnosisRun, Tracking, TrackingAcc};
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Clone, clap::Args)]
@@ -117,6 +117,9 @@ struct Report {
     ticks_seen: u64,
     torques_seen: u64,
     deadline_misses: u64,
+    /// Ticks over which the plant held the last torque, and braked, for want of a torque.
+    ticks_holding: u64,
+    ticks_braking: u64,
     split_s: Option<f64>,
     settle_s: f64,
     per_joint: Vec<JointReport>,
@@ -480,7 +483,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         a.out.join("report.json"),
         serde_json::to_string_pretty(&r)? + "\n",
     )?;
-    write_recording(&a.out.join("recording.csv"), &setup, &states, &torques)?;
+    crate::robot_record::write_csv(&a.out.join("recording.csv"), &setup, &states, &torques)?;
     let names: Vec<String> = setup
         .robot
         .joints()
@@ -490,7 +493,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     report::robot_bag::write_robot_bag(
         &a.out.join("recording.mcap"),
         &names,
-        &trace_of(n, &states, &torques),
+        &crate::robot_record::trace_of(n, &states, &torques),
     )?;
     print!("{}", render(&setup, &r));
     if let (Some(d), Some(note)) = (&diagnosis, &fitted) {
@@ -646,6 +649,8 @@ fn figures(
         ticks_seen: states.len() as u64,
         torques_seen: torques.len() as u64,
         deadline_misses: states.last().map_or(0, |s| s.deadline_misses),
+        ticks_holding: states.iter().filter(|s| s.safety_mode == 1).count() as u64,
+        ticks_braking: states.iter().filter(|s| s.safety_mode == 2).count() as u64,
         split_s: cfg.split_s,
         settle_s: cfg.settle_s,
         per_joint: robot
@@ -681,7 +686,7 @@ fn render(setup: &Setup, r: &Report) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "robot run: {} ({} joints), {} Hz, {} clock, {} of {} ticks seen, {} deadline misses, \
+        "robot run: {} ({} joints), {} Hz, {} clock, {} of {} ticks seen, {} deadline misses{}, \
          ±{} % uncertainty",
         robot.name(),
         r.joints,
@@ -690,6 +695,14 @@ fn render(setup: &Setup, r: &Report) -> String {
         r.ticks_seen,
         r.ticks,
         r.deadline_misses,
+        if r.ticks_holding + r.ticks_braking > 0 {
+            format!(
+                " (last torque held {} ticks, braked {})",
+                r.ticks_holding, r.ticks_braking
+            )
+        } else {
+            String::new()
+        },
         100.0 * cfg.plant.uncertainty_bound
     );
     let before = Tracking {
@@ -729,85 +742,4 @@ fn render(setup: &Setup, r: &Report) -> String {
         period_ns(r.rate_hz) as f64 / 1e3
     );
     s
-}
-
-/// The run as the in-process loop's trace, for the ROS 2 bag: per tick the measured state, the
-/// command for the tick (the last one before it where none came) and what the drives delivered
-/// over the tick before.
-fn trace_of(n: usize, states: &[StateSampleV3], torques: &[TorqueSampleV3]) -> RobotTrace {
-    let col = || vec![Vec::with_capacity(states.len()); n];
-    let mut tr = RobotTrace {
-        t: Vec::with_capacity(states.len()),
-        q: col(),
-        qd: col(),
-        tau: col(),
-        effort: col(),
-        ..Default::default()
-    };
-    let mut ti = torques.iter().peekable();
-    let mut tau = [0.0; MAX_JOINTS];
-    for s in states {
-        while let Some(t) = ti.next_if(|t| t.header.tick <= s.header.tick) {
-            tau = t.tau;
-        }
-        tr.t.push(s.t);
-        for j in 0..n {
-            tr.q[j].push(s.q[j]);
-            tr.qd[j].push(s.qd[j]);
-            tr.tau[j].push(tau[j]);
-            tr.effort[j].push(s.tau_applied_prev[j]);
-        }
-    }
-    tr
-}
-
-/// One row per tick: time, then per joint the measured q and q̇, the reference, the torque
-/// commanded for the tick, what the drives delivered over the tick before, and the fault's α.
-fn write_recording(
-    path: &Path,
-    setup: &Setup,
-    states: &[StateSampleV3],
-    torques: &[TorqueSampleV3],
-) -> anyhow::Result<()> {
-    let n = setup.robot.dof();
-    let mut s = String::from("tick,t");
-    for col in ["q", "qd", "q_ref", "tau", "effort_prev", "alpha"] {
-        for j in 1..=n {
-            let _ = write!(s, ",{col}{j}");
-        }
-    }
-    s.push('\n');
-    let mut ti = torques.iter().peekable();
-    for st in states {
-        let k = st.header.tick;
-        while ti.peek().is_some_and(|t| t.header.tick < k) {
-            ti.next();
-        }
-        let torque = ti.peek().filter(|t| t.header.tick == k);
-        let _ = write!(s, "{k},{:?}", st.t);
-        let cols: [&[f64]; 2] = [&st.q[..n], &st.qd[..n]];
-        for c in cols {
-            for v in c {
-                let _ = write!(s, ",{v:?}");
-            }
-        }
-        for j in 0..n {
-            let _ = write!(s, ",{:?}", setup.cfg.trajectory.eval(j, st.t).0);
-        }
-        for j in 0..n {
-            match torque {
-                Some(t) => {
-                    let _ = write!(s, ",{:?}", t.tau[j]);
-                }
-                None => s.push(','),
-            }
-        }
-        for c in [&st.tau_applied_prev[..n], &st.fault_alpha[..n]] {
-            for v in c {
-                let _ = write!(s, ",{v:?}");
-            }
-        }
-        s.push('\n');
-    }
-    std::fs::write(path, s).with_context(|| format!("cannot write {}", path.display()))
 }

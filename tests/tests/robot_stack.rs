@@ -412,3 +412,74 @@ fn a_robot_run_refuses_bad_options_before_spawning() {
         );
     }
 }
+
+/// A controller that stops answering (SIGSTOP for 0.5 s, as a stalled process would): the
+/// plant holds the last torque for 50 ms, then brakes, the run loses no tick, and once the
+/// controller answers again the arm is brought back onto its reference.
+#[test]
+#[ignore = "realtime: phase 2 of scripts/test"]
+fn a_stalled_controller_gets_the_hold_then_the_brake_and_the_arm_recovers() {
+    let out = out_dir("robot-stall");
+    let ns = namespace("robot-stall");
+    let run = std::process::Command::new(bin("supervisor"))
+        .args(["robot", "run", "--robot", "panda", "--rate", "1000"])
+        .args(["--duration", "4", "--namespace", &ns, "--out"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let ctl = wait_until(
+        "the controller",
+        &out,
+        std::time::Duration::from_secs(30),
+        || {
+            children_of(run.id()).into_iter().find(|&p| {
+                std::fs::read_to_string(format!("/proc/{p}/cmdline"))
+                    .is_ok_and(|c| c.starts_with(bin("controller").to_str().unwrap()))
+            })
+        },
+    );
+    wait_until(
+        "the plant's node",
+        &out,
+        std::time::Duration::from_secs(30),
+        || {
+            nodes_of(&ns)
+                .iter()
+                .any(|n| n.ends_with(".plant"))
+                .then_some(())
+        },
+    );
+    std::thread::sleep(std::time::Duration::from_millis(1000));
+    unsafe { libc::kill(ctl as i32, libc::SIGSTOP) };
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    unsafe { libc::kill(ctl as i32, libc::SIGCONT) };
+    let o = run.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}; {}", stderr(&o), host_context(&out));
+    let r = report(&out);
+    assert_eq!(r["ticks_seen"], 4000);
+    // Measured: held 51 ticks (50 ms and one late torque after the resume), braked 451.
+    let (hold, brake) = (
+        r["ticks_holding"].as_u64().unwrap(),
+        r["ticks_braking"].as_u64().unwrap(),
+    );
+    assert!((50..=60).contains(&hold), "held {hold} ticks");
+    assert!((300..=3000).contains(&brake), "braked {brake} ticks");
+    // The last second, 1.5 s after the resume: measured |q_d − q| ≤ 7.1e-3 rad on every joint.
+    let t = column(&out, "t");
+    for j in 1..=7 {
+        let (q, qr) = (
+            column(&out, &format!("q{j}")),
+            column(&out, &format!("q_ref{j}")),
+        );
+        let worst = (0..t.len())
+            .filter(|&k| t[k] >= 3.0)
+            .map(|k| (qr[k] - q[k]).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            worst < 0.05,
+            "joint {j}: |e| {worst} rad in the last second"
+        );
+    }
+}
