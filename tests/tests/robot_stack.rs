@@ -267,8 +267,8 @@ fn a_realtime_panda_at_1_khz_loses_no_tick_tracks_and_compensates() {
         "{}",
         host_context(&out)
     );
-    // A miss is a torque later than half a tick (500 µs); measured: 0–3 in 20 000 ticks, round
-    // trip p99 27–43 µs. 1 % of the ticks leaves room for a host that stalls, not for a broken
+    // A miss is a torque later than half a tick (500 µs); measured: 0–9 in 20 000 ticks, round
+    // trip p99 32–151 µs (scripts/contract-cost). 1 % of the ticks leaves room for a host that stalls, not for a broken
     // wake-up.
     let misses = r["deadline_misses"].as_u64().unwrap();
     assert!(misses <= 30, "{misses} misses; {}", host_context(&out));
@@ -279,7 +279,7 @@ fn a_realtime_panda_at_1_khz_loses_no_tick_tracks_and_compensates() {
         let rms = r["per_joint"][j]["rms_before_rad"].as_f64().unwrap();
         assert!(rms < 2e-3, "joint {}: RMS {rms} rad", j + 1);
     }
-    // Measured p99 44–211 µs over 20 s runs (scripts/contract-cost): a period is 5× that.
+    // Measured p99 44–211 µs over 20 s runs (scripts/contract-cost): a period is 4.7× that.
     let jitter = r["tick_jitter_us"]["p99"].as_f64().unwrap();
     assert!(
         jitter < 1000.0,
