@@ -153,3 +153,78 @@ fn python_example_reads_live_state_samples() {
         );
     }
 }
+
+/// The n-joint stack's state (wire contract v3) from Python, from the docs alone: a Panda run
+/// at 1 kHz, read by `scripts/robot_state_listener.py` through the official binding; every
+/// sample it read is the one the supervisor recorded for that tick, to the bit.
+#[test]
+#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
+fn python_example_reads_live_v3_state_samples_of_a_panda() {
+    let py = python();
+    if let Err(why) = iceoryx2_version(&py) {
+        let msg = format!(
+            "the iceoryx2 Python package is not importable by {py} ({why}); install it \
+             (pip install iceoryx2==0.10.0, .ci/run does so into a venv) and set FTC_PYTHON"
+        );
+        assert!(!in_ci(), "CI=true: the interop test must run, but {msg}");
+        eprintln!("SKIPPED: {msg}");
+        return;
+    }
+    let out = out_dir("py-v3");
+    let ns = namespace("py-v3");
+    // Long enough for any interpreter start; stopped by SIGTERM once the listener is done.
+    let run = Command::new(bin("supervisor"))
+        .args(["robot", "run", "--robot", "panda", "--duration", "600"])
+        .args(["--namespace", &ns, "--out"])
+        .arg(&out)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let script = bin_dir().join("../../scripts/robot_state_listener.py");
+    let listener = Command::new(&py)
+        .arg(&script)
+        .args(["--namespace", &ns, "--count", "50", "--timeout", "60"])
+        .output()
+        .unwrap();
+    unsafe { libc::kill(run.id() as i32, libc::SIGTERM) };
+    let o = run.wait_with_output().unwrap();
+    let text = String::from_utf8_lossy(&listener.stdout);
+    assert!(
+        listener.status.success(),
+        "python failed: {text}{}",
+        String::from_utf8_lossy(&listener.stderr)
+    );
+    // A run stopped by a signal says so, and still writes what it saw.
+    assert!(
+        stderr(&o).contains("stopped by a signal after"),
+        "{}",
+        stderr(&o)
+    );
+    let csv = std::fs::read_to_string(out.join("recording.csv")).unwrap();
+    let mut rows = csv.lines();
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let at = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let rows: Vec<Vec<&str>> = rows.map(|l| l.split(',').collect()).collect();
+    let mut seen = 0;
+    for line in text.lines() {
+        // tick K t T joints 7 rate 1000.0 safety 0 q Q1,…,Q7
+        let w: Vec<&str> = line.split_whitespace().collect();
+        assert_eq!(
+            (w.len(), w[0], w[4], w[5], w[6], w[7], w[10]),
+            (12, "tick", "joints", "7", "rate", "1000.0", "q"),
+            "{line}"
+        );
+        let k: usize = w[1].parse().unwrap();
+        let row = &rows[k];
+        assert_eq!(row[at("tick")], w[1]);
+        assert_eq!(row[at("t")].parse::<f64>(), w[3].parse::<f64>(), "{line}");
+        let q: Vec<f64> = w[11].split(',').map(|x| x.parse().unwrap()).collect();
+        for (j, qj) in q.iter().enumerate() {
+            let rec: f64 = row[at(&format!("q{}", j + 1))].parse().unwrap();
+            assert_eq!(*qj, rec, "tick {k} q{}", j + 1);
+        }
+        seen += 1;
+    }
+    assert_eq!(seen, 50, "{text}");
+}
