@@ -74,6 +74,18 @@ struct RunArgs {
     /// An argument for the bridge, e.g. --bridge-arg=--robot=arm1 (repeatable; implies --bridge).
     #[arg(long, allow_hyphen_values = true)]
     bridge_arg: Vec<String>,
+    /// Drive a URDF arm instead of the paper's: a shipped robot (panda, ur5, paper-2link) or a
+    /// URDF file, as `supervisor robot run` does with this run's options (docs/ROBOTS.md).
+    #[arg(long, value_name = "NAME|FILE")]
+    robot: Option<String>,
+    /// Tick rate (Hz), 50 to 1000, with --robot (default 1000; the paper's two-joint stack runs
+    /// at 100 Hz).
+    #[arg(long)]
+    rate: Option<f64>,
+    /// A torque loss `JOINT:ALPHA@T` on the URDF arm, with --robot (repeatable; the paper's
+    /// scenario takes its faults from the config).
+    #[arg(long = "fault", value_name = "J:ALPHA@T")]
+    faults: Vec<String>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -245,6 +257,15 @@ fn real_main() -> anyhow::Result<()> {
 }
 
 fn run_cmd(a: &RunArgs) -> anyhow::Result<()> {
+    if let Some(robot) = &a.robot {
+        return supervisor::robot_run::run(&robot_run_args(a, robot)?);
+    }
+    if a.rate.is_some() || !a.faults.is_empty() {
+        anyhow::bail!(
+            "--rate and --fault belong to --robot: the paper's two-joint stack runs at 100 Hz \
+             and takes its faults from the config ([scenario] faults)"
+        );
+    }
     let cfg = build_config(a)?;
     let opts = RunOptions {
         config: cfg,
@@ -341,7 +362,75 @@ fn report_cmd(dir: &Path, from: Source) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// `supervisor run --robot`: the n-joint stack (`supervisor robot run`) with this run's options;
+/// the two-joint stack's own options are refused by name.
+fn robot_run_args(a: &RunArgs, robot: &str) -> anyhow::Result<supervisor::robot_run::RunArgs> {
+    use supervisor::robot_setup::LoopArgs;
+    for (given, opt) in [
+        (a.config.is_some(), "--config"),
+        (a.profile.is_some(), "--profile"),
+        (a.wake.is_some(), "--wake"),
+        (a.live.is_some(), "--live"),
+        (a.bridge || !a.bridge_arg.is_empty(), "--bridge"),
+        (a.no_mcap, "--no-mcap"),
+    ] {
+        if given {
+            anyhow::bail!(
+                "{opt} is an option of the paper's two-joint stack, not yet of --robot \
+                 (supervisor robot run --help lists what an n-joint run takes)"
+            );
+        }
+    }
+    // The whole stack by default, as the paper's: plant, controller, fdi and the comp rule.
+    let (fdi, comp) = match a.ftc {
+        Some(FtcRule::None) => (None, false),
+        None | Some(FtcRule::Comp) => (Some("observer".to_string()), true),
+        Some(r) => anyhow::bail!(
+            "--ftc {}: gain scheduling is the paper arm's two-joint rule; with --robot use \
+             --ftc comp (the n-joint momentum diagnosis and compensation) or none",
+            r.name()
+        ),
+    };
+    if a.guard && !comp {
+        anyhow::bail!("--guard guards the compensation: add --ftc comp");
+    }
+    // A path (or a .urdf) is a file; anything else names a shipped robot.
+    let file = robot.ends_with(".urdf") || robot.contains('/');
+    Ok(supervisor::robot_run::RunArgs {
+        lp: LoopArgs {
+            model: node::robot_args::ModelArgs {
+                urdf: file.then(|| PathBuf::from(robot)),
+                robot: (!file).then(|| robot.to_string()),
+                tip: None,
+                gravity: None,
+            },
+            rate: a.rate.unwrap_or(1000.0),
+            duration: a.duration.unwrap_or(10.0),
+            home: None,
+            traj: None,
+            faults: a.faults.clone(),
+            gains: "damped".into(),
+            uncertainty: 0.05,
+            seed: a.seed.unwrap_or(1),
+            payload: None,
+        },
+        clock: a.clock.unwrap_or_default(),
+        namespace: a.namespace.clone(),
+        out: a.out.clone(),
+        rt: a.rt,
+        fdi,
+        fdi_model: None,
+        calibration_runs: 5,
+        comp,
+        guard: a.guard,
+        payload_max: 0.0,
+    })
+}
+
 fn soak_cmd(mut a: RunArgs, plan: supervisor::soak::SoakPlan) -> anyhow::Result<()> {
+    if a.robot.is_some() || a.rate.is_some() || !a.faults.is_empty() {
+        anyhow::bail!("soak drives the paper's two-joint stack: --robot, --rate and --fault are not yet soak options");
+    }
     if a.out == Path::new("out/run") {
         a.out = PathBuf::from("out/soak");
     }

@@ -483,3 +483,71 @@ fn a_stalled_controller_gets_the_hold_then_the_brake_and_the_arm_recovers() {
         );
     }
 }
+
+/// `supervisor run --robot NAME` is `supervisor robot run` with the whole stack (plant,
+/// controller, fdi, the comp rule) and this run's options; the two-joint stack's own options
+/// are refused by name, before any process starts.
+#[test]
+#[ignore = "multiprocess: phase 2 of scripts/test"]
+fn supervisor_run_with_a_robot_is_the_n_joint_stack() {
+    let args = [
+        "--clock",
+        "lockstep",
+        "--duration",
+        "6",
+        "--fault",
+        "4:0.5@5",
+    ];
+    let out = out_dir("run-robot");
+    let ns = namespace("run-robot");
+    let mut a = vec!["run", "--robot", "panda", "--namespace", &ns];
+    a.extend(["--out", out.to_str().unwrap()]);
+    a.extend(args);
+    let o = supervisor(&a);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (o2, out2) = robot_run(
+        "run-robot-explicit",
+        &[&args[..], &["--fdi", "observer", "--comp"]].concat(),
+    );
+    assert!(o2.status.success(), "{}", stderr(&o2));
+    let (r, r2) = (report(&out), report(&out2));
+    assert_eq!(r["robot"], "panda");
+    assert_eq!(r["per_joint"], r2["per_joint"]);
+    assert_eq!(r["diagnosis"]["isolations"], r2["diagnosis"]["isolations"]);
+    assert_eq!(r["diagnosis"]["isolations"][0]["joint"], 4);
+    assert!(nodes_of(&ns).is_empty(), "{:?}", nodes_of(&ns));
+}
+
+#[test]
+fn supervisor_run_refuses_two_joint_options_with_a_robot() {
+    for (args, want) in [
+        (
+            vec!["--robot", "panda", "--profile", "realistic"],
+            "--profile is an option of the paper's two-joint stack",
+        ),
+        (
+            vec!["--robot", "panda", "--ftc", "gs"],
+            "--ftc gs: gain scheduling",
+        ),
+        (
+            vec!["--rate", "500"],
+            "--rate and --fault belong to --robot",
+        ),
+        (
+            vec!["--robot", "panda", "--ftc", "none", "--guard"],
+            "--guard guards",
+        ),
+        (vec!["--robot", "nao"], "nao"),
+    ] {
+        let out = out_dir("run-robot-refusals");
+        let mut a = vec!["run", "--out", out.to_str().unwrap()];
+        a.extend(&args);
+        let o = supervisor(&a);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
+        assert!(
+            !out.join("logs/plant.log").exists(),
+            "{args:?} spawned a plant"
+        );
+    }
+}
