@@ -424,6 +424,7 @@ fn robot_run_args(a: &RunArgs, robot: &str) -> anyhow::Result<supervisor::robot_
         comp,
         guard: a.guard,
         payload_max: 0.0,
+        no_plots: a.no_plots,
     })
 }
 

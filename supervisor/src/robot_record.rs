@@ -4,7 +4,7 @@
 use crate::robot_setup::Setup;
 use anyhow::Context;
 use ipc_types::samples_v3::MAX_JOINTS;
-use ipc_types::{StateSampleV3, TorqueSampleV3};
+use ipc_types::{FdiSampleV3, StateSampleV3, TorqueSampleV3};
 use sim::robot_loop::RobotTrace;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -36,6 +36,39 @@ pub fn trace_of(n: usize, states: &[StateSampleV3], torques: &[TorqueSampleV3]) 
             tr.tau[j].push(tau[j]);
             tr.effort[j].push(s.tau_applied_prev[j]);
         }
+    }
+    tr
+}
+
+/// [`trace_of`] with what a plot of the run draws besides: the tracking error per tick, and
+/// with a diagnosis its residual and the compensation in force.
+pub fn plot_trace(
+    setup: &Setup,
+    states: &[StateSampleV3],
+    torques: &[TorqueSampleV3],
+    fdis: &[FdiSampleV3],
+    comp_in_force: &[[f64; MAX_JOINTS]],
+) -> RobotTrace {
+    let n = setup.robot.dof();
+    let mut tr = trace_of(n, states, torques);
+    tr.e = (0..n)
+        .map(|j| {
+            states
+                .iter()
+                .map(|s| setup.cfg.trajectory.eval(j, s.t).0 - s.q[j])
+                .collect()
+        })
+        .collect();
+    // A plot wants one value per tick: the diagnosis of each tick the run had.
+    if fdis.len() == states.len() {
+        tr.r = (0..n)
+            .map(|j| fdis.iter().map(|f| f.r[j]).collect())
+            .collect();
+    }
+    if comp_in_force.len() == states.len() {
+        tr.comp = (0..n)
+            .map(|j| comp_in_force.iter().map(|c| c[j]).collect())
+            .collect();
     }
     tr
 }

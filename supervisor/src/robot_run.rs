@@ -68,6 +68,9 @@ pub struct RunArgs {
     /// Let the diagnosis tell a payload change of up to KG from a joint fault (0: off).
     #[arg(long, value_name = "KG", default_value_t = 0.0)]
     pub payload_max: f64,
+    /// Do not render OUT/robot.png (tracking error, residual against its band, compensation).
+    #[arg(long)]
+    pub no_plots: bool,
 }
 
 /// Idle wake of the supervisor's wait: how soon it notices a child that died.
@@ -342,6 +345,12 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let mut fdis: Vec<FdiSampleV3> = Vec::with_capacity(if with_fdi { ticks as usize } else { 0 });
     let mut log = DiagnosisLog::default();
     let mut comp_peak = [1.0f64; MAX_JOINTS];
+    // The factors in force at each tick, for the plot.
+    let mut comp_hist: Vec<[f64; MAX_JOINTS]> = Vec::with_capacity(if cfg.comp.is_some() {
+        ticks as usize
+    } else {
+        0
+    });
     // The plant's own time base: t_k = k · (1 / rate), bit for bit.
     let dt = 1.0 / cfg.plant.rate_hz;
     let (mut refused, mut first_refusal) = (0u64, None);
@@ -385,6 +394,9 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                         // which the controller applies from k + 1.
                         for (p, &c) in comp_peak.iter_mut().zip(c.comp()) {
                             *p = p.max(c);
+                        }
+                        if comp_hist.len() < comp_hist.capacity() {
+                            comp_hist.push(gains.comp);
                         }
                         gains.comp[..n].copy_from_slice(c.update(t, &d));
                     }
@@ -501,6 +513,11 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             "{}",
             crate::robot_sim_cli::render_diagnosis(&setup.robot, &setup.cfg, d, note)
         );
+    }
+    if !a.no_plots {
+        let png = a.out.join("robot.png");
+        let trace = crate::robot_record::plot_trace(&setup, &states, &torques, &fdis, &comp_hist);
+        crate::robot_sim_cli::plot(&png, &setup.robot, &setup.cfg, diagnosis.as_ref(), &trace)?;
     }
     println!(
         "report: {}, recording: {} and {} (a ROS 2 bag)",

@@ -158,7 +158,7 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
     let r = run_robot(truth, robot.clone(), &cfg).map_err(|e| anyhow::anyhow!(e))?;
     print!("{}", render(&robot, &cfg, &r));
     if let (Some(path), Some(trace)) = (&a.plot, &r.trace) {
-        plot(path, &robot, &cfg, &r, trace)?;
+        plot(path, &robot, &cfg, r.diagnosis.as_ref(), trace)?;
     }
     if let (Some(path), Some(trace)) = (&a.record, &r.trace) {
         let names: Vec<String> = robot.joints().iter().map(|j| j.name.clone()).collect();
@@ -174,11 +174,11 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn plot(
+pub(crate) fn plot(
     path: &std::path::Path,
     robot: &Robot,
     cfg: &RobotLoopConfig,
-    r: &sim::robot_loop::RobotRun,
+    diagnosis: Option<&sim::robot_loop::DiagnosisRun>,
     trace: &sim::robot_loop::RobotTrace,
 ) -> anyhow::Result<()> {
     let faults: Vec<(f64, usize, f64)> = cfg
@@ -213,7 +213,7 @@ fn plot(
             joint_names: robot.joints().iter().map(|j| j.name.clone()).collect(),
             trace,
             bands: cfg.fdi.as_ref().map(|m| m.bands.as_slice()),
-            diagnosis: r.diagnosis.as_ref(),
+            diagnosis,
             faults,
             payload_s: cfg.plant.payload.map(|p| p.start_s),
         },

@@ -166,6 +166,12 @@ fn a_lockstep_panda_run_with_the_fdi_process_and_comp_is_the_in_process_loop() {
     let r = report(&out);
     let d = &r["diagnosis"];
     assert_eq!(d["fdi_samples_seen"], 7000);
+    let png = std::fs::read(out.join("robot.png")).expect("robot.png rendered");
+    assert!(
+        png.starts_with(b"\x89PNG") && png.len() > 50_000,
+        "{} bytes",
+        png.len()
+    );
 
     // The model the run fitted and handed to its fdi process, in process.
     let (model, _) = fdi::robot_model_file::load(&out.join("fdi-model.json")).unwrap();
