@@ -137,6 +137,8 @@ struct Report {
     fdi_compute_us: Option<Percentiles>,
     diagnosis: Option<DiagnosisReport>,
     wall_s: f64,
+    /// "duration", or "signal N" when an operator stopped the run.
+    ended_by: String,
 }
 
 #[derive(Debug, Serialize)]
@@ -526,7 +528,13 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         a.out.join("recording.mcap").display()
     );
     if interrupted {
-        bail!("stopped by a signal after {} ticks", states.len());
+        // As `supervisor run`: an operator's stop is a clean end, told apart by the exit code.
+        eprintln!(
+            "supervisor: stopped by {} after {} of {ticks} ticks",
+            r.ended_by,
+            states.len()
+        );
+        std::process::exit(130);
     }
     if (states.len() as u64) < ticks {
         bail!("the supervisor saw {} of {ticks} ticks", states.len());
@@ -695,6 +703,10 @@ fn figures(
         fdi_compute_us: None,
         diagnosis: None,
         wall_s,
+        ended_by: match signals::termination_signal() {
+            Some(sig) => format!("signal {sig}"),
+            None => "duration".into(),
+        },
     }
 }
 

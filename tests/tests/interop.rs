@@ -195,12 +195,9 @@ fn python_example_reads_live_v3_state_samples_of_a_panda() {
         "python failed: {text}{}",
         String::from_utf8_lossy(&listener.stderr)
     );
-    // A run stopped by a signal says so, and still writes what it saw.
-    assert!(
-        stderr(&o).contains("stopped by a signal after"),
-        "{}",
-        stderr(&o)
-    );
+    // A run stopped by a signal ends cleanly (130, as `supervisor run`) and writes what it saw.
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert_eq!(report(&out)["ended_by"], "signal 15");
     let csv = std::fs::read_to_string(out.join("recording.csv")).unwrap();
     let mut rows = csv.lines();
     let header: Vec<&str> = rows.next().unwrap().split(',').collect();
