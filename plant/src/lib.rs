@@ -17,6 +17,7 @@ pub mod robot_safety;
 pub mod safety;
 pub mod sensing;
 pub mod sim;
+pub mod torque_wait;
 pub mod uncertainty;
 
 pub use fault::{FaultFamily, FaultShape};

@@ -2,6 +2,7 @@
 //! the tick's budget (realtime) or until it arrives (lockstep), then integrates [t_k, t_{k+1}].
 
 use crate::sim::{PlantConfig, PlantSim};
+use crate::torque_wait::{await_torque as await_torque_on, TorqueWait, WaitPorts};
 use ipc_types::services::{Inbox, Topic};
 use ipc_types::{validate, FaultCommand, GainsSample, StateSample, TorqueSample};
 use node::bus::{self, Bus};
@@ -139,14 +140,6 @@ fn sleep_in_slack(p: &Ports, slack: &bus::DeadlineWait, d: u64) {
     sleep_until_ns(d);
 }
 
-/// What waiting for torque k gave.
-struct TorqueWait {
-    torque: Option<[f64; 2]>,
-    /// Publish of state k → receipt of torque k (0: none arrived).
-    rtt: u64,
-    stalled: bool,
-}
-
 pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
     let bus = Bus::with_wake(&cfg.namespace, "plant", cfg.wake)?;
     let p = Ports::open(&bus)?;
@@ -230,8 +223,8 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
     Ok(stats)
 }
 
-/// Torque k: waits until it arrives (and, in lockstep with `await_ack`, the supervisor's gains
-/// for k) or the budget runs out, waking the fdi and the supervisor as soon as the torque is in.
+/// Torque k (and in lockstep with `await_ack` the supervisor's gains for k + 1), or the end of
+/// the budget: [`crate::torque_wait::await_torque`] over this plant's v2 ports.
 #[allow(clippy::too_many_arguments)] // the tick's state, passed by the loop that owns it
 fn await_torque(
     p: &Ports,
@@ -239,94 +232,46 @@ fn await_torque(
     k: u64,
     stamp: u64,
     wake: u64,
-    mut budget: TorqueBudget,
+    budget: TorqueBudget,
     torque_order: &mut validate::TickOrder,
     stats: &mut PlantStats,
-) -> TorqueWait {
-    let lockstep = cfg.clock == Clock::Lockstep;
-    let mut torque: Option<[f64; 2]> = None;
-    let mut acked = !(lockstep && cfg.await_ack);
-    let mut announced = false;
-    let mut rtt = 0u64;
-    // When the plant expected to be running at the latest: right after its wake-up, then the
-    // end of each wait it asks for.
-    let mut expected = wake;
-    // The first look comes after the first wait: until this process blocks, the controller on
-    // its core cannot answer (equal priority), and a controller elsewhere that answered already
-    // has left a notification that ends the wait at once. An empty receive here would sit in
-    // the round trip.
-    let mut looked = false;
-    loop {
-        if looked {
-            while let Ok(Some(t)) = p.torque_sub.receive() {
-                let t = *t;
-                if validate::torque(&t).is_err() {
-                    stats.rejected += 1;
-                    continue;
+) -> TorqueWait<[f64; 2]> {
+    let w = WaitPorts {
+        inbox: &p.inbox,
+        fan_out: &p.fan_out,
+        lockstep: cfg.clock == Clock::Lockstep,
+        await_ack: cfg.await_ack,
+    };
+    let drain_torques = || {
+        let mut got = None;
+        while let Ok(Some(t)) = p.torque_sub.receive() {
+            let t = *t;
+            if validate::torque(&t).is_err() {
+                stats.rejected += 1;
+                continue;
+            }
+            if t.header.tick == k {
+                if torque_order.accept(k).is_ok() {
+                    got = Some(t.tau);
                 }
-                if t.header.tick == k {
-                    if torque_order.accept(k).is_ok() {
-                        torque = Some(t.tau);
-                        rtt = monotonic_ns().saturating_sub(stamp);
-                    }
-                } else if t.header.tick < k {
-                    stats.late_torques += 1;
-                } else {
-                    stats.rejected += 1;
-                }
+            } else if t.header.tick < k {
+                stats.late_torques += 1;
+            } else {
+                stats.rejected += 1;
             }
         }
-        if !acked && looked {
-            // The supervisor's acknowledgement of tick k is the gains it computed from it, which
-            // take effect from k + 1. The start-up gains (history, tick 0, effective from 0) are
-            // no acknowledgement: taking them for one let the plant run ahead at tick 0 and the
-            // supervisor record tick 0 without the fdi's answer (seen on a loaded machine).
-            while let Ok(Some(g)) = p.gains_sub.receive() {
-                if g.effective_tick > k {
-                    acked = true;
-                }
-            }
+        got
+    };
+    let drain_acks = || {
+        let mut acked = false;
+        while let Ok(Some(g)) = p.gains_sub.receive() {
+            acked |= g.effective_tick > k;
         }
-        if torque.is_some() && !announced {
-            p.fan_out.wake();
-            announced = true;
-        }
-        if torque.is_some() && acked {
-            break;
-        }
-        let now = monotonic_ns();
-        // Lockstep waits for a slow peer by design: no stall rule there.
-        let out = if lockstep {
-            now >= budget.end
-        } else {
-            budget.expired(expected, now)
-        };
-        if out || signals::termination_requested() {
-            break;
-        }
-        // Lockstep can wait long for a slow peer: wake every 20 ms to hand the newest state
-        // to subscribers that joined meanwhile (a swap candidate), which iceoryx2 only
-        // does on update_connections or the next send.
-        let wait = if lockstep {
-            (budget.end - now).min(20_000_000)
-        } else {
-            budget.end - now
-        };
-        expected = now + wait;
-        looked = true;
-        if bus::wait(&p.inbox, Duration::from_nanos(wait)).is_ok_and(|n| n == 0) && lockstep {
-            p.update_connections();
-        }
-    }
-    if !announced {
-        p.fan_out.wake();
-    }
-    bus::drain(&p.inbox);
-    TorqueWait {
-        torque,
-        rtt,
-        stalled: budget.stalled,
-    }
+        acked
+    };
+    await_torque_on(&w, stamp, wake, budget, drain_torques, drain_acks, || {
+        p.update_connections()
+    })
 }
 
 fn drain_faults(sub: &bus::Sub<FaultCommand>, sim: &mut PlantSim, stats: &mut PlantStats) {

@@ -10,6 +10,7 @@
 use crate::process::TorqueBudget;
 use crate::robot_plant::{RobotPlant, RobotPlantConfig};
 use crate::robot_safety::RobotSafety;
+use crate::torque_wait::{await_torque as await_torque_on, TorqueWait, WaitPorts};
 use ipc_types::samples_v3::{header_v3, MAX_JOINTS};
 use ipc_types::services::{Inbox, Topic};
 use ipc_types::validate::TickOrder;
@@ -184,14 +185,8 @@ pub fn run(cfg: &RobotProcessConfig) -> anyhow::Result<RobotPlantStats> {
     Ok(stats)
 }
 
-struct TorqueWait {
-    torque: Option<[f64; MAX_JOINTS]>,
-    rtt: u64,
-    stalled: bool,
-}
-
 /// Torque k (and in lockstep with `await_ack` the supervisor's gains for k + 1), or the end of
-/// the budget; the supervisor and an fdi are woken as soon as the torque is in.
+/// the budget: [`crate::torque_wait::await_torque`] over this plant's v3 ports.
 #[allow(clippy::too_many_arguments)] // the tick's state, passed by the loop that owns it
 fn await_torque(
     p: &Ports,
@@ -200,77 +195,42 @@ fn await_torque(
     k: u64,
     stamp: u64,
     wake: u64,
-    mut budget: TorqueBudget,
+    budget: TorqueBudget,
     order: &mut TickOrder,
     stats: &mut RobotPlantStats,
-) -> TorqueWait {
-    let lockstep = cfg.clock == Clock::Lockstep;
-    let mut torque = None;
-    let mut acked = !(lockstep && cfg.await_ack);
-    let (mut announced, mut rtt, mut expected) = (false, 0u64, wake);
-    // The first look comes after the first wait: until this process blocks, a controller on
-    // its core cannot answer.
-    let mut looked = false;
-    loop {
-        if looked {
-            while let Ok(Some(t)) = p.torque_sub.receive() {
-                let t = *t;
-                if validate_v3::torque(&t, n).is_err() {
-                    stats.rejected += 1;
-                    continue;
-                }
-                match t.header.tick.cmp(&k) {
-                    std::cmp::Ordering::Equal if order.accept(k).is_ok() => {
-                        torque = Some(t.tau);
-                        rtt = monotonic_ns().saturating_sub(stamp);
-                    }
-                    std::cmp::Ordering::Less => stats.late_torques += 1,
-                    _ => stats.rejected += 1,
-                }
+) -> TorqueWait<[f64; MAX_JOINTS]> {
+    let w = WaitPorts {
+        inbox: &p.inbox,
+        fan_out: &p.fan_out,
+        lockstep: cfg.clock == Clock::Lockstep,
+        await_ack: cfg.await_ack,
+    };
+    let drain_torques = || {
+        let mut got = None;
+        while let Ok(Some(t)) = p.torque_sub.receive() {
+            let t = *t;
+            if validate_v3::torque(&t, n).is_err() {
+                stats.rejected += 1;
+                continue;
             }
-            if !acked {
-                while let Ok(Some(g)) = p.gains_sub.receive() {
-                    acked |= g.effective_tick > k;
-                }
+            match t.header.tick.cmp(&k) {
+                std::cmp::Ordering::Equal if order.accept(k).is_ok() => got = Some(t.tau),
+                std::cmp::Ordering::Less => stats.late_torques += 1,
+                _ => stats.rejected += 1,
             }
         }
-        if torque.is_some() && !announced {
-            p.fan_out.wake();
-            announced = true;
+        got
+    };
+    let drain_acks = || {
+        let mut acked = false;
+        while let Ok(Some(g)) = p.gains_sub.receive() {
+            acked |= g.effective_tick > k;
         }
-        if torque.is_some() && acked {
-            break;
-        }
-        let now = monotonic_ns();
-        let out = if lockstep {
-            now >= budget.end
-        } else {
-            budget.expired(expected, now)
-        };
-        if out || signals::termination_requested() {
-            break;
-        }
-        // Lockstep can wait long for a slow peer: wake every 20 ms to connect late joiners.
-        let wait = if lockstep {
-            (budget.end - now).min(20_000_000)
-        } else {
-            budget.end - now
-        };
-        expected = now + wait;
-        looked = true;
-        if bus::wait(&p.inbox, Duration::from_nanos(wait)).is_ok_and(|n| n == 0) && lockstep {
-            p.update_connections();
-        }
-    }
-    if !announced {
-        p.fan_out.wake();
-    }
-    bus::drain(&p.inbox);
-    TorqueWait {
-        torque,
-        rtt,
-        stalled: budget.stalled,
-    }
+        acked
+    };
+    await_torque_on(&w, stamp, wake, budget, drain_torques, drain_acks, || {
+        p.update_connections()
+    })
 }
 
 /// Start-up only: waits for `n` state subscribers (the controller and the supervisor).
