@@ -557,3 +557,43 @@ fn supervisor_run_refuses_two_joint_options_with_a_robot() {
         );
     }
 }
+
+/// The paper's arm through its URDF on wire contract v3 at its own 100 Hz: what
+/// `scripts/contract-cost` compares with the two-joint stack on v2.
+#[test]
+#[ignore = "realtime: phase 2 of scripts/test"]
+fn the_paper_arm_runs_on_v3_at_100_hz_as_on_v2() {
+    let out = out_dir("robot-paper");
+    let ns = namespace("robot-paper");
+    let o = supervisor(&[
+        "robot",
+        "run",
+        "--robot",
+        "paper-2link",
+        "--rate",
+        "100",
+        "--duration",
+        "3",
+        "--namespace",
+        &ns,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}; {}", stderr(&o), host_context(&out));
+    let r = report(&out);
+    assert_eq!(r["ticks_seen"], 300, "{}", host_context(&out));
+    let misses = r["deadline_misses"].as_u64().unwrap();
+    assert!(misses <= 3, "{misses} misses; {}", host_context(&out));
+    // Measured p99 28–93 µs (scripts/contract-cost and this run); the budget is 5 ms.
+    let rtt = r["round_trip_us"]["p99"].as_f64().unwrap();
+    assert!(
+        rtt < 500.0,
+        "round trip p99 {rtt} µs; {}",
+        host_context(&out)
+    );
+    // Measured 2.34e-4 and 2.25e-4 rad on the default reference (0.3 rad sines); 5e-4 is twice.
+    for j in 0..2 {
+        let rms = r["per_joint"][j]["rms_before_rad"].as_f64().unwrap();
+        assert!(rms < 5e-4, "joint {}: RMS {rms} rad", j + 1);
+    }
+}
