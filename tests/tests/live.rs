@@ -335,9 +335,12 @@ fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
     for topic in ["/torque", "/fdi", "/gains", "/timing"] {
         let n = received.per_topic.get(topic).copied().unwrap_or(0);
         // The subscription starts and the stop ends on a tick boundary of each channel in turn:
-        // one tick either side.
+        // one tick either side. The gains lead by one more: the supervisor publishes the gains
+        // for k + 1 once it has tick k, before state k + 1 exists (seen: 2004 gains against
+        // 2001 states, in a fresh-clone CI run).
+        let lead = u64::from(topic == "/gains");
         assert!(
-            n.abs_diff(n_state) <= 2,
+            n <= n_state + 2 + lead && n + 2 >= n_state,
             "{topic}: {n} messages against {n_state} states: {:?}",
             received.per_topic
         );
