@@ -12,7 +12,7 @@
 
 use crate::robot_setup::{tracking_table, LoopArgs, Setup};
 use anyhow::{bail, Context};
-use ftc::robot_comp::{RobotComp, RobotCompConfig, RobotGuardConfig};
+use ftc::robot_comp::RobotComp;
 use ipc_types::samples_v3::{header_v3, MAX_JOINTS};
 use ipc_types::services::{Inbox, Topic};
 use ipc_types::{validate_v3, FdiSampleV3, GainsSampleV3, StateSampleV3, TorqueSampleV3};
@@ -542,52 +542,23 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The diagnosis of `--fdi`: the model from `--fdi-model` or bands fitted in process, the
-/// payload hypothesis and the compensation, put into the loop's configuration (which the
-/// in-process loop would run with). Returns what the bands were fitted on.
+/// The diagnosis of `--fdi`, put into the loop's configuration (which the in-process loop
+/// would run with). Returns what the bands were fitted on.
 fn diagnosis_setup(a: &RunArgs, setup: &mut Setup) -> anyhow::Result<Option<String>> {
-    let rate = setup.cfg.plant.rate_hz;
-    match a.fdi.as_deref() {
-        None if a.comp => bail!("--comp acts on a diagnosis: add --fdi observer"),
-        None if a.fdi_model.is_some() || a.payload_max != 0.0 => {
-            bail!("--fdi-model and --payload-max belong to a diagnosis: add --fdi observer")
-        }
-        None => Ok(None),
-        Some("observer") => {
-            if a.guard && !a.comp {
-                bail!("--guard guards the compensation: add --comp");
-            }
-            let (mut m, note) = match &a.fdi_model {
-                Some(path) => {
-                    let (m, note) =
-                        fdi::robot_model_file::load(path).map_err(anyhow::Error::msg)?;
-                    m.check(&setup.robot, rate)
-                        .map_err(|e| anyhow::anyhow!("--fdi-model {}: {e}", path.display()))?;
-                    (m, format!("from {} ({note})", path.display()))
-                }
-                None => crate::robot_sim_cli::fit_bands(
-                    a.calibration_runs,
-                    0.0,
-                    &setup.robot,
-                    &setup.cfg,
-                )?,
-            };
-            m.payload_max_kg = a.payload_max;
-            m.check(&setup.robot, rate)
-                .map_err(|e| anyhow::anyhow!("--payload-max: {e}"))?;
-            setup.cfg.fdi = Some(m);
-            setup.cfg.comp = a.comp.then(|| RobotCompConfig {
-                guard: a.guard.then(RobotGuardConfig::default),
-                ..Default::default()
-            });
-            Ok(Some(note))
-        }
-        Some(m @ ("manfis" | "cusum")) => bail!(
-            "--fdi {m}: a two-joint method of the paper's arm; on an n-joint robot use \
-             --fdi observer"
-        ),
-        Some(m) => bail!("--fdi '{m}': unknown; the n-joint method is 'observer'"),
-    }
+    crate::robot_setup::apply_diagnosis(
+        &crate::robot_setup::DiagnosisArgs {
+            fdi: a.fdi.as_deref(),
+            fdi_model: a.fdi_model.as_deref(),
+            save_model: None,
+            calibration_runs: a.calibration_runs,
+            mass_spread: 0.0,
+            payload_max: a.payload_max,
+            comp: a.comp,
+            guard: a.guard,
+        },
+        &setup.robot,
+        &mut setup.cfg,
+    )
 }
 
 fn diagnosis_report(

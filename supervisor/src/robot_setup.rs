@@ -6,10 +6,12 @@
 use crate::robot_cli::ModelArgs;
 use anyhow::{bail, Context};
 use controller::robot_law::{RobotGains, RobotTrajectory};
+use ftc::robot_comp::{RobotCompConfig, RobotGuardConfig};
 use plant::robot_plant::{JointFault, RobotPlantConfig, TipPayload};
 use robot::{JointKind, Robot};
 use sim::robot_loop::{RobotLoopConfig, Tracking};
 use std::fmt::Write as _;
+use std::path::Path;
 
 #[derive(Debug, Clone, clap::Args)]
 pub struct LoopArgs {
@@ -192,4 +194,81 @@ pub fn tracking_table(
         );
     }
     s
+}
+
+/// The diagnosis options `robot sim` and `robot run` share.
+pub struct DiagnosisArgs<'a> {
+    pub fdi: Option<&'a str>,
+    pub fdi_model: Option<&'a Path>,
+    /// `robot sim` only: where to write the fitted bands.
+    pub save_model: Option<&'a Path>,
+    pub calibration_runs: u64,
+    pub mass_spread: f64,
+    pub payload_max: f64,
+    pub comp: bool,
+    pub guard: bool,
+}
+
+/// Puts the diagnosis and the compensation the options ask for into `cfg`: the model from
+/// `--fdi-model`, or bands fitted in process (and saved with `--save-model`). Returns what the
+/// bands came from, or None without a diagnosis.
+pub fn apply_diagnosis(
+    d: &DiagnosisArgs,
+    robot: &Robot,
+    cfg: &mut RobotLoopConfig,
+) -> anyhow::Result<Option<String>> {
+    let rate = cfg.plant.rate_hz;
+    match d.fdi {
+        None if d.comp => bail!("--comp acts on a diagnosis: add --fdi observer"),
+        None if d.fdi_model.is_some() || d.save_model.is_some() || d.payload_max != 0.0 => {
+            bail!(
+                "--fdi-model, --save-model and --payload-max belong to a diagnosis: add --fdi \
+                 observer"
+            )
+        }
+        None => Ok(None),
+        Some("observer") => {
+            if d.guard && !d.comp {
+                bail!("--guard guards the compensation: add --comp");
+            }
+            let (mut m, note) = match d.fdi_model {
+                Some(path) => {
+                    if d.save_model.is_some() {
+                        bail!("--save-model writes fitted bands; with --fdi-model none are fitted");
+                    }
+                    let (m, note) =
+                        fdi::robot_model_file::load(path).map_err(anyhow::Error::msg)?;
+                    m.check(robot, rate)
+                        .map_err(|e| anyhow::anyhow!("--fdi-model {}: {e}", path.display()))?;
+                    (m, format!("from {} ({note})", path.display()))
+                }
+                None => {
+                    let (m, note) = crate::robot_sim_cli::fit_bands(
+                        d.calibration_runs,
+                        d.mass_spread,
+                        robot,
+                        cfg,
+                    )?;
+                    if let Some(path) = d.save_model {
+                        fdi::robot_model_file::save(path, &m, &note).map_err(anyhow::Error::msg)?;
+                    }
+                    (m, note)
+                }
+            };
+            m.payload_max_kg = d.payload_max;
+            m.check(robot, rate)
+                .map_err(|e| anyhow::anyhow!("--payload-max: {e}"))?;
+            cfg.fdi = Some(m);
+            cfg.comp = d.comp.then(|| RobotCompConfig {
+                guard: d.guard.then(RobotGuardConfig::default),
+                ..Default::default()
+            });
+            Ok(Some(note))
+        }
+        Some(m @ ("manfis" | "cusum")) => bail!(
+            "--fdi {m}: a two-joint method of the paper's arm; on an n-joint robot use \
+             --fdi observer"
+        ),
+        Some(m) => bail!("--fdi '{m}': unknown; the n-joint method is 'observer'"),
+    }
 }

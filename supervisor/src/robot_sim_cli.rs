@@ -7,7 +7,7 @@
 use crate::robot_setup::LoopArgs;
 use anyhow::bail;
 use fdi::robot_observer::RobotObserverModel;
-use ftc::robot_comp::{RobotCompConfig, RobotGuardConfig};
+use ftc::robot_comp::RobotCompConfig;
 use robot::Robot;
 use sim::robot_calibrate::{calibrate_observer, calibrate_observer_on};
 use sim::robot_loop::{run_robot, RobotLoopConfig};
@@ -78,58 +78,20 @@ const TRAIN_INSTANCES: u64 = 100;
 
 pub fn run(a: &SimArgs) -> anyhow::Result<()> {
     let (robot, mut cfg) = a.lp.setup()?;
-    let mut fitted = None;
-    match a.fdi.as_deref() {
-        None if a.comp => bail!("--comp acts on a diagnosis: add --fdi observer"),
-        None if a.fdi_model.is_some() || a.save_model.is_some() || a.payload_max != 0.0 => {
-            bail!(
-                "--fdi-model, --save-model and --payload-max belong to a diagnosis: add --fdi \
-                 observer"
-            )
-        }
-        None => {}
-        Some("observer") => {
-            let model = match &a.fdi_model {
-                Some(path) => {
-                    if a.save_model.is_some() {
-                        bail!("--save-model writes fitted bands; with --fdi-model none are fitted");
-                    }
-                    let (m, note) =
-                        fdi::robot_model_file::load(path).map_err(anyhow::Error::msg)?;
-                    m.check(&robot, a.lp.rate)
-                        .map_err(|e| anyhow::anyhow!("--fdi-model {}: {e}", path.display()))?;
-                    fitted = Some(format!("from {} ({note})", path.display()));
-                    m
-                }
-                None => {
-                    let (m, note) = fit(a, &robot, &cfg)?;
-                    if let Some(path) = &a.save_model {
-                        fdi::robot_model_file::save(path, &m, &note).map_err(anyhow::Error::msg)?;
-                    }
-                    fitted = Some(note);
-                    m
-                }
-            };
-            let mut model = model;
-            model.payload_max_kg = a.payload_max;
-            model
-                .check(&robot, a.lp.rate)
-                .map_err(|e| anyhow::anyhow!("--payload-max: {e}"))?;
-            cfg.fdi = Some(model);
-            if a.guard && !a.comp {
-                bail!("--guard guards the compensation: add --comp");
-            }
-            cfg.comp = a.comp.then(|| RobotCompConfig {
-                guard: a.guard.then(RobotGuardConfig::default),
-                ..Default::default()
-            });
-        }
-        Some(m @ ("manfis" | "cusum")) => bail!(
-            "--fdi {m}: a two-joint method of the paper's arm; on an n-joint robot use \
-             --fdi observer"
-        ),
-        Some(m) => bail!("--fdi '{m}': unknown; the n-joint method is 'observer'"),
-    }
+    let fitted = crate::robot_setup::apply_diagnosis(
+        &crate::robot_setup::DiagnosisArgs {
+            fdi: a.fdi.as_deref(),
+            fdi_model: a.fdi_model.as_deref(),
+            save_model: a.save_model.as_deref(),
+            calibration_runs: a.calibration_runs,
+            mass_spread: a.mass_spread,
+            payload_max: a.payload_max,
+            comp: a.comp,
+            guard: a.guard,
+        },
+        &robot,
+        &mut cfg,
+    )?;
     cfg.trace = a.plot.is_some() || a.record.is_some();
     if !(0.0..1.0).contains(&a.mass_spread) {
         bail!("--mass-spread {} is outside [0, 1)", a.mass_spread);
@@ -220,16 +182,6 @@ pub(crate) fn plot(
     )?;
     println!("plot: {}", path.display());
     Ok(())
-}
-
-/// Fits the bands on `--calibration-runs` healthy runs of this arm and motion; returns the model
-/// and a note of how.
-fn fit(
-    a: &SimArgs,
-    robot: &Robot,
-    cfg: &RobotLoopConfig,
-) -> anyhow::Result<(RobotObserverModel, String)> {
-    fit_bands(a.calibration_runs, a.mass_spread, robot, cfg)
 }
 
 /// The diagnosis's bands from `calibration_runs` healthy runs of the loop `cfg` under the
