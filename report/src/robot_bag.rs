@@ -71,27 +71,54 @@ pub fn write_robot_bag(path: &Path, joint_names: &[String], trace: &RobotTrace) 
     Ok(trace.t.len() as u64)
 }
 
-/// Reads the `/joint_states` and `/effort_command` of such a bag back with this crate's own
-/// decoder: (stamps ns, joint states, commands), in file order.
-pub fn read_robot_bag(
-    path: &Path,
-) -> Result<(
+/// What [`read_topics`] returns: (log times ns, joint states, commands), in file order.
+pub type BagStreams = (
     Vec<u64>,
     Vec<ros2::JointState>,
     Vec<ros2::Float64MultiArray>,
-)> {
+);
+
+/// Reads the `/joint_states` and `/effort_command` of such a bag back with this crate's own
+/// decoder.
+pub fn read_robot_bag(path: &Path) -> Result<BagStreams> {
+    read_topics(path, ros2::JOINT_STATES, ros2::EFFORT_COMMAND)
+}
+
+/// As [`read_robot_bag`], from any bag: its `sensor_msgs/msg/JointState` topic `joint_states`
+/// and its `std_msgs/msg/Float64MultiArray` topic `commands`. A message that does not decode
+/// as its type is an error naming the topic and the message's place in the file.
+pub fn read_topics(path: &Path, joint_states: &str, commands: &str) -> Result<BagStreams> {
     let data = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let (mut stamps, mut states, mut commands) = (Vec::new(), Vec::new(), Vec::new());
-    for m in ::mcap::MessageStream::new(&data)? {
-        let m = m?;
-        match m.channel.topic.as_str() {
-            ros2::JOINT_STATES => {
-                stamps.push(m.log_time);
-                states.push(ros2::decode_joint_state(&m.data)?);
-            }
-            ros2::EFFORT_COMMAND => commands.push(ros2::decode_float64_multi_array(&m.data)?),
-            _ => {}
+    if !data.starts_with(::mcap::MAGIC) {
+        anyhow::bail!(
+            "{} is not an MCAP file (no MCAP magic at its start)",
+            path.display()
+        );
+    }
+    let (mut stamps, mut states, mut cmds) = (Vec::new(), Vec::new(), Vec::new());
+    let stream = ::mcap::MessageStream::new(&data)
+        .with_context(|| format!("{}: a damaged MCAP file", path.display()))?;
+    for m in stream {
+        let m = m.with_context(|| format!("{}: a damaged MCAP record", path.display()))?;
+        let topic = m.channel.topic.as_str();
+        if topic == joint_states {
+            stamps.push(m.log_time);
+            states.push(ros2::decode_joint_state(&m.data).with_context(|| {
+                format!(
+                    "{}: {topic} message {} as sensor_msgs/msg/JointState",
+                    path.display(),
+                    states.len()
+                )
+            })?);
+        } else if topic == commands {
+            cmds.push(ros2::decode_float64_multi_array(&m.data).with_context(|| {
+                format!(
+                    "{}: {topic} message {} as std_msgs/msg/Float64MultiArray",
+                    path.display(),
+                    cmds.len()
+                )
+            })?);
         }
     }
-    Ok((stamps, states, commands))
+    Ok((stamps, states, cmds))
 }

@@ -39,6 +39,9 @@ pub enum RobotCmd {
     /// The arm as the multiprocess stack: the n-joint plant and controller processes over
     /// iceoryx2 (wire contract v3), realtime at the rate or lockstep; report.json and a CSV.
     Run(Box<crate::robot_run::RunArgs>),
+    /// A ROS 2 bag of the arm (/joint_states, /effort_command) through the `fdi robot` process
+    /// and the compensation rule in open loop: the diagnosis of a recorded run or a real log.
+    Replay(Box<crate::robot_replay::ReplayArgs>),
 }
 
 pub fn load(m: &ModelArgs) -> anyhow::Result<Robot> {
@@ -56,6 +59,7 @@ pub fn run(cmd: &RobotCmd) -> anyhow::Result<()> {
         RobotCmd::Mass(t) => table(t, Kind::Mass),
         RobotCmd::Sim(a) => crate::robot_sim_cli::run(a),
         RobotCmd::Run(a) => crate::robot_run::run(a),
+        RobotCmd::Replay(a) => crate::robot_replay::run(a),
     }
 }
 

@@ -79,13 +79,13 @@ const IDLE_WAKE: Duration = Duration::from_millis(200);
 const STALL: Duration = Duration::from_secs(10);
 
 #[derive(Debug, Serialize)]
-struct Percentiles {
+pub(crate) struct Percentiles {
     p50: f64,
     p99: f64,
     max: f64,
 }
 
-fn percentiles_us(v: &mut [u64]) -> Option<Percentiles> {
+pub(crate) fn percentiles_us(v: &mut [u64]) -> Option<Percentiles> {
     if v.is_empty() {
         return None;
     }
@@ -142,25 +142,25 @@ struct Report {
 }
 
 #[derive(Debug, Serialize)]
-struct Isolation {
-    t_s: f64,
+pub(crate) struct Isolation {
+    pub(crate) t_s: f64,
     /// 1-based.
-    joint: usize,
-    name: String,
-    alpha_hat: f64,
-    fit_r2: f64,
+    pub(crate) joint: usize,
+    pub(crate) name: String,
+    pub(crate) alpha_hat: f64,
+    pub(crate) fit_r2: f64,
 }
 
 #[derive(Debug, Serialize)]
-struct DiagnosisReport {
-    fitted_on: String,
-    fdi_samples_seen: u64,
-    alarms_s: Vec<f64>,
-    isolations: Vec<Isolation>,
-    payload_changes: Vec<(f64, f64)>,
-    comp_peak: Option<Vec<f64>>,
-    guard_held_ticks: Option<u64>,
-    guard_bounded_joint_ticks: Option<u64>,
+pub(crate) struct DiagnosisReport {
+    pub(crate) fitted_on: String,
+    pub(crate) fdi_samples_seen: u64,
+    pub(crate) alarms_s: Vec<f64>,
+    pub(crate) isolations: Vec<Isolation>,
+    pub(crate) payload_changes: Vec<(f64, f64)>,
+    pub(crate) comp_peak: Option<Vec<f64>>,
+    pub(crate) guard_held_ticks: Option<u64>,
+    pub(crate) guard_bounded_joint_ticks: Option<u64>,
 }
 
 struct Children {
@@ -561,7 +561,7 @@ fn diagnosis_setup(a: &RunArgs, setup: &mut Setup) -> anyhow::Result<Option<Stri
     )
 }
 
-fn diagnosis_report(
+pub(crate) fn diagnosis_report(
     setup: &Setup,
     d: &DiagnosisRun,
     fitted_on: String,

@@ -90,3 +90,142 @@ fn a_panda_run_is_a_ros2_bag_that_rosbags_reads_as_written() {
         "nothing delivered before the first tick"
     );
 }
+
+/// `supervisor robot replay` over `args`; asserts it cleaned its iceoryx2 nodes up.
+fn replay(
+    test: &str,
+    bag: &std::path::Path,
+    extra: &[&str],
+) -> (std::process::Output, std::path::PathBuf) {
+    let out = out_dir(test);
+    let ns = namespace(test);
+    let mut a = vec!["robot", "replay", bag.to_str().unwrap(), "--robot", "panda"];
+    a.extend(["--namespace", &ns, "--out", out.to_str().unwrap()]);
+    a.extend(extra);
+    let o = supervisor(&a);
+    assert_eq!(
+        nodes_of(&ns),
+        Vec::<String>::new(),
+        "iceoryx2 nodes left behind"
+    );
+    (o, out)
+}
+
+/// A lockstep Panda run's bag, replayed through the real `fdi robot` process with the model the
+/// run used, diagnoses what the run diagnosed: every one of the 6 000 outputs is the in-process
+/// diagnosis bit for bit, and the alarm, the isolation, α̂ and the compensation peak are the
+/// run's. The same bag rewritten by `rosbags` as another driver would log it (other topics, the
+/// joints in reverse order plus two gripper fingers, stamps jittered by ±50 µs) diagnoses the
+/// same; with one joint state dropped it is refused, naming the gap.
+#[test]
+#[ignore = "multiprocess: phase 2 of scripts/test"]
+fn a_recorded_panda_run_replayed_through_the_fdi_process_diagnoses_as_the_run_did() {
+    let run = out_dir("robot-replay-run");
+    let ns = namespace("robot-replay-run");
+    let o = supervisor(&[
+        "robot",
+        "run",
+        "--robot",
+        "panda",
+        "--clock",
+        "lockstep",
+        "--duration",
+        "6",
+        "--fault",
+        "4:0.5@3",
+        "--fdi",
+        "observer",
+        "--comp",
+        "--calibration-runs",
+        "2",
+        "--no-plots",
+        "--namespace",
+        &ns,
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let model = run.join("fdi-model.json");
+    let model = model.to_str().unwrap();
+    let bag = run.join("recording.mcap");
+    let (o, out) = replay("robot-replay", &bag, &["--fdi-model", model, "--comp"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (want, got) = (report(&run), report(&out));
+    let b = &got["replay"];
+    assert_eq!(
+        (b["ticks"].as_u64(), b["fdi_outputs_compared"].as_u64()),
+        (Some(6000), Some(6000))
+    );
+    assert_eq!(b["fdi_outputs_identical"], 6000, "{b}");
+    assert_eq!(
+        (got["rate_hz"].as_f64(), got["joints"].as_u64()),
+        (Some(1000.0), Some(7))
+    );
+    let same = |r: &serde_json::Value| {
+        let d = &r["diagnosis"];
+        (
+            d["alarms_s"].clone(),
+            d["isolations"].clone(),
+            d["comp_peak"].clone(),
+        )
+    };
+    assert_eq!(same(&got), same(&want));
+    let iso = &got["diagnosis"]["isolations"];
+    assert_eq!(iso.as_array().map(|v| v.len()), Some(1), "{iso}");
+    assert_eq!(iso[0]["joint"], 4);
+    assert!(got["diagnosis"]["comp_peak"][3].as_f64().unwrap() > 1.5);
+
+    let Some(py) = python_with(
+        "import rosbags.rosbag2",
+        "rosbags==0.11.9",
+        "the replay of a bag rosbags wrote",
+    ) else {
+        return;
+    };
+    let script = bin_dir().join("../../scripts/robot_bag_rewrite.py");
+    let rewrite = |dir: &str, extra: &[&str]| {
+        let d = out_dir(dir);
+        let _ = std::fs::remove_dir_all(&d);
+        let p = std::process::Command::new(&py)
+            .arg(&script)
+            .arg(&bag)
+            .arg(&d)
+            .args(extra)
+            .output()
+            .expect("run python");
+        assert!(p.status.success(), "{}", String::from_utf8_lossy(&p.stderr));
+        std::path::PathBuf::from(String::from_utf8_lossy(&p.stdout).trim())
+    };
+    let topics = [
+        "--joint-states",
+        "/arm/joint_states",
+        "--effort-command",
+        "/arm/effort_command",
+    ];
+    let foreign = rewrite("robot-replay-foreign", &[]);
+    let mut args = vec!["--fdi-model", model, "--comp"];
+    args.extend(topics);
+    let (o, out) = replay("robot-replay-foreign-run", &foreign, &args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let f = report(&out);
+    assert_eq!(
+        f["replay"]["fdi_outputs_identical"], 6000,
+        "{}",
+        f["replay"]
+    );
+    assert_eq!(f["rate_hz"].as_f64(), Some(1000.0));
+    assert_eq!(same(&f), same(&want));
+
+    let gap = rewrite("robot-replay-gap", &["--drop", "2500"]);
+    let (o, out) = replay("robot-replay-gap-run", &gap, &args);
+    assert!(!o.status.success());
+    assert!(
+        stderr(&o).contains("/arm/joint_states message 2500 (at 2.5010 s) comes 2.000 ms after"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(
+        !out.join("logs/fdi.log").exists(),
+        "an fdi was spawned for a refused bag"
+    );
+}
