@@ -88,20 +88,24 @@ pub fn run(mut cfg: RobotControllerConfig) -> anyhow::Result<RobotControllerStat
             continue;
         };
         // Gains after the state: the supervisor publishes the gains for tick k before the
-        // plant publishes state k, so once state k is here so are they.
+        // plant publishes state k, so once state k is here so are they. The gains for k + 1
+        // may be here as well (the fdi on the other core answered state k first): they wait,
+        // instead of replacing the ones due now, or tick k would run on the gains of k − 1 and
+        // a lockstep run would depend on which process woke first.
+        let k = s.header.tick;
+        let mut due = pending.take_if(|g| g.effective_tick <= k);
         while let Ok(Some(g)) = gains_sub.receive() {
             match validate_v3::gains(&g, n) {
+                Ok(()) if g.effective_tick <= k => due = Some(*g),
                 Ok(()) => pending = Some(*g),
                 Err(e) => refuse(&mut stats, e),
             }
         }
-        let k = s.header.tick;
-        if let Some(g) = pending.filter(|g| g.effective_tick <= k) {
+        if let Some(g) = due {
             cfg.law.set_gains(&g.kp, &g.ki, &g.kv);
             comp = g.comp;
             margin = (g.effort_margin > 0.0).then_some(g.effort_margin);
             gains_seq = g.seq;
-            pending = None;
         }
         if order.accept(k).is_err() {
             stats.rejected += 1;
