@@ -6,6 +6,7 @@ pub mod config;
 pub mod ctl;
 pub mod replay;
 pub mod robot_cli;
+pub mod robot_config;
 pub mod robot_record;
 pub mod robot_replay;
 pub mod robot_run;

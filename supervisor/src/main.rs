@@ -6,6 +6,7 @@ use ftc::FtcRule;
 use node::cli::Clock;
 use std::path::{Path, PathBuf};
 use supervisor::config::Config;
+use supervisor::robot_config::{self, RobotFile};
 use supervisor::run::{self, RunOptions};
 
 #[derive(Debug, Parser)]
@@ -20,7 +21,8 @@ struct Cli {
 
 #[derive(Debug, clap::Args, Clone)]
 struct RunArgs {
-    /// TOML config over the embedded default (`supervisor config` prints it).
+    /// TOML config over the embedded default (`supervisor config` prints it); with a [robot]
+    /// section, the n-joint stack of that arm (docs/ROBOTS.md, "From a config file").
     #[arg(long)]
     config: Option<PathBuf>,
     /// Run length in seconds (overrides run.duration).
@@ -75,15 +77,17 @@ struct RunArgs {
     #[arg(long, allow_hyphen_values = true)]
     bridge_arg: Vec<String>,
     /// Drive a URDF arm instead of the paper's: a shipped robot (panda, ur5, paper-2link) or a
-    /// URDF file, as `supervisor robot run` does with this run's options (docs/ROBOTS.md).
+    /// URDF file, as `supervisor robot run` does with this run's options (docs/ROBOTS.md);
+    /// beside --config it replaces the file's [robot] name or urdf.
     #[arg(long, value_name = "NAME|FILE")]
     robot: Option<String>,
-    /// Tick rate (Hz), 50 to 1000, with --robot (default 1000; the paper's two-joint stack runs
-    /// at 100 Hz).
+    /// Tick rate (Hz), 50 to 1000, with --robot or a [robot] config (default 1000; the paper's
+    /// two-joint stack runs at 100 Hz).
     #[arg(long)]
     rate: Option<f64>,
-    /// A torque loss `JOINT:ALPHA@T` on the URDF arm, with --robot (repeatable; the paper's
-    /// scenario takes its faults from the config).
+    /// A torque loss `JOINT:ALPHA@T` on the URDF arm, with --robot or a [robot] config
+    /// (repeatable; replaces the file's faults; the paper's scenario takes its faults from the
+    /// config).
     #[arg(long = "fault", value_name = "J:ALPHA@T")]
     faults: Vec<String>,
 }
@@ -257,13 +261,17 @@ fn real_main() -> anyhow::Result<()> {
 }
 
 fn run_cmd(a: &RunArgs) -> anyhow::Result<()> {
-    if let Some(robot) = &a.robot {
-        return supervisor::robot_run::run(&robot_run_args(a, robot)?);
+    let file = match &a.config {
+        Some(p) => RobotFile::load_if_robot(p, a.robot.is_some())?,
+        None => None,
+    };
+    if a.robot.is_some() || file.is_some() {
+        return supervisor::robot_run::run(&robot_run_args(a, file.as_ref())?);
     }
     if a.rate.is_some() || !a.faults.is_empty() {
         anyhow::bail!(
-            "--rate and --fault belong to --robot: the paper's two-joint stack runs at 100 Hz \
-             and takes its faults from the config ([scenario] faults)"
+            "--rate and --fault belong to --robot or a [robot] config: the paper's two-joint \
+             stack runs at 100 Hz and takes its faults from the config ([scenario] faults)"
         );
     }
     let cfg = build_config(a)?;
@@ -362,12 +370,14 @@ fn report_cmd(dir: &Path, from: Source) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `supervisor run --robot`: the n-joint stack (`supervisor robot run`) with this run's options;
-/// the two-joint stack's own options are refused by name.
-fn robot_run_args(a: &RunArgs, robot: &str) -> anyhow::Result<supervisor::robot_run::RunArgs> {
-    use supervisor::robot_setup::LoopArgs;
+/// `supervisor run --robot` or a `[robot]` config: the n-joint stack (`supervisor robot run`)
+/// with this run's options over the file's; the two-joint stack's own options are refused by
+/// name.
+fn robot_run_args(
+    a: &RunArgs,
+    file: Option<&RobotFile>,
+) -> anyhow::Result<supervisor::robot_run::RunArgs> {
     for (given, opt) in [
-        (a.config.is_some(), "--config"),
         (a.profile.is_some(), "--profile"),
         (a.wake.is_some(), "--wake"),
         (a.live.is_some(), "--live"),
@@ -381,51 +391,23 @@ fn robot_run_args(a: &RunArgs, robot: &str) -> anyhow::Result<supervisor::robot_
             );
         }
     }
-    // The whole stack by default, as the paper's: plant, controller, fdi and the comp rule.
-    let (fdi, comp) = match a.ftc {
-        Some(FtcRule::None) => (None, false),
-        None | Some(FtcRule::Comp) => (Some("observer".to_string()), true),
-        Some(r) => anyhow::bail!(
-            "--ftc {}: gain scheduling is the paper arm's two-joint rule; with --robot use \
-             --ftc comp (the n-joint momentum diagnosis and compensation) or none",
-            r.name()
-        ),
-    };
-    if a.guard && !comp {
-        anyhow::bail!("--guard guards the compensation: add --ftc comp");
-    }
-    // A path (or a .urdf) is a file; anything else names a shipped robot.
-    let file = robot.ends_with(".urdf") || robot.contains('/');
-    Ok(supervisor::robot_run::RunArgs {
-        lp: LoopArgs {
-            model: node::robot_args::ModelArgs {
-                urdf: file.then(|| PathBuf::from(robot)),
-                robot: (!file).then(|| robot.to_string()),
-                tip: None,
-                gravity: None,
-            },
-            rate: a.rate.unwrap_or(1000.0),
-            duration: a.duration.unwrap_or(10.0),
-            home: None,
-            traj: None,
+    robot_config::run_args(
+        file,
+        &robot_config::Overrides {
+            robot: a.robot.clone(),
+            rate: a.rate,
+            duration: a.duration,
+            clock: a.clock,
+            seed: a.seed,
+            ftc: a.ftc,
+            guard: a.guard,
+            rt: a.rt,
             faults: a.faults.clone(),
-            gains: "damped".into(),
-            uncertainty: 0.05,
-            seed: a.seed.unwrap_or(1),
-            payload: None,
+            namespace: a.namespace.clone(),
+            out: a.out.clone(),
+            no_plots: a.no_plots,
         },
-        clock: a.clock.unwrap_or_default(),
-        namespace: a.namespace.clone(),
-        out: a.out.clone(),
-        rt: a.rt,
-        fdi,
-        fdi_model: None,
-        calibration_runs: 5,
-        comp,
-        guard: a.guard,
-        payload_max: 0.0,
-        no_plots: a.no_plots,
-    })
+    )
 }
 
 fn soak_cmd(mut a: RunArgs, plan: supervisor::soak::SoakPlan) -> anyhow::Result<()> {

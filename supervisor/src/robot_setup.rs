@@ -127,7 +127,7 @@ impl LoopArgs {
     }
 }
 
-fn default_home(r: &Robot) -> Vec<f64> {
+pub(crate) fn default_home(r: &Robot) -> Vec<f64> {
     r.joints()
         .iter()
         .map(|j| match j.kind {

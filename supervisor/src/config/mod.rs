@@ -62,7 +62,7 @@ fn merge(base: &mut toml::Table, over: toml::Table, path: &[&str]) {
 }
 
 /// toml reports the key of a bad value on a last line "in `a.b`": put it in front.
-fn key_first(message: &str) -> String {
+pub(crate) fn key_first(message: &str) -> String {
     let m = message.trim();
     match m.rsplit_once('\n') {
         Some((what, key)) if key.starts_with("in `") && key.ends_with('`') => {
@@ -87,6 +87,15 @@ impl Config {
         let user: toml::Table = text
             .parse()
             .map_err(|e: toml::de::Error| err(e.to_string()))?;
+        if user.contains_key("robot") {
+            // Without this the file would fail on "unknown field `robot`", which reads as if
+            // the section did not exist at all.
+            return Err(err(
+                "[robot] selects the n-joint (URDF) stack, which only `supervisor run --config` \
+                 runs; this command drives the paper's two-joint stack"
+                    .into(),
+            ));
+        }
         merge(&mut base, user, &[]);
         let mut cfg: Config = toml::Value::Table(base)
             .try_into()
