@@ -47,6 +47,11 @@ pub struct ReplayArgs {
     pub fdi_model: Option<PathBuf>,
     #[arg(long, default_value_t = 5)]
     pub calibration_runs: u64,
+    /// Your own fdi instead of `fdi robot`: a program and its arguments, split at whitespace
+    /// (docs/FDI-CONTRACT.md, "n joints"); the replay appends `--namespace NS --clock lockstep`.
+    /// Without the shipped diagnosis in process to check it against, no output is compared.
+    #[arg(long, value_name = "\"PROGRAM ARGS..\"", conflicts_with = "fdi_model")]
+    pub fdi_command: Option<String>,
     /// Run the compensation rule on the diagnosis (open loop: the factors are reported, the
     /// recorded arm never sees them).
     #[arg(long)]
@@ -314,54 +319,85 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
             bag.rate_hz
         )
     })?;
-    let fitted = crate::robot_setup::apply_diagnosis(
-        &DiagnosisArgs {
-            fdi: Some("observer"),
-            fdi_model: a.fdi_model.as_deref(),
-            save_model: None,
-            calibration_runs: a.calibration_runs,
-            mass_spread: 0.0,
-            payload_max: 0.0,
-            comp: a.comp,
-            guard: a.guard,
-        },
-        &robot,
-        &mut setup.cfg,
-    )?
-    .unwrap_or_default();
-    let model = setup.cfg.fdi.clone().context("the diagnosis model")?;
+    // The shipped diagnosis needs its bands (and is then checked against itself in process);
+    // a third party's brings its own.
+    let own = a
+        .fdi_command
+        .as_deref()
+        .map(str::split_whitespace)
+        .map(|w| w.map(String::from).collect::<Vec<_>>());
+    if own.as_ref().is_some_and(|w| w.is_empty()) {
+        bail!("--fdi-command is empty: give the program and its arguments");
+    }
+    let fitted = if own.is_some() {
+        setup.cfg.comp = a.comp.then(|| ftc::robot_comp::RobotCompConfig {
+            guard: a.guard.then(ftc::robot_comp::RobotGuardConfig::default),
+            ..Default::default()
+        });
+        if a.guard && !a.comp {
+            bail!("--guard guards the compensation: add --comp");
+        }
+        "its own (--fdi-command)".to_string()
+    } else {
+        crate::robot_setup::apply_diagnosis(
+            &DiagnosisArgs {
+                fdi: Some("observer"),
+                fdi_model: a.fdi_model.as_deref(),
+                save_model: None,
+                calibration_runs: a.calibration_runs,
+                mass_spread: 0.0,
+                payload_max: 0.0,
+                comp: a.comp,
+                guard: a.guard,
+            },
+            &robot,
+            &mut setup.cfg,
+        )?
+        .unwrap_or_default()
+    };
 
     signals::install_termination_handler();
     let logs = a.out.join("logs");
     std::fs::create_dir_all(&logs).with_context(|| format!("cannot create {}", logs.display()))?;
     let model_path = a.out.join("fdi-model.json");
-    fdi::robot_model_file::save(&model_path, &model, &fitted).map_err(anyhow::Error::msg)?;
+    if let Some(m) = &setup.cfg.fdi {
+        fdi::robot_model_file::save(&model_path, m, &fitted).map_err(anyhow::Error::msg)?;
+    }
 
     let bus = Bus::new(&a.namespace, "supervisor")?;
     bus.try_cleanup_dead_nodes();
     let state_out = bus.outlet::<StateSampleV3>(Topic::State, &[Inbox::Fdi])?;
     let fdi_sub = bus.subscriber::<FdiSampleV3>(Topic::Fdi)?;
     let inbox = bus.listener(Inbox::Supervisor)?;
-    let mut args = vec![
-        "robot".to_string(),
-        "--namespace".into(),
+    let common = [
+        "--namespace".to_string(),
         a.namespace.clone(),
         "--clock".into(),
         "lockstep".into(),
     ];
-    args.extend(a.model.to_args()?);
-    args.extend([
-        "--rate".into(),
-        format!("{:?}", bag.rate_hz),
-        "--fdi-model".into(),
-        std::path::absolute(&model_path)?.display().to_string(),
-    ]);
-    let mut child = Child(Some(ChildProc::spawn(
-        "fdi",
-        &spawn::stack_binary("fdi")?,
-        &args,
-        &logs.join("fdi.log"),
-    )?));
+    let (program, args) = match &own {
+        Some(w) => {
+            let mut args = w[1..].to_vec();
+            args.extend(common);
+            (PathBuf::from(&w[0]), args)
+        }
+        None => {
+            let mut args = vec!["robot".to_string()];
+            args.extend(common);
+            args.extend(a.model.to_args()?);
+            args.extend([
+                "--rate".into(),
+                format!("{:?}", bag.rate_hz),
+                "--fdi-model".into(),
+                std::path::absolute(&model_path)?.display().to_string(),
+            ]);
+            (spawn::stack_binary("fdi")?, args)
+        }
+    };
+    let mut child = Child(Some(
+        ChildProc::spawn("fdi", &program, &args, &logs.join("fdi.log"))
+            .with_context(|| format!("cannot start the fdi {}", program.display()))?,
+    ));
     // State 0 must find the fdi subscribed: a sample sent before it would be lost, and the
     // observer would start on a gap.
     let t0 = Instant::now();
@@ -453,25 +489,28 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     bus.try_cleanup_dead_nodes();
 
     // The same diagnosis in process over the same samples: what the process must have said.
-    let mut obs = fdi::robot_observer::RobotObserver::new(robot.clone(), model, bag.rate_hz)
-        .map_err(anyhow::Error::msg)?;
-    let (mut identical, mut first_difference) = (0u64, None);
-    for f in &fdis {
-        let k = f.header.tick as usize;
-        let s = state_of(&bag, n, k);
-        let d = obs.step(
-            s.t,
-            &s.q[..n],
-            &s.qd[..n],
-            (k > 0).then_some(&s.tau_cmd_prev[..n]),
-        );
-        let mut want = fdi::robot_process::to_sample(k as u64, n, &d);
-        (want.header, want.state_stamp_ns, want.compute_ns) =
-            (f.header, f.state_stamp_ns, f.compute_ns);
-        if same_bits(&want, f) {
-            identical += 1;
-        } else {
-            first_difference.get_or_insert(k as u64);
+    let (mut identical, mut first_difference, mut compared) = (0u64, None, 0u64);
+    if let Some(model) = setup.cfg.fdi.clone() {
+        let mut obs = fdi::robot_observer::RobotObserver::new(robot.clone(), model, bag.rate_hz)
+            .map_err(anyhow::Error::msg)?;
+        compared = fdis.len() as u64;
+        for f in &fdis {
+            let k = f.header.tick as usize;
+            let s = state_of(&bag, n, k);
+            let d = obs.step(
+                s.t,
+                &s.q[..n],
+                &s.qd[..n],
+                (k > 0).then_some(&s.tau_cmd_prev[..n]),
+            );
+            let mut want = fdi::robot_process::to_sample(k as u64, n, &d);
+            (want.header, want.state_stamp_ns, want.compute_ns) =
+                (f.header, f.state_stamp_ns, f.compute_ns);
+            if same_bits(&want, f) {
+                identical += 1;
+            } else {
+                first_difference.get_or_insert(k as u64);
+            }
         }
     }
     let run = log.finish(
@@ -495,7 +534,7 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         replay: ReplayBlock {
             source: a.file.display().to_string(),
             ticks: fdis.len() as u64,
-            fdi_outputs_compared: fdis.len() as u64,
+            fdi_outputs_compared: compared,
             fdi_outputs_identical: identical,
             first_difference_tick: first_difference,
             wall_s,
@@ -527,7 +566,7 @@ fn render(r: &ReplayReport) -> String {
     let _ = writeln!(
         s,
         "replayed {} ({} joints, {} Hz, {:.3} s) through the fdi process: {} ticks in {:.2} s \
-         ({:.1}× real time); {} of {} outputs identical to the in-process diagnosis",
+         ({:.1}× real time); {} of {} outputs compared identical to the in-process diagnosis",
         b.source,
         r.joints,
         r.rate_hz,

@@ -157,6 +157,10 @@ fn a_recorded_panda_run_replayed_through_the_fdi_process_diagnoses_as_the_run_di
         (Some(6000), Some(6000))
     );
     assert_eq!(b["fdi_outputs_identical"], 6000, "{b}");
+    // Faster than the arm ran: measured 11.2–17.1× real time (docs/ROBOTS.md); a bound that
+    // holds on any box, since the replay waits on each answer rather than on the clock.
+    let speed = b["speed_x"].as_f64().unwrap();
+    assert!(speed > 1.0, "replayed at {speed}× real time");
     assert_eq!(
         (got["rate_hz"].as_f64(), got["joints"].as_u64()),
         (Some(1000.0), Some(7))
@@ -228,4 +232,39 @@ fn a_recorded_panda_run_replayed_through_the_fdi_process_diagnoses_as_the_run_di
         !out.join("logs/fdi.log").exists(),
         "an fdi was spawned for a refused bag"
     );
+
+    // A third party's fdi (docs/examples/robot_fdi_pinocchio.py: a momentum observer on
+    // Pinocchio's dynamics of the URDF, its own bands, Python over the iceoryx2 binding) on the
+    // same bag finds the same fault. Bounds: alarm within 0.2 s of the onset, joint 4, α̂
+    // within 0.05 of the true 0.5 (measured figures: docs/FDI-CONTRACT.md, "n joints").
+    let Some(py) = python_with(
+        "import pinocchio, iceoryx2",
+        "pin==4.1.0 iceoryx2==0.10.0",
+        "the replay through a Python fdi",
+    ) else {
+        return;
+    };
+    let example = bin_dir().join("../../docs/examples/robot_fdi_pinocchio.py");
+    let urdf = bin_dir().join("../../robots/panda.urdf");
+    let cmd = format!("{py} {} --urdf {}", example.display(), urdf.display());
+    let (o, out) = replay(
+        "robot-replay-python",
+        &bag,
+        &["--comp", "--fdi-command", &cmd],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let p = report(&out);
+    assert_eq!(p["replay"]["ticks"], 6000, "{}", p["replay"]);
+    assert_eq!(
+        p["replay"]["fdi_outputs_compared"], 0,
+        "nothing to compare a third party with"
+    );
+    let d = &p["diagnosis"];
+    assert_eq!(d["alarms_s"].as_array().map(|a| a.len()), Some(1), "{d}");
+    let alarm = d["alarms_s"][0].as_f64().unwrap();
+    assert!((3.0..3.2).contains(&alarm), "alarm at {alarm} s");
+    assert_eq!(d["isolations"][0]["joint"], 4, "{d}");
+    let alpha = d["isolations"][0]["alpha_hat"].as_f64().unwrap();
+    assert!((alpha - 0.5).abs() < 0.05, "α̂ {alpha}");
+    assert!(d["comp_peak"][3].as_f64().unwrap() > 1.5, "{d}");
 }
