@@ -22,7 +22,7 @@ fn futex_and_socket_wake_ups_both_deliver_every_tick_of_a_bench_run() {
     let v = run_bench(
         &[
             "--duration",
-            "10",
+            "4",
             "--sched",
             "rt",
             "--no-witness",
@@ -31,20 +31,21 @@ fn futex_and_socket_wake_ups_both_deliver_every_tick_of_a_bench_run() {
         &out,
     );
     assert_eq!(v["wake"], "futex", "the bench's default wake-up");
-    // 10 s at 100 Hz: 1 000 ticks; 900 leaves room for the start-up the bench does not count.
+    // 4 s at 100 Hz: 400 ticks (the four runs of --compare-wake, 40 s of the suite at 10 s); 350
+    // leaves room for the start-up the bench does not count.
     // At most 2 misses, as in bench_scale: a VM stall of 5 ms under SCHED_FIFO was seen once in
     // three loaded runs; a wake-up that is lost shows as a miss on every tick.
     for pair in ["bare_iceoryx2", "bare_iceoryx2_socket"] {
         let p = &v[pair];
         let ticks = p["ticks"].as_u64().unwrap_or(0);
-        assert!(ticks >= 900, "{pair}: {ticks} ticks in 10 s");
+        assert!(ticks >= 350, "{pair}: {ticks} ticks in 4 s");
         let misses = p["misses"].as_u64().unwrap_or(u64::MAX);
         assert!(misses <= 2, "{pair}: {misses} misses: {p}");
     }
     for s in ["stack", "stack_socket"] {
         assert_eq!(v[s]["lost_samples"], 0, "{s} lost samples");
         let ticks = v[s]["ticks"].as_u64().unwrap_or(0);
-        assert!(ticks >= 900, "{s} ran {ticks} ticks");
+        assert!(ticks >= 350, "{s} ran {ticks} ticks");
         let misses = v[s]["deadline_misses"].as_u64().unwrap_or(u64::MAX);
         assert!(misses <= 2, "{s}: {misses} deadline misses");
     }

@@ -267,17 +267,18 @@ fn rt_run_with_client(test: &str, secs: u32) -> (Cost, Received, std::path::Path
 /// the live view, with it and a client subscribed to every channel, and without the MCAP. The
 /// test holds what holds on any machine; the comparison of the three is a printed figure.
 #[test]
-#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests (1 minute)"]
+#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests (30 s)"]
 fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
-    // 20 s runs in the suite (2 000 ticks each: a p99 from 20 samples above it); the documented
-    // figures are from LIVE_COST_SECS=60. The bounds below hold for either.
+    // 8 s runs in the suite (800 ticks each: what is asserted below is per message, not a tail,
+    // so a short run sees it as well as a long one); the documented figures are from
+    // LIVE_COST_SECS=60. The bounds below hold for either.
     let secs: u32 = std::env::var("LIVE_COST_SECS")
         .ok()
         .map(|v| {
             v.parse()
                 .expect("LIVE_COST_SECS: a whole number of seconds")
         })
-        .unwrap_or(20);
+        .unwrap_or(8);
     assert!(secs >= 5, "LIVE_COST_SECS={secs}: at least 5 s");
     let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
     let plain = rt_run("cost-plain", secs, &[]);
