@@ -340,7 +340,9 @@ pub fn run_args(file: Option<&RobotFile>, cli: &Overrides) -> anyhow::Result<Run
         comp,
         guard,
         payload_max: 0.0,
+        fdi_command: None,
         no_plots: cli.no_plots,
+        live: None,
     };
     if file.is_some() {
         check_against_robot(f, &sec, cli, &a)?;

@@ -324,19 +324,10 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     let own = a
         .fdi_command
         .as_deref()
-        .map(str::split_whitespace)
-        .map(|w| w.map(String::from).collect::<Vec<_>>());
-    if own.as_ref().is_some_and(|w| w.is_empty()) {
-        bail!("--fdi-command is empty: give the program and its arguments");
-    }
+        .map(crate::robot_setup::fdi_command)
+        .transpose()?;
     let fitted = if own.is_some() {
-        setup.cfg.comp = a.comp.then(|| ftc::robot_comp::RobotCompConfig {
-            guard: a.guard.then(ftc::robot_comp::RobotGuardConfig::default),
-            ..Default::default()
-        });
-        if a.guard && !a.comp {
-            bail!("--guard guards the compensation: add --comp");
-        }
+        setup.cfg.comp = crate::robot_setup::comp_config(a.comp, a.guard)?;
         "its own (--fdi-command)".to_string()
     } else {
         crate::robot_setup::apply_diagnosis(
@@ -376,10 +367,10 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
         "lockstep".into(),
     ];
     let (program, args) = match &own {
-        Some(w) => {
-            let mut args = w[1..].to_vec();
+        Some((program, args)) => {
+            let mut args = args.clone();
             args.extend(common);
-            (PathBuf::from(&w[0]), args)
+            (program.clone(), args)
         }
         None => {
             let mut args = vec!["robot".to_string()];

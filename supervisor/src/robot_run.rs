@@ -68,9 +68,17 @@ pub struct RunArgs {
     /// Let the diagnosis tell a payload change of up to KG from a joint fault (0: off).
     #[arg(long, value_name = "KG", default_value_t = 0.0)]
     pub payload_max: f64,
+    /// Your own fdi process instead of `fdi robot`: a program and its arguments, split at
+    /// whitespace, speaking wire contract v3 (docs/FDI-CONTRACT.md, "n joints"); the run
+    /// appends `--namespace NS --clock C`.
+    #[arg(long, value_name = "\"PROGRAM ARGS..\"", conflicts_with_all = ["fdi", "fdi_model"])]
+    pub fdi_command: Option<String>,
     /// Do not render OUT/robot.png (tracking error, residual against its band, compensation).
     #[arg(long)]
     pub no_plots: bool,
+    /// Serve the run over the Foxglove WebSocket protocol at ADDR (`live --contract v3`).
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    pub live: Option<String>,
 }
 
 /// Idle wake of the supervisor's wait: how soon it notices a child that died.
@@ -179,6 +187,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     ipc_types::services::validate_namespace(&a.namespace).map_err(anyhow::Error::msg)?;
     let mut setup = a.lp.resolve()?;
     let fitted = diagnosis_setup(a, &mut setup)?;
+    let with_fdi = setup.cfg.fdi.is_some() || a.fdi_command.is_some();
     let Setup {
         robot, cfg, home, ..
     } = &setup;
@@ -295,7 +304,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         "--wait-subscribers".into(),
         // The controller, the supervisor, and the fdi: an fdi that joins late would see a gap
         // and restart its observer.
-        if cfg.fdi.is_some() { "3" } else { "2" }.into(),
+        if with_fdi { "3" } else { "2" }.into(),
     ]);
     pl.extend(
         cfg.plant
@@ -316,7 +325,16 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         &ctl,
         &logs.join("controller.log"),
     )?);
-    if cfg.fdi.is_some() {
+    if let Some(cmd) = &a.fdi_command {
+        // A third party's fdi takes the stack's namespace and clock only
+        // (docs/FDI-CONTRACT.md).
+        let (program, mut f) = crate::robot_setup::fdi_command(cmd)?;
+        f.extend(common(None).into_iter().skip(1).take(4));
+        kids.list.push(
+            ChildProc::spawn("fdi", &program, &f, &logs.join("fdi.log"))
+                .with_context(|| format!("cannot start the fdi {}", program.display()))?,
+        );
+    } else if cfg.fdi.is_some() {
         let mut f = common(sup_core);
         f.extend(a.lp.model.to_args()?);
         f.extend([
@@ -332,6 +350,16 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             &logs.join("fdi.log"),
         )?);
     }
+    // Outside `kids`: the run does not depend on the view, so its exit is reaped, not watched.
+    let mut live = Children { list: Vec::new() };
+    if let Some(addr) = &a.live {
+        // Every child so far consumes the state, and so does the supervisor.
+        let consumers = kids.list.len() + 1;
+        let names = robot.joints().iter().map(|j| j.name.as_str());
+        let r = cfg.plant.rate_hz;
+        let l = crate::robot_live::spawn(&bus, consumers, addr, names, r, sup_core, &logs)?;
+        live.list.push(l);
+    }
     kids.list.push(ChildProc::spawn(
         "plant",
         &spawn::stack_binary("plant")?,
@@ -343,7 +371,6 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     // are computed once the run is over.
     let mut states: Vec<StateSampleV3> = Vec::with_capacity(ticks as usize);
     let mut torques: Vec<TorqueSampleV3> = Vec::with_capacity(ticks as usize);
-    let with_fdi = cfg.fdi.is_some();
     let mut fdis: Vec<FdiSampleV3> = Vec::with_capacity(if with_fdi { ticks as usize } else { 0 });
     let mut log = DiagnosisLog::default();
     let mut comp_peak = [1.0f64; MAX_JOINTS];
@@ -461,11 +488,12 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
     let interrupted = signals::termination_requested();
     drop(kids);
+    drop(live);
     bus.try_cleanup_dead_nodes();
     if let Some(e) = first_refusal {
         eprintln!("supervisor: refused {refused} samples; the first: {e}");
     }
-    let diagnosis = cfg.fdi.as_ref().map(|_| {
+    let diagnosis = with_fdi.then(|| {
         log.finish(
             comp_peak[..n].to_vec(),
             comp.as_ref().map_or((0, 0), |c| {
@@ -510,11 +538,13 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         &crate::robot_record::trace_of(n, &states, &torques),
     )?;
     print!("{}", render(&setup, &r));
-    if let (Some(d), Some(note)) = (&diagnosis, &fitted) {
+    if let (Some(d), Some(note), Some(_)) = (&diagnosis, &fitted, &setup.cfg.fdi) {
         print!(
             "{}",
             crate::robot_sim_cli::render_diagnosis(&setup.robot, &setup.cfg, d, note)
         );
+    } else if let Some(d) = &diagnosis {
+        print!("{}", own_fdi_lines(&setup, d));
     }
     if !a.no_plots {
         let png = a.out.join("robot.png");
@@ -542,9 +572,33 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// What a third party's fdi said, in the lines `robot sim` prints for its own.
+fn own_fdi_lines(setup: &Setup, d: &DiagnosisRun) -> String {
+    let mut s = String::from("diagnosis: your fdi process (--fdi-command):\n");
+    if d.alarms_s.is_empty() {
+        s.push_str("  no alarm\n");
+    }
+    for t in &d.alarms_s {
+        let _ = writeln!(s, "  alarm at {t:.3} s");
+    }
+    for &(t, j, alpha) in &d.isolations {
+        let _ = writeln!(
+            s,
+            "  joint {} ({}) isolated at {t:.3} s, α̂ {alpha:.3}",
+            j + 1,
+            setup.robot.joints()[j].name
+        );
+    }
+    s
+}
+
 /// The diagnosis of `--fdi`, put into the loop's configuration (which the in-process loop
 /// would run with). Returns what the bands were fitted on.
 fn diagnosis_setup(a: &RunArgs, setup: &mut Setup) -> anyhow::Result<Option<String>> {
+    if a.fdi_command.is_some() {
+        setup.cfg.comp = crate::robot_setup::comp_config(a.comp, a.guard)?;
+        return Ok(Some("its own (--fdi-command)".into()));
+    }
     crate::robot_setup::apply_diagnosis(
         &crate::robot_setup::DiagnosisArgs {
             fdi: a.fdi.as_deref(),

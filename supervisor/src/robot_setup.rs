@@ -209,6 +209,26 @@ pub struct DiagnosisArgs<'a> {
     pub guard: bool,
 }
 
+/// The compensation `--comp [--guard]` asks for.
+pub fn comp_config(comp: bool, guard: bool) -> anyhow::Result<Option<RobotCompConfig>> {
+    if guard && !comp {
+        bail!("--guard guards the compensation: add --comp");
+    }
+    Ok(comp.then(|| RobotCompConfig {
+        guard: guard.then(RobotGuardConfig::default),
+        ..Default::default()
+    }))
+}
+
+/// A third party's fdi process (`--fdi-command "PROGRAM ARGS"`) as its program and arguments.
+pub fn fdi_command(cmd: &str) -> anyhow::Result<(std::path::PathBuf, Vec<String>)> {
+    let mut w = cmd.split_whitespace().map(String::from);
+    let Some(program) = w.next() else {
+        bail!("--fdi-command is empty: give the program and its arguments");
+    };
+    Ok((program.into(), w.collect()))
+}
+
 /// Puts the diagnosis and the compensation the options ask for into `cfg`: the model from
 /// `--fdi-model`, or bands fitted in process (and saved with `--save-model`). Returns what the
 /// bands came from, or None without a diagnosis.
@@ -259,10 +279,7 @@ pub fn apply_diagnosis(
             m.check(robot, rate)
                 .map_err(|e| anyhow::anyhow!("--payload-max: {e}"))?;
             cfg.fdi = Some(m);
-            cfg.comp = d.comp.then(|| RobotCompConfig {
-                guard: d.guard.then(RobotGuardConfig::default),
-                ..Default::default()
-            });
+            cfg.comp = comp_config(d.comp, d.guard)?;
             Ok(Some(note))
         }
         Some(m @ ("manfis" | "cusum")) => bail!(

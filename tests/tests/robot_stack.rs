@@ -597,3 +597,55 @@ fn the_paper_arm_runs_on_v3_at_100_hz_as_on_v2() {
         assert!(rms < 5e-4, "joint {}: RMS {rms} rad", j + 1);
     }
 }
+
+/// A third party's fdi process in the n-joint stack (`robot run --fdi-command`): the Python
+/// momentum observer of docs/examples/robot_fdi_pinocchio.py, on Pinocchio's dynamics, speaking
+/// v3 over the iceoryx2 binding, gets every state, and the supervisor's comp rule acts on its
+/// diagnosis. Measured (lockstep, 6 s, a 50 % loss on joint 4 at 3 s): alarm and isolation of
+/// joint 4 at 3.015 s, α̂ 0.494, joint 4's RMS after the fault 0.1741 rad against 0.1939 rad
+/// without FTC. Bounds: alarm within 0.2 s, α̂ within 0.05, compensation above 1.5.
+#[test]
+#[ignore = "multiprocess: phase 2 of scripts/test"]
+fn a_third_party_fdi_process_drives_the_comp_rule_of_a_robot_run() {
+    let Some(py) = python_with(
+        "import pinocchio, iceoryx2",
+        "pin==4.1.0 iceoryx2==0.10.0",
+        "the robot run with a Python fdi",
+    ) else {
+        return;
+    };
+    let example = bin_dir().join("../../docs/examples/robot_fdi_pinocchio.py");
+    let urdf = bin_dir().join("../../robots/panda.urdf");
+    let cmd = format!("{py} {} --urdf {}", example.display(), urdf.display());
+    let (o, out) = robot_run(
+        "robot-own-fdi",
+        &[
+            "--clock",
+            "lockstep",
+            "--duration",
+            "6",
+            "--fault",
+            "4:0.5@3",
+            "--comp",
+            "--no-plots",
+            "--fdi-command",
+            &cmd,
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = report(&out);
+    let d = &r["diagnosis"];
+    assert_eq!(d["fdi_samples_seen"], 6000, "{d}");
+    assert_eq!(d["fitted_on"], "its own (--fdi-command)");
+    let alarm = d["alarms_s"][0].as_f64().expect("an alarm");
+    assert!((3.0..3.2).contains(&alarm), "alarm at {alarm} s");
+    assert_eq!(d["isolations"][0]["joint"], 4, "{d}");
+    let alpha = d["isolations"][0]["alpha_hat"].as_f64().unwrap();
+    assert!((alpha - 0.5).abs() < 0.05, "α̂ {alpha}");
+    assert!(d["comp_peak"][3].as_f64().unwrap() > 1.5, "{d}");
+    assert_eq!(column(&out, "tau4").len(), 6000, "every tick recorded");
+    // Better than no FTC (in-process, same seed: 0.1939 rad).
+    let rms4 = r["per_joint"][3]["rms_after_rad"].as_f64().unwrap();
+    assert!(rms4 < 0.19, "joint 4 RMS after the fault {rms4} rad");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("diagnosis: your fdi process"));
+}
