@@ -63,10 +63,15 @@ impl Hub {
 }
 
 /// Accepts clients on `listener` until `stop` is set.
-pub fn serve(listener: TcpListener, hub: Hub, name: String, stop: Arc<AtomicBool>) {
+pub fn serve(
+    listener: TcpListener,
+    hub: Hub,
+    name: String,
+    channels: Vec<protocol::ChannelInfo>,
+    stop: Arc<AtomicBool>,
+) {
     // Non-blocking accept so that the thread notices `stop`.
     let _ = listener.set_nonblocking(true);
-    let channels = protocol::channels();
     let session = format!("{}-{}", std::process::id(), node::time::monotonic_ns());
     while !stop.load(Ordering::Relaxed) {
         match listener.accept() {
