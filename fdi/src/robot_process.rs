@@ -29,6 +29,25 @@ pub struct RobotServeArgs {
     /// it must name this robot, its URDF and the rate.
     #[arg(long = "fdi-model", value_name = "FILE")]
     pub fdi_model: PathBuf,
+    /// Misdiagnose on purpose, to test what acts on the diagnosis: `wrong-joint` names the
+    /// next joint (the last wraps to the first) with the isolated joint's α̂ and fit.
+    #[arg(long, value_name = "KIND", value_parser = ["wrong-joint"])]
+    pub lie: Option<String>,
+}
+
+/// `--lie wrong-joint`: the isolation moved to the next joint, its α̂ and fit with it, so that
+/// nothing in the sample itself betrays the lie.
+pub fn wrong_joint(d: &RobotDiagnosis, n: usize) -> RobotDiagnosis {
+    let mut out = *d;
+    if let Some(j) = d.isolated {
+        let k = (j + 1) % n;
+        out.isolated = Some(k);
+        out.alpha_hat = [0.0; MAX_JOINTS];
+        out.alpha_fit = [0.0; MAX_JOINTS];
+        out.alpha_hat[k] = d.alpha_hat[j];
+        out.alpha_fit[k] = d.alpha_fit[j];
+    }
+    out
 }
 
 /// The wire form of a diagnosis.
@@ -107,7 +126,10 @@ pub fn serve(a: &RobotServeArgs) -> anyhow::Result<()> {
             }
             let mut tau = [0.0; MAX_JOINTS];
             tau[..n].copy_from_slice(&s.tau_cmd_prev[..n]);
-            let d = obs.step(s.t, &s.q[..n], &s.qd[..n], contiguous.then_some(&tau[..n]));
+            let mut d = obs.step(s.t, &s.q[..n], &s.qd[..n], contiguous.then_some(&tau[..n]));
+            if a.lie.is_some() {
+                d = wrong_joint(&d, n);
+            }
             let mut out = to_sample(k, n, &d);
             out.state_stamp_ns = s.header.stamp_ns;
             out.compute_ns = monotonic_ns() - c0;
@@ -148,5 +170,15 @@ mod tests {
         assert_eq!(from_sample(&s), d);
         let healthy = RobotDiagnosis::default();
         assert_eq!(from_sample(&to_sample(0, 7, &healthy)), healthy);
+        // The lie moves joint 4's isolation, α̂ and fit to joint 5; the last wraps to the first.
+        let lie = wrong_joint(&d, 7);
+        assert_eq!(
+            (lie.isolated, lie.alpha_hat[4], lie.alpha_fit[4]),
+            (Some(4), 0.507, 0.999)
+        );
+        assert_eq!((lie.alpha_hat[3], lie.r), (0.0, d.r));
+        d.isolated = Some(6);
+        assert_eq!(wrong_joint(&d, 7).isolated, Some(0));
+        assert_eq!(wrong_joint(&healthy, 7), healthy);
     }
 }

@@ -12,6 +12,7 @@ pub mod error_dynamics;
 pub mod guard;
 pub mod guard_log;
 pub mod retarget;
+pub mod robot_check;
 pub mod robot_comp;
 pub mod rule;
 pub mod scenario;

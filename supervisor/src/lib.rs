@@ -8,6 +8,7 @@ pub mod replay;
 pub mod robot_cli;
 pub mod robot_config;
 mod robot_live;
+pub mod robot_own;
 pub mod robot_record;
 pub mod robot_replay;
 pub mod robot_run;

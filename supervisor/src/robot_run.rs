@@ -169,6 +169,12 @@ pub(crate) struct DiagnosisReport {
     pub(crate) comp_peak: Option<Vec<f64>>,
     pub(crate) guard_held_ticks: Option<u64>,
     pub(crate) guard_bounded_joint_ticks: Option<u64>,
+    /// With `--guard` and a third party's fdi: ticks an isolation was vetoed by the
+    /// supervisor's own observer, and the first veto (s, 1-based joint).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) own_check_vetoed_ticks: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) own_check_first_veto: Option<(f64, usize)>,
 }
 
 struct Children {
@@ -371,6 +377,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     // are computed once the run is over.
     let mut states: Vec<StateSampleV3> = Vec::with_capacity(ticks as usize);
     let mut torques: Vec<TorqueSampleV3> = Vec::with_capacity(ticks as usize);
+    let mut own = crate::robot_own::own_check(a, &setup)?;
     let mut fdis: Vec<FdiSampleV3> = Vec::with_capacity(if with_fdi { ticks as usize } else { 0 });
     let mut log = DiagnosisLog::default();
     let mut comp_peak = [1.0f64; MAX_JOINTS];
@@ -391,7 +398,12 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         let before = states.len() + torques.len();
         while let Ok(Some(s)) = state_sub.receive() {
             match validate_v3::state(&s, n, cfg.plant.rate_hz) {
-                Ok(()) if states.len() < states.capacity() => states.push(*s),
+                Ok(()) if states.len() < states.capacity() => {
+                    if let Some(o) = own.as_mut() {
+                        o.observe(&s, states.last().map(|p| p.header.tick));
+                    }
+                    states.push(*s)
+                }
                 Ok(()) => {}
                 Err(e) => {
                     refused += 1;
@@ -418,6 +430,11 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                     let t = k as f64 * dt;
                     let d = fdi::robot_process::from_sample(&f);
                     log.record(t, &d);
+                    // What acts is what the supervisor's own observer finds plausible.
+                    let d = match own.as_mut() {
+                        Some(o) => o.check.check(t, &d, &o.last),
+                        None => d,
+                    };
                     if let Some(c) = comp.as_mut() {
                         // The factors in force for τ_k, then the answer to the diagnosis of k,
                         // which the controller applies from k + 1.
@@ -506,12 +523,13 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     });
     let mut r = figures(&setup, a.clock, ticks, &states, &torques, wall_s);
     if let Some(d) = &diagnosis {
-        r.diagnosis = Some(diagnosis_report(
-            &setup,
-            d,
-            fitted.clone().unwrap_or_default(),
-            &fdis,
-        ));
+        let mut dr = diagnosis_report(&setup, d, fitted.clone().unwrap_or_default(), &fdis);
+        if let Some(o) = &own {
+            let (ticks, first) = o.check.vetoes();
+            dr.own_check_vetoed_ticks = Some(ticks);
+            dr.own_check_first_veto = first.map(|(t, j)| (t, j + 1));
+        }
+        r.diagnosis = Some(dr);
         let mut lat: Vec<u64> = fdis
             .iter()
             .filter(|f| f.state_stamp_ns > 0)
@@ -544,7 +562,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             crate::robot_sim_cli::render_diagnosis(&setup.robot, &setup.cfg, d, note)
         );
     } else if let Some(d) = &diagnosis {
-        print!("{}", own_fdi_lines(&setup, d));
+        print!("{}", crate::robot_own::own_fdi_lines(&setup, d));
     }
     if !a.no_plots {
         let png = a.out.join("robot.png");
@@ -570,26 +588,6 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         bail!("the supervisor saw {} of {ticks} ticks", states.len());
     }
     Ok(())
-}
-
-/// What a third party's fdi said, in the lines `robot sim` prints for its own.
-fn own_fdi_lines(setup: &Setup, d: &DiagnosisRun) -> String {
-    let mut s = String::from("diagnosis: your fdi process (--fdi-command):\n");
-    if d.alarms_s.is_empty() {
-        s.push_str("  no alarm\n");
-    }
-    for t in &d.alarms_s {
-        let _ = writeln!(s, "  alarm at {t:.3} s");
-    }
-    for &(t, j, alpha) in &d.isolations {
-        let _ = writeln!(
-            s,
-            "  joint {} ({}) isolated at {t:.3} s, α̂ {alpha:.3}",
-            j + 1,
-            setup.robot.joints()[j].name
-        );
-    }
-    s
 }
 
 /// The diagnosis of `--fdi`, put into the loop's configuration (which the in-process loop
@@ -642,6 +640,8 @@ pub(crate) fn diagnosis_report(
         comp_peak: comp.map(|_| d.comp_peak.clone()),
         guard_held_ticks: comp.and_then(|c| c.guard).map(|_| d.guard_ticks.0),
         guard_bounded_joint_ticks: comp.and_then(|c| c.guard).map(|_| d.guard_ticks.1),
+        own_check_vetoed_ticks: None,
+        own_check_first_veto: None,
     }
 }
 

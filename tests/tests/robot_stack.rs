@@ -649,3 +649,81 @@ fn a_third_party_fdi_process_drives_the_comp_rule_of_a_robot_run() {
     assert!(rms4 < 0.19, "joint 4 RMS after the fault {rms4} rad");
     assert!(String::from_utf8_lossy(&o.stdout).contains("diagnosis: your fdi process"));
 }
+
+/// An fdi that names the wrong joint (`fdi robot --lie wrong-joint`, run as a third party's
+/// process: it moves the isolation of joint 4 to joint 5 with joint 4's α̂ and fit, so nothing
+/// in its samples betrays it). Unguarded, the comp rule boosts healthy joint 5 (measured: comp₅
+/// 1.928, joint 5's RMS over 3–6 s 0.4252 rad against 0.3863 rad without FTC). With `--guard`
+/// the supervisor's own momentum observer sees no deficit on joint 5 and vetoes it from the
+/// liar's first isolation on (measured: 3.108 s, 2892 ticks): nothing is compensated and the
+/// arm tracks exactly as without FTC.
+#[test]
+#[ignore = "multiprocess: phase 2 of scripts/test"]
+fn a_lying_fdi_cannot_boost_a_healthy_joint_under_the_guard() {
+    let run = |test: &str, extra: &[&str]| {
+        let mut a = vec![
+            "--clock",
+            "lockstep",
+            "--duration",
+            "6",
+            "--fault",
+            "4:0.5@3",
+        ];
+        a.extend(["--no-plots", "--calibration-runs", "2"]);
+        a.extend(extra);
+        let (o, out) = robot_run(test, &a);
+        assert!(o.status.success(), "{test}: {}", stderr(&o));
+        (report(&out), out)
+    };
+    // The liar runs the shipped observer on bands fitted by a healthy run.
+    let (_, truth) = run("robot-liar-model", &["--fdi", "observer"]);
+    let liar = format!(
+        "{} robot --robot panda --rate 1000 --fdi-model {} --lie wrong-joint",
+        bin("fdi").display(),
+        truth.join("fdi-model.json").display()
+    );
+    let (plain, _) = run("robot-liar-plain", &[]);
+    let (raw, _) = run("robot-liar-raw", &["--fdi-command", &liar, "--comp"]);
+    let (guarded, _) = run(
+        "robot-liar-guarded",
+        &["--fdi-command", &liar, "--comp", "--guard"],
+    );
+    let comp = |r: &serde_json::Value| -> Vec<f64> {
+        r["diagnosis"]["comp_peak"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    let rms =
+        |r: &serde_json::Value, j: usize| r["per_joint"][j]["rms_after_rad"].as_f64().unwrap();
+    // The lie acts when nothing checks it: joint 5 boosted, joint 4 left alone, joint 5 worse
+    // than without FTC.
+    assert!(
+        comp(&raw)[4] > 1.5 && comp(&raw)[3] == 1.0,
+        "{:?}",
+        comp(&raw)
+    );
+    assert!(
+        rms(&raw, 4) > 1.05 * rms(&plain, 4),
+        "{} vs {}",
+        rms(&raw, 4),
+        rms(&plain, 4)
+    );
+    // Guarded: vetoed from the first lie on, nothing compensated, and every joint tracks
+    // exactly as without FTC (the fall-back is the baseline, bumpless).
+    let d = &guarded["diagnosis"];
+    assert!(
+        comp(&guarded).iter().all(|&c| c == 1.0),
+        "{:?}",
+        comp(&guarded)
+    );
+    assert!(d["own_check_vetoed_ticks"].as_u64().unwrap() > 2000, "{d}");
+    let first = &d["own_check_first_veto"];
+    assert_eq!(first[1], 5, "{d}");
+    assert!((3.0..3.3).contains(&first[0].as_f64().unwrap()), "{d}");
+    for j in 0..7 {
+        assert_eq!(rms(&guarded, j), rms(&plain, j), "joint {}", j + 1);
+    }
+}
