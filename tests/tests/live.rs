@@ -383,3 +383,276 @@ fn the_live_view_and_the_mcap_recording_cost_the_stack_little() {
 /// Bytes of recording.mcap per minute of the default run, measured: 3 405 964 bytes in 60 s
 /// with the ROS 2 channels (2 738 914 before them; docs/PERFORMANCE.md).
 const MCAP_BYTES_PER_MIN: f64 = 3.41e6;
+
+/// The Panda's joints, root to tip, as its URDF names them.
+const PANDA_JOINTS: [&str; 7] = [
+    "panda_joint1",
+    "panda_joint2",
+    "panda_joint3",
+    "panda_joint4",
+    "panda_joint5",
+    "panda_joint6",
+    "panda_joint7",
+];
+
+/// Advertise's channel of `topic`, checked as a JSON channel with a JSON Schema.
+fn channel<'a>(adv: &'a serde_json::Value, topic: &str, schema: &str) -> &'a serde_json::Value {
+    let c = adv["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["topic"] == topic)
+        .unwrap_or_else(|| panic!("{topic} not advertised: {adv}"));
+    assert_eq!(c["encoding"], "json", "{c}");
+    assert_eq!(c["schemaName"], schema, "{c}");
+    assert_eq!(c["schemaEncoding"], "jsonschema", "{c}");
+    let s: serde_json::Value = serde_json::from_str(c["schema"].as_str().unwrap()).unwrap();
+    assert!(s["properties"].is_object(), "{s}");
+    c
+}
+
+/// One `messageData` frame on `sub`: its log time and its JSON.
+fn message(frame: &[u8], sub: u32) -> (u64, serde_json::Value) {
+    assert!(frame.len() > 13 && frame[0] == 0x01, "not messageData");
+    assert_eq!(u32::from_le_bytes(frame[1..5].try_into().unwrap()), sub);
+    let log_time = u64::from_le_bytes(frame[5..13].try_into().unwrap());
+    (log_time, serde_json::from_slice(&frame[13..]).unwrap())
+}
+
+/// docs/INTERFACES.md ("The live view of an n-joint run"): `supervisor robot run --live` on a
+/// Panda at 1 kHz serves /joint_states with the URDF's seven joint names, every tenth tick (the
+/// documented 100 Hz), arrays of seven finite numbers.
+#[test]
+#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
+fn a_foxglove_client_sees_a_1_khz_panda_at_the_documented_100_hz() {
+    let out = out_dir("live-v3");
+    let ns = namespace("live-v3");
+    let addr = format!("127.0.0.1:{}", free_port());
+    let child = std::process::Command::new(bin("supervisor"))
+        .args(["robot", "run", "--robot", "panda", "--rate", "1000"])
+        .args(["--duration", UNTIL_STOPPED_S, "--namespace", &ns, "--out"])
+        .arg(&out)
+        .args(["--no-plots", "--live", &addr])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("spawn supervisor robot run");
+    let sup = Running::from(child);
+    let mut ws = connect(&addr, Duration::from_secs(60));
+    let info = text(&mut ws);
+    assert_eq!(info["op"], "serverInfo", "{info}");
+    let adv = text(&mut ws);
+    assert_eq!(adv["op"], "advertise", "{adv}");
+    let js = channel(&adv, "/joint_states", "ftc.JointStates.v3");
+    channel(&adv, "/torque", "ftc.TorqueSample.v3");
+    channel(&adv, "/fdi", "ftc.FdiSample.v3");
+    channel(&adv, "/gains", "ftc.GainsSample.v3");
+    let sub_id = 7u32;
+    let subscribe = serde_json::json!({
+        "op": "subscribe",
+        "subscriptions": [{"id": sub_id, "channelId": js["id"]}],
+    });
+    ws.send(Message::text(subscribe.to_string())).unwrap();
+
+    // 400 samples: 4 s at 100 Hz, counted from the first one, so a slow start-up only delays.
+    let want = 400;
+    let (mut ticks, mut stamps) = (vec![], vec![]);
+    let (mut first, mut last) = (None, Instant::now());
+    while ticks.len() < want {
+        let Message::Binary(frame) = ws.read().expect("joint states") else {
+            continue;
+        };
+        let (log_time, m) = message(&frame, sub_id);
+        first.get_or_insert_with(Instant::now);
+        last = Instant::now();
+        let names: Vec<&str> = m["name"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|n| n.as_str().unwrap())
+            .collect();
+        assert_eq!(names, PANDA_JOINTS, "{m}");
+        for field in ["position", "velocity", "effort"] {
+            let v = m[field].as_array().unwrap();
+            assert_eq!(v.len(), 7, "{field}: {m}");
+            assert!(
+                v.iter().all(|x| x.as_f64().is_some_and(f64::is_finite)),
+                "{field}: {m}"
+            );
+        }
+        ticks.push(m["header"]["tick"].as_u64().unwrap());
+        stamps.push(log_time);
+    }
+    let elapsed = (last - first.unwrap()).as_secs_f64();
+    drop(ws);
+    sup.stop(&out);
+
+    // Evenly stepped: every tenth tick of the 1 kHz run, none lost.
+    let off: Vec<(u64, u64)> = ticks
+        .windows(2)
+        .filter(|w| w[1] != w[0] + 10)
+        .map(|w| (w[0], w[1]))
+        .collect();
+    assert!(
+        off.is_empty() && ticks[0] % 10 == 0,
+        "not every tenth tick: first {}, steps off at {off:?}; {}",
+        ticks[0],
+        host_context(&out)
+    );
+    // The ends of the window are uncertain by a wake-up of the view (1 ms of 4 s).
+    let received_hz = (ticks.len() - 1) as f64 / elapsed;
+    let stamped_hz = (ticks.len() - 1) as f64 / ((stamps[want - 1] - stamps[0]) as f64 / 1e9);
+    eprintln!("{want} joint states over {elapsed:.3} s: received {received_hz:.2} Hz, stamped {stamped_hz:.2} Hz");
+    for (what, hz) in [("received", received_hz), ("stamped", stamped_hz)] {
+        assert!(
+            (98.0..=102.0).contains(&hz),
+            "{what} {hz:.2} Hz; {}",
+            host_context(&out)
+        );
+    }
+    let log = std::fs::read_to_string(out.join("logs").join("live.log")).unwrap();
+    assert!(log.contains("7 joints at 1000 Hz"), "{log}");
+    assert!(log.contains(" 0 samples refused"), "{log}");
+}
+
+/// A `live --contract v3` beside a peer that publishes bad v3 samples: only those that pass
+/// `ipc_types::validate_v3` reach the client; the others are counted in the view's log, the
+/// first by name.
+#[test]
+fn the_v3_view_forwards_no_sample_that_fails_validation() {
+    use ipc_types::services::{Inbox, Topic};
+    use ipc_types::{samples_v3::header_v3, StateSampleV3, TorqueSampleV3};
+    let out = out_dir("live-v3-bad");
+    let ns = namespace("live-v3-bad");
+    let addr = format!("127.0.0.1:{}", free_port());
+    let log = out.join("live.log");
+    let view = std::process::Command::new(bin("live"))
+        .args(["--contract", "v3", "--namespace", &ns, "--addr", &addr])
+        .args(["--joint-names=a,b,c", "--rate", "100", "--max-rate", "100"])
+        .stdout(std::fs::File::create(&log).unwrap())
+        .stderr(std::fs::File::options().append(true).open(&log).unwrap())
+        .spawn()
+        .expect("spawn live");
+    // Stopped by SIGTERM below, or by the guard when an assertion fails first.
+    let view = Running::from(view);
+    let mut ws = connect(&addr, Duration::from_secs(30));
+    let _info = text(&mut ws);
+    let adv = text(&mut ws);
+    let js = channel(&adv, "/joint_states", "ftc.JointStates.v3");
+    let subscribe = serde_json::json!({
+        "op": "subscribe",
+        "subscriptions": [{"id": 1, "channelId": js["id"]}],
+    });
+    ws.send(Message::text(subscribe.to_string())).unwrap();
+    ws.get_mut()
+        .set_read_timeout(Some(Duration::from_millis(50)))
+        .unwrap();
+
+    let bus = node::bus::Bus::new(&ns, "badpeer").unwrap();
+    let state = bus
+        .outlet::<StateSampleV3>(Topic::State, &[Inbox::Supervisor])
+        .unwrap();
+    let torque = bus
+        .outlet::<TorqueSampleV3>(Topic::Torque, &[Inbox::Supervisor])
+        .unwrap();
+    let good = |tick: u64| {
+        let mut s = StateSampleV3 {
+            header: header_v3(tick),
+            joints: 3,
+            rate_hz: 100.0,
+            t: tick as f64 / 100.0,
+            ..Default::default()
+        };
+        s.q[..3].copy_from_slice(&[0.1, 0.2, 0.3]);
+        s
+    };
+    let read = |ws: &mut Ws| -> Option<u64> {
+        match ws.read() {
+            Ok(Message::Binary(f)) => Some(message(&f, 1).1["header"]["tick"].as_u64().unwrap()),
+            Ok(_) => None,
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                None
+            }
+            Err(e) => panic!("the view went away: {e}"),
+        }
+    };
+    // Until the subscription is in force (the server takes it on its own thread): good samples
+    // with ticks from 1000 on, until one arrives.
+    let t0 = Instant::now();
+    let mut probe = 1000;
+    loop {
+        state.send(good(probe)).unwrap();
+        probe += 1;
+        if read(&mut ws).is_some_and(|t| t >= 1000) {
+            break;
+        }
+        assert!(
+            t0.elapsed() < Duration::from_secs(20),
+            "no sample reached the client"
+        );
+    }
+    let mut bad = vec![];
+    let mut s = good(1);
+    s.q[1] = f64::NAN;
+    bad.push(s);
+    let mut s = good(2);
+    s.joints = 7;
+    bad.push(s);
+    let mut s = good(3);
+    s.q[5] = 1.0; // beyond the 3 joints in use
+    bad.push(s);
+    let mut s = good(4);
+    s.rate_hz = 1000.0;
+    bad.push(s);
+    let mut s = good(5);
+    s.header.layout_version = 2;
+    bad.push(s);
+    state.send(good(0)).unwrap();
+    for s in bad {
+        state.send(s).unwrap();
+    }
+    let mut t = TorqueSampleV3 {
+        header: header_v3(6),
+        joints: 3,
+        ..Default::default()
+    };
+    t.tau[0] = f64::INFINITY;
+    torque.send(t).unwrap();
+    state.send(good(9)).unwrap();
+    let mut got = vec![];
+    while got.last() != Some(&9) {
+        if let Some(t) = read(&mut ws) {
+            if t < 1000 {
+                got.push(t);
+            }
+        }
+        assert!(t0.elapsed() < Duration::from_secs(30), "received {got:?}");
+    }
+    assert_eq!(got, [0, 9], "only the valid samples are forwarded");
+    drop(ws);
+    let pid = view.id();
+    // SAFETY: our own child, not yet reaped.
+    unsafe { libc::kill(pid as i32, libc::SIGTERM) };
+    let text = wait_until(
+        "the view's exit line",
+        &out,
+        Duration::from_secs(10),
+        || {
+            let t = std::fs::read_to_string(&log).unwrap_or_default();
+            t.contains("samples refused").then_some(t)
+        },
+    );
+    drop(view);
+    assert!(text.contains(", 6 samples refused"), "{text}");
+    assert!(
+        text.contains(
+            "refused a state sample (counted, not forwarded): field 'q' of joint 2 is not finite"
+        ),
+        "{text}"
+    );
+}
