@@ -726,4 +726,17 @@ fn a_lying_fdi_cannot_boost_a_healthy_joint_under_the_guard() {
     for j in 0..7 {
         assert_eq!(rms(&guarded, j), rms(&plain, j), "joint {}", j + 1);
     }
+    // The figures of docs/ROBOTS.md's table (lockstep: deterministic; ±0.5 %, well inside
+    // the 10 % between the rows they tell apart).
+    let near = |got: f64, want: f64, what: &str| {
+        assert!(
+            (got / want - 1.0).abs() < 0.005,
+            "{what}: {got}, documented {want}"
+        )
+    };
+    near(rms(&plain, 3), 0.1939, "joint 4 without FTC");
+    near(rms(&plain, 4), 0.3863, "joint 5 without FTC");
+    near(rms(&raw, 4), 0.4252, "joint 5 under the lie");
+    near(comp(&raw)[4], 1.928, "comp5 under the lie");
+    assert_eq!(d["own_check_vetoed_ticks"], 2892, "{d}");
 }
