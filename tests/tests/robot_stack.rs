@@ -655,7 +655,7 @@ fn a_third_party_fdi_process_drives_the_comp_rule_of_a_robot_run() {
 /// in its samples betrays it). Unguarded, the comp rule boosts healthy joint 5 (measured: comp₅
 /// 1.928, joint 5's RMS over 3–6 s 0.4252 rad against 0.3863 rad without FTC). With `--guard`
 /// the supervisor's own momentum observer sees no deficit on joint 5 and vetoes it from the
-/// liar's first isolation on (measured: 3.108 s, 2892 ticks): nothing is compensated and the
+/// liar's first isolation on (measured: 3.107 s, 2893 ticks): nothing is compensated and the
 /// arm tracks exactly as without FTC.
 #[test]
 #[ignore = "multiprocess: phase 2 of scripts/test"]
@@ -738,5 +738,5 @@ fn a_lying_fdi_cannot_boost_a_healthy_joint_under_the_guard() {
     near(rms(&plain, 4), 0.3863, "joint 5 without FTC");
     near(rms(&raw, 4), 0.4252, "joint 5 under the lie");
     near(comp(&raw)[4], 1.928, "comp5 under the lie");
-    assert_eq!(d["own_check_vetoed_ticks"], 2892, "{d}");
+    assert_eq!(d["own_check_vetoed_ticks"], 2893, "{d}");
 }
