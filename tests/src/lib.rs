@@ -404,3 +404,21 @@ pub fn python_with(import: &str, pip: &str, what: &str) -> Option<String> {
     eprintln!("skipped: {msg}");
     None
 }
+
+/// The command line of docs/examples/robot_fdi_pinocchio.py (a third party's n-joint fdi in
+/// Python) for the Panda, or None where Python lacks Pinocchio or iceoryx2 (a failure under
+/// `CI=true`, naming `what`).
+pub fn pinocchio_fdi_command(what: &str) -> Option<String> {
+    let py = python_with(
+        "import pinocchio, iceoryx2",
+        "pin==4.1.0 iceoryx2==0.10.0",
+        what,
+    )?;
+    let example = bin_dir().join("../../docs/examples/robot_fdi_pinocchio.py");
+    let urdf = bin_dir().join("../../robots/panda.urdf");
+    Some(format!(
+        "{py} {} --urdf {}",
+        example.display(),
+        urdf.display()
+    ))
+}

@@ -237,16 +237,9 @@ fn a_recorded_panda_run_replayed_through_the_fdi_process_diagnoses_as_the_run_di
     // Pinocchio's dynamics of the URDF, its own bands, Python over the iceoryx2 binding) on the
     // same bag finds the same fault. Bounds: alarm within 0.2 s of the onset, joint 4, α̂
     // within 0.05 of the true 0.5 (measured figures: docs/FDI-CONTRACT.md, "n joints").
-    let Some(py) = python_with(
-        "import pinocchio, iceoryx2",
-        "pin==4.1.0 iceoryx2==0.10.0",
-        "the replay through a Python fdi",
-    ) else {
+    let Some(cmd) = pinocchio_fdi_command("the replay through a Python fdi") else {
         return;
     };
-    let example = bin_dir().join("../../docs/examples/robot_fdi_pinocchio.py");
-    let urdf = bin_dir().join("../../robots/panda.urdf");
-    let cmd = format!("{py} {} --urdf {}", example.display(), urdf.display());
     let (o, out) = replay(
         "robot-replay-python",
         &bag,

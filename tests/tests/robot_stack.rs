@@ -607,16 +607,9 @@ fn the_paper_arm_runs_on_v3_at_100_hz_as_on_v2() {
 #[test]
 #[ignore = "multiprocess: phase 2 of scripts/test"]
 fn a_third_party_fdi_process_drives_the_comp_rule_of_a_robot_run() {
-    let Some(py) = python_with(
-        "import pinocchio, iceoryx2",
-        "pin==4.1.0 iceoryx2==0.10.0",
-        "the robot run with a Python fdi",
-    ) else {
+    let Some(cmd) = pinocchio_fdi_command("the robot run with a Python fdi") else {
         return;
     };
-    let example = bin_dir().join("../../docs/examples/robot_fdi_pinocchio.py");
-    let urdf = bin_dir().join("../../robots/panda.urdf");
-    let cmd = format!("{py} {} --urdf {}", example.display(), urdf.display());
     let (o, out) = robot_run(
         "robot-own-fdi",
         &[
