@@ -38,16 +38,13 @@ impl Hub {
         let mut clients = self.clients.lock().unwrap_or_else(|p| p.into_inner());
         clients.retain(|c| !c.gone.load(Ordering::Relaxed));
         for c in clients.iter() {
-            let ids = match c
-                .subs
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .get(&channel)
-            {
-                Some(ids) if !ids.is_empty() => ids.clone(),
-                _ => continue,
+            // The lock is held over try_send, which never blocks: no copy of the ids per message.
+            let subs = c.subs.lock().unwrap_or_else(|p| p.into_inner());
+            let Some(ids) = subs.get(&channel) else {
+                continue;
             };
-            for id in ids {
+            for &id in ids {
+                // The one allocation per message and client: the frame moves to its thread.
                 let mut frame = Vec::new();
                 protocol::message_data(id, log_time_ns, payload, &mut frame);
                 match c.tx.try_send(frame) {
