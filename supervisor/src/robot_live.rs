@@ -9,8 +9,10 @@ use node::spawn::{self, ChildProc};
 use std::path::Path;
 use std::time::{Duration, Instant};
 
-/// How long the consumers, then the view, may take to open their ports.
-const JOIN: Duration = Duration::from_secs(10);
+/// How long the consumers, then the view, may take to open their ports: as long as the plant
+/// waits for its subscribers, since a third party's fdi (a Python process importing its
+/// dynamics library) may take seconds.
+const JOIN: Duration = Duration::from_secs(30);
 
 /// Waits until the `consumers` the plant waits for are subscribed to the state, then spawns the
 /// view and waits until it is subscribed too, so that the plant (told to wait for these
