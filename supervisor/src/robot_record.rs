@@ -73,53 +73,112 @@ pub fn plot_trace(
     tr
 }
 
-/// One row per tick: time, then per joint the measured q and q̇, the reference, the torque
-/// commanded for the tick, what the drives delivered over the tick before, and the fault's α.
-pub fn write_csv(
-    path: &Path,
-    setup: &Setup,
-    states: &[StateSampleV3],
-    torques: &[TorqueSampleV3],
-) -> anyhow::Result<()> {
-    let n = setup.robot.dof();
-    let mut s = String::from("tick,t,safety_mode");
-    for col in ["q", "qd", "q_ref", "tau", "effort_prev", "alpha"] {
-        for j in 1..=n {
-            let _ = write!(s, ",{col}{j}");
+/// recording.csv written while the run goes: one row per tick (time, then per joint the measured
+/// q and q̇, the reference, the torque commanded for the tick, what the drives delivered over the
+/// tick before, and the fault's α), flushed every [`FLUSH_ROWS`] rows, so that a supervisor that
+/// is killed leaves every row but the last few. A row waits for its tick's torque until a later
+/// torque or two later states have arrived; a torque later than that is recorded as missing.
+pub struct CsvStream {
+    out: std::io::BufWriter<std::fs::File>,
+    path: std::path::PathBuf,
+    n: usize,
+    /// Next state to write, and the torque index at or before its tick.
+    next: usize,
+    ti: usize,
+    unflushed: usize,
+}
+
+/// 0.1 s of a 1 kHz run, 1 s of a 100 Hz one.
+pub const FLUSH_ROWS: usize = 100;
+
+impl CsvStream {
+    pub fn create(path: &Path, setup: &Setup) -> anyhow::Result<Self> {
+        use std::io::Write as _;
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        let n = setup.robot.dof();
+        let mut s = String::from("tick,t,safety_mode");
+        for col in ["q", "qd", "q_ref", "tau", "effort_prev", "alpha"] {
+            for j in 1..=n {
+                let _ = write!(s, ",{col}{j}");
+            }
         }
+        s.push('\n');
+        let mut out = std::io::BufWriter::with_capacity(1 << 16, file);
+        out.write_all(s.as_bytes())?;
+        Ok(Self {
+            out,
+            path: path.to_path_buf(),
+            n,
+            next: 0,
+            ti: 0,
+            unflushed: 0,
+        })
     }
-    s.push('\n');
-    let mut ti = torques.iter().peekable();
-    for st in states {
-        let k = st.header.tick;
-        while ti.peek().is_some_and(|t| t.header.tick < k) {
-            ti.next();
+
+    /// Writes every row that is decided; with `done`, every row left.
+    pub fn follow(
+        &mut self,
+        setup: &Setup,
+        states: &[StateSampleV3],
+        torques: &[TorqueSampleV3],
+        done: bool,
+    ) -> anyhow::Result<()> {
+        while let Some(st) = states.get(self.next) {
+            let k = st.header.tick;
+            while torques.get(self.ti).is_some_and(|t| t.header.tick < k) {
+                self.ti += 1;
+            }
+            let here = torques.get(self.ti);
+            let torque = here.filter(|t| t.header.tick == k);
+            let decided = done || here.is_some() || states.len() > self.next + 2;
+            if !decided {
+                break;
+            }
+            self.row(setup, st, torque)
+                .with_context(|| format!("cannot write {}", self.path.display()))?;
+            self.next += 1;
         }
-        let torque = ti.peek().filter(|t| t.header.tick == k);
-        let _ = write!(s, "{k},{:?},{}", st.t, st.safety_mode);
-        let cols: [&[f64]; 2] = [&st.q[..n], &st.qd[..n]];
-        for c in cols {
+        if self.unflushed >= FLUSH_ROWS || done {
+            use std::io::Write as _;
+            self.out
+                .flush()
+                .with_context(|| format!("cannot write {}", self.path.display()))?;
+            self.unflushed = 0;
+        }
+        Ok(())
+    }
+
+    fn row(
+        &mut self,
+        setup: &Setup,
+        st: &StateSampleV3,
+        torque: Option<&TorqueSampleV3>,
+    ) -> std::io::Result<()> {
+        use std::io::Write as _;
+        let (n, o) = (self.n, &mut self.out);
+        write!(o, "{},{:?},{}", st.header.tick, st.t, st.safety_mode)?;
+        for c in [&st.q[..n], &st.qd[..n]] {
             for v in c {
-                let _ = write!(s, ",{v:?}");
+                write!(o, ",{v:?}")?;
             }
         }
         for j in 0..n {
-            let _ = write!(s, ",{:?}", setup.cfg.trajectory.eval(j, st.t).0);
+            write!(o, ",{:?}", setup.cfg.trajectory.eval(j, st.t).0)?;
         }
         for j in 0..n {
             match torque {
-                Some(t) => {
-                    let _ = write!(s, ",{:?}", t.tau[j]);
-                }
-                None => s.push(','),
+                Some(t) => write!(o, ",{:?}", t.tau[j])?,
+                None => write!(o, ",")?,
             }
         }
         for c in [&st.tau_applied_prev[..n], &st.fault_alpha[..n]] {
             for v in c {
-                let _ = write!(s, ",{v:?}");
+                write!(o, ",{v:?}")?;
             }
         }
-        s.push('\n');
+        writeln!(o)?;
+        self.unflushed += 1;
+        Ok(())
     }
-    std::fs::write(path, s).with_context(|| format!("cannot write {}", path.display()))
 }

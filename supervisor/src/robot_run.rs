@@ -378,6 +378,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     let mut states: Vec<StateSampleV3> = Vec::with_capacity(ticks as usize);
     let mut torques: Vec<TorqueSampleV3> = Vec::with_capacity(ticks as usize);
     let mut own = crate::robot_own::own_check(a, &setup)?;
+    let mut csv = crate::robot_record::CsvStream::create(&a.out.join("recording.csv"), &setup)?;
     let mut fdis: Vec<FdiSampleV3> = Vec::with_capacity(if with_fdi { ticks as usize } else { 0 });
     let mut log = DiagnosisLog::default();
     let mut comp_peak = [1.0f64; MAX_JOINTS];
@@ -473,6 +474,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         }
         if states.len() + torques.len() > before {
             last_progress = Instant::now();
+            csv.follow(&setup, &states, &torques, false)?;
         }
         if plant_done {
             break;
@@ -543,7 +545,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         a.out.join("report.json"),
         serde_json::to_string_pretty(&r)? + "\n",
     )?;
-    crate::robot_record::write_csv(&a.out.join("recording.csv"), &setup, &states, &torques)?;
+    csv.follow(&setup, &states, &torques, true)?;
     let names: Vec<String> = setup
         .robot
         .joints()

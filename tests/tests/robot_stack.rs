@@ -733,3 +733,68 @@ fn a_lying_fdi_cannot_boost_a_healthy_joint_under_the_guard() {
     near(comp(&raw)[4], 1.928, "comp5 under the lie");
     assert_eq!(d["own_check_vetoed_ticks"], 2893, "{d}");
 }
+
+/// A supervisor killed outright (SIGKILL, no chance to write anything at the end) leaves its
+/// recording.csv: every row up to the last flush (every 100 ticks), each row whole, ticks in
+/// order from 0: the test kills it once 2000 rows are on disk and reads them back whole.
+#[test]
+#[ignore = "realtime: phase 2 of scripts/test"]
+fn a_killed_supervisor_leaves_its_recording_up_to_the_last_flush() {
+    let out = out_dir("robot-sigkill");
+    let ns = namespace("robot-sigkill");
+    let mut sup = std::process::Command::new(bin("supervisor"))
+        .args([
+            "robot",
+            "run",
+            "--robot",
+            "panda",
+            "--rate",
+            "1000",
+            "--duration",
+            "30",
+        ])
+        .args([
+            "--no-plots",
+            "--namespace",
+            &ns,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let csv = out.join("recording.csv");
+    // Until the recording holds 2 s of ticks (a slow start-up delays the kill, never shortens
+    // what is asserted).
+    let rows = || {
+        std::fs::read_to_string(&csv)
+            .map(|s| s.lines().count())
+            .unwrap_or(0)
+    };
+    let t0 = std::time::Instant::now();
+    while rows() < 2001 {
+        assert!(t0.elapsed().as_secs() < 60, "no 2000 rows in 60 s");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    unsafe { libc::kill(sup.id() as i32, libc::SIGKILL) };
+    sup.wait().unwrap();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    let cols = lines.next().unwrap().split(',').count();
+    assert_eq!(cols, 3 + 6 * 7, "header");
+    let mut n = 0u64;
+    for (k, l) in lines.enumerate() {
+        let f: Vec<&str> = l.split(',').collect();
+        assert_eq!(f.len(), cols, "row {k} cut: {l}");
+        assert_eq!(f[0].parse::<u64>().unwrap(), k as u64, "ticks in order");
+        n += 1;
+    }
+    assert!(n >= 2000, "{n} rows");
+    // The children follow their parent out (PR_SET_PDEATHSIG) and leave no node behind once
+    // the next run cleans up dead ones.
+    let t0 = std::time::Instant::now();
+    while !nodes_of(&ns).is_empty() && t0.elapsed().as_secs() < 10 {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+}
