@@ -513,6 +513,24 @@ fn a_foxglove_client_sees_a_1_khz_panda_at_the_documented_100_hz() {
     let log = std::fs::read_to_string(out.join("logs").join("live.log")).unwrap();
     assert!(log.contains("7 joints at 1000 Hz"), "{log}");
     assert!(log.contains(" 0 samples refused"), "{log}");
+    // docs/PERFORMANCE.md: the view's CPU 2.25–3.36 % of a core in 20 s runs; bound 15 %
+    // (4.5× the largest). The loop's round trip with the view (p99 49–74 µs measured; how it
+    // compares with a run without the view is a figure, not a test) within the 1 ms period.
+    let cpu: f64 = log
+        .split("live: CPU ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no CPU line in the view's log: {log}"));
+    assert!(cpu < 15.0, "the view took {cpu} % of a core");
+    let r = report(&out);
+    let p99 = r["round_trip_us"]["p99"]
+        .as_f64()
+        .expect("round_trip_us.p99");
+    assert!(
+        p99 < 100.0 * 10.0,
+        "state → torque p99 {p99} µs with the view"
+    );
 }
 
 /// A `live --contract v3` beside a peer that publishes bad v3 samples: only those that pass
