@@ -380,7 +380,6 @@ fn robot_run_args(
     for (given, opt) in [
         (a.profile.is_some(), "--profile"),
         (a.wake.is_some(), "--wake"),
-        (a.live.is_some(), "--live"),
         (a.bridge || !a.bridge_arg.is_empty(), "--bridge"),
         (a.no_mcap, "--no-mcap"),
     ] {
@@ -406,6 +405,7 @@ fn robot_run_args(
             namespace: a.namespace.clone(),
             out: a.out.clone(),
             no_plots: a.no_plots,
+            live: a.live.clone(),
         },
     )
 }

@@ -262,6 +262,8 @@ pub struct Overrides {
     pub namespace: String,
     pub out: PathBuf,
     pub no_plots: bool,
+    /// `--live ADDR`: the n-joint view (`live --contract v3`).
+    pub live: Option<String>,
 }
 
 /// The n-joint run of `file` (None: the command line alone) with `cli` over it.
@@ -342,7 +344,7 @@ pub fn run_args(file: Option<&RobotFile>, cli: &Overrides) -> anyhow::Result<Run
         payload_max: 0.0,
         fdi_command: None,
         no_plots: cli.no_plots,
-        live: None,
+        live: cli.live.clone(),
     };
     if file.is_some() {
         check_against_robot(f, &sec, cli, &a)?;
