@@ -59,6 +59,10 @@ pub struct ReplayArgs {
     /// Guard the compensation, as `robot run --guard`.
     #[arg(long)]
     pub guard: bool,
+    /// Times real time (1: the bag's own pace, each state sent at its period on the monotonic
+    /// clock), or max: as fast as the fdi answers.
+    #[arg(long, default_value = "max")]
+    pub speed: String,
     /// Prefix of the replay's iceoryx2 services.
     #[arg(long, default_value = "ftc-replay")]
     pub namespace: String,
@@ -293,6 +297,7 @@ impl Drop for Child {
 
 pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     ipc_types::services::validate_namespace(&a.namespace).map_err(anyhow::Error::msg)?;
+    let speed = crate::replay::parse_speed(&a.speed).map_err(anyhow::Error::msg)?;
     let robot = a.model.load()?;
     let n = robot.dof();
     let names: Vec<String> = robot.joints().iter().map(|j| j.name.clone()).collect();
@@ -429,6 +434,14 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     'ticks: for k in 0..ticks {
         if signals::termination_requested() {
             break;
+        }
+        if let crate::replay::Speed::Times(x) = speed {
+            // An absolute deadline per state: a late answer shortens the next wait instead of
+            // delaying every later state.
+            let due = started + Duration::from_secs_f64(k as f64 * dt / x);
+            if let Some(d) = due.checked_duration_since(Instant::now()) {
+                std::thread::sleep(d);
+            }
         }
         state_out
             .send(state_of(&bag, n, k))

@@ -220,6 +220,23 @@ fn a_recorded_panda_run_replayed_through_the_fdi_process_diagnoses_as_the_run_di
     assert_eq!(f["rate_hz"].as_f64(), Some(1000.0));
     assert_eq!(same(&f), same(&want));
 
+    // At the bag's own pace (--speed 1) the 6 s take at least 6 s, and the outputs are the same.
+    let (o, out) = replay(
+        "robot-replay-paced",
+        &bag,
+        &["--fdi-model", model, "--comp", "--speed", "1"],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let p = report(&out);
+    assert_eq!(
+        p["replay"]["fdi_outputs_identical"], 6000,
+        "{}",
+        p["replay"]
+    );
+    let wall = p["replay"]["wall_s"].as_f64().unwrap();
+    assert!(wall >= 5.99, "6 s of bag replayed at its pace in {wall} s");
+    assert_eq!(same(&p), same(&want));
+
     let gap = rewrite("robot-replay-gap", &["--drop", "2500"]);
     let (o, out) = replay("robot-replay-gap-run", &gap, &args);
     assert!(!o.status.success());

@@ -77,7 +77,7 @@ pub enum Speed {
     Times(f64),
 }
 
-fn parse_speed(s: &str) -> Result<Speed, String> {
+pub fn parse_speed(s: &str) -> Result<Speed, String> {
     if s == "max" {
         return Ok(Speed::Max);
     }
