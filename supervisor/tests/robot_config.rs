@@ -331,3 +331,52 @@ fn a_bad_robot_config_is_one_error_line_naming_the_key() {
     assert!(e.contains("[robot] selects the n-joint"), "{e}");
     let _ = std::fs::remove_dir_all(&d);
 }
+
+/// The shipped example, `supervisor run --config docs/configs/panda.toml --clock lockstep`: the
+/// figures docs/ROBOTS.md ("From a config file") prints for it. Lockstep is deterministic; the
+/// bounds are the printed digits.
+#[test]
+fn the_shipped_panda_config_gives_the_documented_run() {
+    let d = dir("shipped");
+    let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/../docs/configs/panda.toml");
+    let ns = format!("rcfg{}s", std::process::id());
+    let out = d.join("out");
+    let o = supervisor(&[
+        "run",
+        "--config",
+        cfg,
+        "--clock",
+        "lockstep",
+        "--no-plots",
+        "--namespace",
+        &ns,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = report(&out);
+    assert_eq!(
+        (r["ticks_seen"].as_u64(), r["deadline_misses"].as_u64()),
+        (Some(12000), Some(0))
+    );
+    let d = &r["diagnosis"];
+    assert_eq!(d["alarms_s"], serde_json::json!([5.009]), "{d}");
+    let iso = &d["isolations"][0];
+    assert_eq!(
+        (iso["joint"].as_u64(), iso["t_s"].as_f64()),
+        (Some(4), Some(5.109)),
+        "{d}"
+    );
+    let near = |v: &serde_json::Value, want: f64, digits: f64| {
+        let got = v.as_f64().unwrap();
+        assert!(
+            (got - want).abs() <= 0.5 * digits,
+            "{got} against the printed {want}"
+        );
+    };
+    near(&iso["alpha_hat"], 0.507, 1e-3);
+    near(&d["comp_peak"][3], 2.013, 1e-3);
+    for (j, want) in [(0, 1.215e-2), (3, 1.072e-1), (5, 2.652e-1), (6, 4.913e-2)] {
+        near(&r["per_joint"][j]["rms_after_rad"], want, want * 1e-3);
+    }
+}
