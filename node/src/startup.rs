@@ -37,6 +37,38 @@ pub fn poll_until<E>(
     }
 }
 
+/// Start-up only: waits until `n` subscribers of `topic` are connected (the peers a publisher
+/// must not start without: a sample sent before them is lost to them). `also` is asked on
+/// every poll too, e.g. whether a child that should subscribe has died; its error ends the wait.
+/// A termination signal ends it quietly.
+pub fn wait_for_subscribers<
+    T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'static,
+>(
+    bus: &crate::bus::Bus,
+    topic: ipc_types::services::Topic,
+    n: usize,
+    timeout: Duration,
+    mut also: impl FnMut() -> anyhow::Result<()>,
+) -> anyhow::Result<()> {
+    if n == 0 {
+        return Ok(());
+    }
+    let mut have = 0;
+    let waited = poll_until(timeout, || {
+        also()?;
+        have = bus.subscriber_count::<T>(topic)?;
+        Ok::<_, anyhow::Error>(have >= n)
+    })?;
+    if waited == Waited::TimedOut {
+        anyhow::bail!(
+            "only {have} of {n} {} subscribers appeared within {} s",
+            topic.suffix(),
+            timeout.as_secs()
+        );
+    }
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -8,7 +8,7 @@ use ipc_types::{validate, FaultCommand, GainsSample, StateSample, TorqueSample};
 use node::bus::{self, Bus};
 use node::cli::Clock;
 use node::signals;
-use node::startup::{self, Waited};
+use node::startup;
 use node::time::{monotonic_ns, sleep_until_ns};
 use std::time::Duration;
 
@@ -144,7 +144,14 @@ pub fn run(cfg: &PlantProcessConfig) -> anyhow::Result<PlantStats> {
     let bus = Bus::with_wake(&cfg.namespace, "plant", cfg.wake)?;
     let p = Ports::open(&bus)?;
     let slack = bus::DeadlineWait::new().map_err(anyhow::Error::msg)?;
-    wait_for_subscribers(&bus, cfg.wait_subscribers)?;
+    // The controller and the supervisor (and the fdi) subscribe before the first state.
+    startup::wait_for_subscribers::<StateSample>(
+        &bus,
+        Topic::State,
+        cfg.wait_subscribers,
+        Duration::from_secs(30),
+        || Ok(()),
+    )?;
 
     let mut sim = PlantSim::new(cfg.sim);
     if let Some((tick, q, qd)) = cfg.resume {
@@ -285,23 +292,6 @@ fn drain_faults(sub: &bus::Sub<FaultCommand>, sim: &mut PlantSim, stats: &mut Pl
             eprintln!("plant: refused fault command {}: {e}", c.seq);
         }
     }
-}
-
-/// Start-up only (never inside a tick): waits for `n` state subscribers. A termination signal
-/// ends the wait quietly: the tick loop then stops at once.
-fn wait_for_subscribers(bus: &Bus, n: usize) -> anyhow::Result<()> {
-    if n == 0 {
-        return Ok(());
-    }
-    let mut have = 0;
-    let waited = startup::poll_until(Duration::from_secs(30), || {
-        have = bus.subscriber_count::<StateSample>(Topic::State)?;
-        Ok::<_, anyhow::Error>(have >= n)
-    })?;
-    if waited == Waited::TimedOut {
-        anyhow::bail!("only {have} of {n} state subscribers appeared within 30 s");
-    }
-    Ok(())
 }
 
 #[cfg(test)]

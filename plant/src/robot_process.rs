@@ -18,7 +18,7 @@ use ipc_types::{validate_v3, GainsSampleV3, StateSampleV3, TorqueSampleV3};
 use node::bus::{self, Bus};
 use node::cli::Clock;
 use node::signals;
-use node::startup::{self, Waited};
+use node::startup;
 use node::time::{monotonic_ns, sleep_until_ns};
 use robot::Robot;
 use std::time::Duration;
@@ -99,7 +99,14 @@ pub fn run(cfg: &RobotProcessConfig) -> anyhow::Result<RobotPlantStats> {
     let bus = Bus::with_wake(&cfg.namespace, "plant", cfg.wake)?;
     let p = Ports::open(&bus)?;
     let slack = bus::DeadlineWait::new().map_err(anyhow::Error::msg)?;
-    wait_for_subscribers(&bus, cfg.wait_subscribers)?;
+    // The controller and the supervisor (and the fdi) subscribe before the first state.
+    startup::wait_for_subscribers::<StateSampleV3>(
+        &bus,
+        Topic::State,
+        cfg.wait_subscribers,
+        Duration::from_secs(30),
+        || Ok(()),
+    )?;
 
     let lockstep = cfg.clock == Clock::Lockstep;
     let mut stats = RobotPlantStats::default();
@@ -231,22 +238,6 @@ fn await_torque(
     await_torque_on(&w, stamp, wake, budget, drain_torques, drain_acks, || {
         p.update_connections()
     })
-}
-
-/// Start-up only: waits for `n` state subscribers (the controller and the supervisor).
-fn wait_for_subscribers(bus: &Bus, n: usize) -> anyhow::Result<()> {
-    if n == 0 {
-        return Ok(());
-    }
-    let mut have = 0;
-    let waited = startup::poll_until(Duration::from_secs(30), || {
-        have = bus.subscriber_count::<StateSampleV3>(Topic::State)?;
-        Ok::<_, anyhow::Error>(have >= n)
-    })?;
-    if waited == Waited::TimedOut {
-        anyhow::bail!("only {have} of {n} state subscribers appeared within 30 s");
-    }
-    Ok(())
 }
 
 #[cfg(test)]

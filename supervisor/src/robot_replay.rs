@@ -396,23 +396,21 @@ pub fn run(a: &ReplayArgs) -> anyhow::Result<()> {
     ));
     // State 0 must find the fdi subscribed: a sample sent before it would be lost, and the
     // observer would start on a gap.
-    let t0 = Instant::now();
-    while bus.subscriber_count::<StateSampleV3>(Topic::State)? == 0 {
-        if let Some(st) = child.0.as_mut().and_then(|c| c.poll_exit()) {
-            bail!(
+    node::startup::wait_for_subscribers::<StateSampleV3>(
+        &bus,
+        Topic::State,
+        1,
+        FDI_TIMEOUT,
+        || match child.0.as_mut().and_then(|c| c.poll_exit()) {
+            Some(st) => bail!(
                 "the fdi process exited ({}) before it subscribed; its log ends:\n{}",
                 spawn::describe(&st),
                 child.0.as_ref().map(|c| c.log_tail(8)).unwrap_or_default()
-            );
-        }
-        if t0.elapsed() > FDI_TIMEOUT {
-            bail!(
-                "the fdi process did not subscribe to the state within {} s",
-                FDI_TIMEOUT.as_secs()
-            );
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
+            ),
+            None => Ok(()),
+        },
+    )
+    .context("the fdi process")?;
     state_out.update_connections();
 
     let mut comp = match setup.cfg.comp {

@@ -791,10 +791,4 @@ fn a_killed_supervisor_leaves_its_recording_up_to_the_last_flush() {
         n += 1;
     }
     assert!(n >= 2000, "{n} rows");
-    // The children follow their parent out (PR_SET_PDEATHSIG) and leave no node behind once
-    // the next run cleans up dead ones.
-    let t0 = std::time::Instant::now();
-    while !nodes_of(&ns).is_empty() && t0.elapsed().as_secs() < 10 {
-        std::thread::sleep(std::time::Duration::from_millis(100));
-    }
 }
