@@ -104,6 +104,7 @@ impl Protocol {
                     .unwrap_or_default(),
                 duration: DURATION,
             },
+            lost_torques: Vec::new(),
         }
     }
 }

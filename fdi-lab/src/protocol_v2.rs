@@ -357,6 +357,7 @@ impl ProtocolV2 {
                 faults: case.faults.clone(),
                 duration: DURATION,
             },
+            lost_torques: Vec::new(),
         }
     }
 }

@@ -142,3 +142,50 @@ fn the_second_joint_of_a_two_joint_fault_is_isolated_too() {
     let a = at(25.0).alpha_hat;
     assert!(a[0] > 0.2 && a[1] > 0.2, "α̂ {a:?}");
 }
+
+/// A torque sample lost on its way (the plant holds its last command over the tick, the fdi
+/// never sees the sample) is not a fault. On a healthy run it raises nothing; with an alarm up
+/// it drops nothing and moves no estimate. It used to restart the observer and the tests: the
+/// alarm fell, and the method was blind for its arming time (3 s).
+#[test]
+fn a_lost_torque_sample_neither_raises_nor_drops_an_alarm() {
+    let (p, runs) = validate_runs(1);
+    let run = |faults: Vec<FaultSpec>, lost: Vec<u64>| {
+        let mut case = runs[0].clone();
+        case.faults = faults;
+        let mut cfg = p.loop_config(&case, FtcRule::None);
+        cfg.lost_torques = lost;
+        let mut d = CusumDiagnoser::new(*fitted(), 0);
+        let mut out = Vec::new();
+        sim::run(&cfg, Some(&mut d), |r| out.push(r.fdi.unwrap()));
+        out
+    };
+    // Healthy, one sample lost every 5 s from 5 s on (armed at 3 s).
+    let lost: Vec<u64> = (1..9).map(|i| i * 500).collect();
+    let out = run(vec![], lost.clone());
+    assert!(out.iter().all(|f| f.alarm == 0), "a lost sample alarmed");
+    assert!(out.iter().skip(1).all(|f| f.valid == 1));
+    // A 30 % loss on joint 1 at 12 s, samples lost before and after its detection.
+    let fault = || vec![FaultSpec::abrupt(12.0, 1, 0.3)];
+    let clean = run(fault(), vec![]);
+    let lossy = run(fault(), lost);
+    let rise = rises(&clean);
+    assert_eq!(rise.len(), 1, "{rise:?}");
+    assert_eq!(rises(&lossy), rise, "the lost samples moved the detection");
+    let up = (rise[0] / DT).round() as usize;
+    for (k, f) in lossy.iter().enumerate().skip(up) {
+        assert_eq!(
+            (f.alarm, f.isolated_joint),
+            (1, 1),
+            "tick {k}: the alarm fell"
+        );
+    }
+    // The estimate goes on as if nothing was lost: the plant says what it applied.
+    let a = |o: &[FdiSample]| o[(40.0 / DT) as usize].alpha_hat[0];
+    assert!(
+        (a(&lossy) - a(&clean)).abs() < 0.01,
+        "α̂ {} with lost samples, {} without",
+        a(&lossy),
+        a(&clean)
+    );
+}

@@ -1,7 +1,7 @@
 //! The observer method in the closed loop (plant, controller and FTC rule in process).
 use fdi::detect::*;
 use fdi::observer::*;
-use ftc::scenario::FaultSpec;
+use ftc::scenario::{FaultSpec, Scenario};
 use ftc::FtcRule;
 use ipc_types::*;
 use sim::{run, LoopConfig};
@@ -85,4 +85,31 @@ fn no_false_alarm_on_a_healthy_run_and_joint2_faults_isolate_to_2() {
     let mut last = FdiSample::default();
     run(&cfg, Some(&mut obs), |r| last = r.fdi.unwrap());
     assert_eq!(last.isolated_joint, 2);
+}
+
+/// A torque sample lost on its way (the plant holds its last command, the fdi never sees it):
+/// no alarm on a healthy run, and an alarm that is up stays up with its isolation and α̂. It used
+/// to restart the observer, which dropped the alarm for that tick and zeroed the residual.
+#[test]
+fn a_lost_torque_sample_neither_raises_nor_drops_an_alarm() {
+    let model = calibrated();
+    let lost: Vec<u64> = (1..10).map(|i| i * 500).collect();
+    let run_with = |faults: Vec<FaultSpec>, lost: &[u64]| {
+        let mut cfg = LoopConfig::paper(42, FtcRule::None);
+        cfg.scenario.faults = faults;
+        cfg.lost_torques = lost.to_vec();
+        let mut obs = Observer::new(model, 0);
+        let mut out = Vec::new();
+        run(&cfg, Some(&mut obs), |r| out.push(r.fdi.unwrap()));
+        out
+    };
+    assert!(run_with(vec![], &lost).iter().all(|f| f.alarm == 0));
+    let clean = run_with(Scenario::paper_default().faults, &[]);
+    let lossy = run_with(Scenario::paper_default().faults, &lost);
+    let up = clean.iter().position(|f| f.alarm == 1).expect("no alarm");
+    assert_eq!(lossy.iter().position(|f| f.alarm == 1), Some(up));
+    assert!(lossy[up..].iter().all(|f| f.alarm == 1), "the alarm fell");
+    let last = (lossy.last().unwrap(), clean.last().unwrap());
+    assert_eq!(last.0.isolated_joint, 1);
+    assert!((last.0.alpha_hat[0] - last.1.alpha_hat[0]).abs() < 0.01);
 }

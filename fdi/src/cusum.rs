@@ -268,6 +268,11 @@ pub struct CusumDiagnoser {
     prev: Option<StateSample>,
     /// The reference velocity of the torque sample before the last (for q̈_d).
     prev_qd_ref: Option<[f64; 2]>,
+    /// The reference acceleration of the last tick: what a lost torque sample's reference is
+    /// extrapolated with.
+    qdd_ref: [f64; 2],
+    /// The torque commanded over the last interval ([`crate::diagnoser::interval_torque`]).
+    tau: [f64; 2],
     /// Features and commanded torque through the observer's lag.
     x_f: [f64; FEATURES],
     tau_f: [f64; 2],
@@ -286,6 +291,8 @@ impl CusumDiagnoser {
             momentum: MomentumResidual::new(model.k_o, ArmParams::default()),
             prev: None,
             prev_qd_ref: None,
+            qdd_ref: [0.0; 2],
+            tau: [0.0; 2],
             x_f: [0.0; FEATURES],
             tau_f: [0.0; 2],
             t_start: None,
@@ -299,34 +306,44 @@ impl CusumDiagnoser {
     /// the fit regresses (None before the second tick).
     pub fn step_signals(&mut self, s: &StateSample, prev_torque: &TorqueSample) -> Option<Signals> {
         let k = s.header.tick;
-        let qd_ref_before = self.prev_qd_ref.replace(prev_torque.qd_ref);
-        let prev = match self.prev.replace(*s) {
-            Some(p) if p.header.tick + 1 == k && prev_torque.header.tick + 1 == k => p,
+        let (tau, arrived) = crate::diagnoser::interval_torque(s, prev_torque);
+        // A lost torque sample's reference velocity is extrapolated with the last reference
+        // acceleration, so that q̈_d neither drops to zero for a tick nor doubles the next.
+        let qd_ref = match (arrived, self.prev_qd_ref) {
+            (true, _) => Some(prev_torque.qd_ref),
+            (false, Some(b)) => Some([b[0] + self.qdd_ref[0] * DT, b[1] + self.qdd_ref[1] * DT]),
+            (false, None) => None,
+        };
+        let qd_ref_before = std::mem::replace(&mut self.prev_qd_ref, qd_ref);
+        let prev = match (self.prev.replace(*s), qd_ref) {
+            (Some(p), Some(qd_ref)) if p.header.tick.wrapping_add(1) == k => (p, qd_ref),
             _ => {
-                // First tick, or a gap: the observer and its lagged regressors start over.
+                // First tick, or a state missed: the observer and its lagged regressors start
+                // over.
                 self.momentum.restart(s);
                 self.x_f = [0.0; FEATURES];
                 self.tau_f = [0.0; 2];
+                self.qdd_ref = [0.0; 2];
                 self.t_start = Some(s.t);
                 self.joints = [JointTests::default(); 2];
                 return None;
             }
         };
+        let (prev, qd_ref) = prev;
         // The first tick after a restart has no earlier reference: no acceleration yet.
         let qdd_ref = qd_ref_before.map_or([0.0; 2], |b| {
-            [
-                (prev_torque.qd_ref[0] - b[0]) / DT,
-                (prev_torque.qd_ref[1] - b[1]) / DT,
-            ]
+            [(qd_ref[0] - b[0]) / DT, (qd_ref[1] - b[1]) / DT]
         });
-        let r = self.momentum.update(&prev, s, prev_torque.tau);
+        self.qdd_ref = qdd_ref;
+        self.tau = tau;
+        let r = self.momentum.update(&prev, s, tau);
         let x = features(&prev, s, qdd_ref);
         let a = self.model.k_o * DT;
         for (f, v) in self.x_f.iter_mut().zip(x) {
             *f += a * (v - *f);
         }
-        for j in 0..2 {
-            self.tau_f[j] += a * (prev_torque.tau[j] - self.tau_f[j]);
+        for (f, t) in self.tau_f.iter_mut().zip(tau) {
+            *f += a * (t - *f);
         }
         Some(([r[0], r[1]], self.x_f, self.tau_f))
     }
@@ -365,7 +382,7 @@ impl Diagnoser for CusumDiagnoser {
                 None => {
                     jt.remnant *= 1.0 - m.k_o * DT;
                     let e = e - jt.remnant;
-                    if jt.bank.step(&m, j, e, prev_torque.tau[j], tau_f[j]) {
+                    if jt.bank.step(&m, j, e, self.tau[j], tau_f[j]) {
                         // α̂ starts from the change-point estimate, weighted as one time
                         // constant of data so that it neither ignores nor freezes it.
                         let alpha = jt.bank.alpha_mle();
@@ -382,7 +399,7 @@ impl Diagnoser for CusumDiagnoser {
                     }
                 }
                 Some(iso) => {
-                    iso.y += m.k_o * DT * (prev_torque.tau[j] - iso.y);
+                    iso.y += m.k_o * DT * (self.tau[j] - iso.y);
                     let (alpha, y) = (iso.alpha(), iso.y);
                     // log p(α = 0) / p(α = α̂): positive while the residual sits nearer zero.
                     let var = m.variance(j, tau_f[j]);

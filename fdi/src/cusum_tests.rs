@@ -430,7 +430,7 @@ fn run_raw(d: &mut CusumDiagnoser, from: u64, to: u64, alpha: [f64; 2]) -> FdiSa
 }
 
 #[test]
-fn a_gap_in_the_states_or_the_torques_restarts_the_signals() {
+fn a_gap_in_the_states_restarts_the_signals_and_a_lost_torque_does_not() {
     let mut d = CusumDiagnoser::new(model(), 0);
     run_raw(&mut d, 0, 50, [0.3, 0.0]);
     assert!(d
@@ -446,8 +446,11 @@ fn a_gap_in_the_states_or_the_torques_restarts_the_signals() {
     let a = model().k_o * DT;
     assert!((x_f[0] - a).abs() < 1e-15, "not restarted: {x_f:?}");
     assert!((tau_f[0] - a * holding(52, [0.3, 0.0]).tau[0]).abs() < 1e-12);
-    // The torque of another tick than the previous one, the states consecutive: a gap too.
-    assert!(d
-        .step_signals(&state(54), &holding(52, [0.3, 0.0]))
-        .is_none());
+    // The torque of another tick than the previous one (lost or late), the states
+    // consecutive: not a gap. The lag goes on with the torque the plant says it applied.
+    let mut s = state(54);
+    s.tau_cmd_prev = [7.0, -3.0];
+    let (_, _, after) = d.step_signals(&s, &holding(52, [0.3, 0.0])).unwrap();
+    assert_eq!(after[0], tau_f[0] + a * (7.0 - tau_f[0]));
+    assert_eq!(after[1], tau_f[1] + a * (-3.0 - tau_f[1]));
 }

@@ -35,3 +35,17 @@ pub fn blank_output(s: &StateSample, instance: u32, method: u32) -> FdiSample {
         ..Default::default()
     }
 }
+
+/// The torque commanded over [t_{k−1}, t_k] for state k, when state k − 1 was seen: the
+/// controller's sample k − 1 if it came, else the command the plant reports it applied over the
+/// interval (`tau_cmd_prev`: it held its last torque, or braked). A lost or late torque sample
+/// is not a gap in what a momentum observer integrates, since the plant says what it applied;
+/// restarting on it would drop an alarm that is up and blind the detection for the arming time.
+/// The second value says whether the controller's sample came.
+pub fn interval_torque(s: &StateSample, prev_torque: &TorqueSample) -> ([f64; 2], bool) {
+    if prev_torque.header.tick.wrapping_add(1) == s.header.tick {
+        (prev_torque.tau, true)
+    } else {
+        (s.tau_cmd_prev, false)
+    }
+}

@@ -465,14 +465,9 @@ impl Diagnoser for ManfisDiagnoser {
         let k = s.header.tick;
         let mut out = crate::diagnoser::blank_output(s, self.instance, METHOD_ID);
         let prev = match self.prev.replace(*s) {
-            Some(p)
-                if p.header.tick.wrapping_add(1) == k
-                    && prev_torque.header.tick.wrapping_add(1) == k =>
-            {
-                p
-            }
+            Some(p) if p.header.tick.wrapping_add(1) == k => p,
             _ => {
-                // First tick or a gap: no one-step prediction is possible. The alarm and the
+                // First tick or a state missed: no one-step prediction is possible. The alarm and the
                 // isolation survive (a fault does not go away with a lost sample); the
                 // derivative restarts.
                 let alarm = self.detector.alarm_tick;
@@ -483,7 +478,7 @@ impl Diagnoser for ManfisDiagnoser {
             }
         };
         let sig = TickSignals {
-            tau: prev_torque.tau,
+            tau: crate::diagnoser::interval_torque(s, prev_torque).0,
             q_prev: prev.q,
             qd_prev: prev.qd,
             q: s.q,

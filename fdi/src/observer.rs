@@ -169,18 +169,19 @@ impl Diagnoser for Observer {
         let k = s.header.tick;
         let mut out = crate::diagnoser::blank_output(s, self.instance, METHOD_ID);
         let prev = match self.prev.replace(*s) {
-            Some(prev) if prev.header.tick + 1 == k && prev_torque.header.tick + 1 == k => prev,
+            Some(prev) if prev.header.tick.wrapping_add(1) == k => prev,
             _ => {
-                // First tick, or a gap: restart the observer from here.
+                // First tick, or a state missed: restart the observer from here.
                 self.momentum.restart(s);
                 self.r = Vector2::zeros();
                 return out;
             }
         };
-        let tau = Vector2::from(prev_torque.tau);
-        self.r = self.momentum.update(&prev, s, prev_torque.tau);
+        let (tau_prev, _) = crate::diagnoser::interval_torque(s, prev_torque);
+        let tau = Vector2::from(tau_prev);
+        self.r = self.momentum.update(&prev, s, tau_prev);
 
-        let (q_hat, qd_hat) = self.predict(&prev, prev_torque.tau);
+        let (q_hat, qd_hat) = self.predict(&prev, tau_prev);
         let res = self.detector.residuals(s.q, s.qd, q_hat, qd_hat);
         out.r_q = res.r_q;
         out.r_qd = res.r_qd;
@@ -425,7 +426,7 @@ mod tests {
     }
 
     #[test]
-    fn nothing_alarms_before_arming_and_a_gap_restarts_the_observer() {
+    fn nothing_alarms_before_arming_and_only_a_state_gap_restarts_the_observer() {
         let mut o = Observer::new(model(), 0);
         let arm = (ARM_AFTER_S / DT).round() as u64;
         let out = run(&mut o, 0, arm - 1, [0.5, 0.0]);
@@ -443,9 +444,15 @@ mod tests {
             f.f_hat[0].abs() < lost(0.3, 0).abs() * 0.5,
             "not restarted: {f:?}"
         );
-        // A torque of another tick than the previous one is a gap too.
-        let f = o.step(&state(103), &holding(101, [0.3, 0.0]));
-        assert_eq!(f.valid, 0);
+        // A torque of another tick than the previous one (lost or late) is not a gap: the
+        // observer integrates the torque the plant says it applied, and goes on.
+        let before = run(&mut o, 103, 400, [0.3, 0.0]).pop().unwrap();
+        let mut s = state(400);
+        s.tau_cmd_prev = holding(399, [0.3, 0.0]).tau;
+        let f = o.step(&s, &holding(398, [0.3, 0.0]));
+        assert_eq!(f.valid, 1);
+        let moved = (f.f_hat[0] - before.f_hat[0]).abs();
+        assert!(moved < 1e-3 * lost(0.3, 0).abs(), "moved {moved}: {f:?}");
     }
 
     #[test]

@@ -33,6 +33,10 @@ pub struct RobotServeArgs {
     /// next joint (the last wraps to the first) with the isolated joint's α̂ and fit.
     #[arg(long, value_name = "KIND", value_parser = ["wrong-joint"])]
     pub lie: Option<String>,
+    /// This process's instance in its samples' header: a swap runs two fdi processes side by
+    /// side, and the supervisor tells their diagnoses apart by it.
+    #[arg(long, default_value_t = 0)]
+    pub instance: u32,
 }
 
 /// `--lie wrong-joint`: the isolation moved to the next joint, its α̂ and fit with it, so that
@@ -96,9 +100,13 @@ pub fn serve(a: &RobotServeArgs) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("--fdi-model {}: {e}", a.fdi_model.display()))?;
     let mut obs = RobotObserver::new(robot, model, a.rate).map_err(anyhow::Error::msg)?;
     let bus = Bus::with_wake(&a.common.namespace, "fdi", a.common.wake)?;
+    // A process joining a running stack (a swap's candidate) says when its ports exist, so the
+    // plant and the controller connect to them in their slack, not inside a round trip.
+    let announcer = bus.announcer()?;
     let state_sub = bus.subscriber::<StateSampleV3>(Topic::State)?;
     let fdi_out = bus.outlet::<FdiSampleV3>(Topic::Fdi, &[Inbox::Supervisor])?;
     let inbox = bus.listener(Inbox::Fdi)?;
+    announcer.announce();
     let mut order = TickOrder::default();
     let (mut ticks, mut rejected, mut restarts) = (0u64, 0u64, 0u64);
     let mut first_refusal = None;
@@ -131,6 +139,7 @@ pub fn serve(a: &RobotServeArgs) -> anyhow::Result<()> {
                 d = wrong_joint(&d, n);
             }
             let mut out = to_sample(k, n, &d);
+            out.header.instance = a.instance;
             out.state_stamp_ns = s.header.stamp_ns;
             out.compute_ns = monotonic_ns() - c0;
             fdi_out.send(out).map_err(anyhow::Error::msg)?;
@@ -138,8 +147,13 @@ pub fn serve(a: &RobotServeArgs) -> anyhow::Result<()> {
             ticks += 1;
         }
     }
+    // Leaving (a swap retires this process mid-run): the ports go first, then the plant and
+    // the controller are told, so that they release them between ticks.
+    drop((state_sub, fdi_out, inbox));
+    announcer.announce();
     eprintln!(
-        "fdi: {ticks} ticks, {rejected} rejected samples, {restarts} restarts after a gap{}",
+        "fdi[{}]: {ticks} ticks, {rejected} rejected samples, {restarts} restarts after a gap{}",
+        a.instance,
         first_refusal
             .map(|e| format!(" (first refusal: {e})"))
             .unwrap_or_default()

@@ -26,6 +26,10 @@ pub struct LoopConfig {
     pub gains: Gains,
     pub ftc: FtcConfig,
     pub scenario: Scenario,
+    /// Ticks whose torque sample is lost on its way (a late or dropped sample, not a fault):
+    /// the plant holds its last command over the interval, and neither the fdi nor the
+    /// supervisor sees the sample.
+    pub lost_torques: Vec<u64>,
 }
 
 impl LoopConfig {
@@ -40,6 +44,7 @@ impl LoopConfig {
             gains,
             ftc: FtcConfig::new(ftc, gains),
             scenario: Scenario::paper_default(),
+            lost_torques: Vec::new(),
         }
     }
 
@@ -68,11 +73,12 @@ pub fn run_observed(
     let mut ctrl = ControllerCore::new(cfg.plant.arm, cfg.scenario.trajectory, cfg.gains);
     let mut sup = FtcSupervisor::new(cfg.ftc, cfg.scenario.faults.clone());
     let mut prev = no_torque();
-    for _ in 0..cfg.ticks() {
+    for k in 0..cfg.ticks() {
         let state = plant.state_sample();
         let torque = ctrl.step(&state);
         let out = fdi.as_mut().map(|d| d.step(&state, &prev));
-        let gains = sup.on_tick(&state, Some(&torque), out.as_ref());
+        let lost = cfg.lost_torques.contains(&k);
+        let gains = sup.on_tick(&state, (!lost).then_some(&torque), out.as_ref());
         ctrl.offer_gains(&gains);
         // Commands go out after tick k is decided, before the plant integrates [t_k, t_{k+1}]:
         // the order the supervisor process keeps too.
@@ -88,8 +94,8 @@ pub fn run_observed(
             },
             &mut sup,
         );
-        plant.advance(Some(torque.tau));
-        prev = torque;
+        plant.advance((!lost).then_some(torque.tau));
+        prev = if lost { no_torque() } else { torque };
     }
 }
 

@@ -33,6 +33,20 @@ pub struct RobotLoopConfig {
     pub comp: Option<RobotCompConfig>,
     /// Keep every tick's tracking error, residual and compensation ([`RobotTrace`]), for plots.
     pub trace: bool,
+    /// A second diagnosis swapped in at run time (needs `fdi`): what `supervisor robot run
+    /// --swap-at` does with two processes.
+    pub swap: Option<RobotSwapPlan>,
+}
+
+/// A runtime swap of the diagnosis, by the ticks it happened at: the candidate starts on the
+/// state of `join_tick` (with no torque before it: its observer starts there, as a process
+/// joining a running stack does), and from `switch_tick` on its diagnosis is the one the loop
+/// records and the rule acts on; the first diagnosis stops there.
+#[derive(Debug, Clone)]
+pub struct RobotSwapPlan {
+    pub join_tick: u64,
+    pub switch_tick: u64,
+    pub model: RobotObserverModel,
 }
 
 /// Per tick, joint-major rows of n values: what the plots of a run draw.
@@ -169,6 +183,21 @@ pub fn run_robot_probed(
         )?),
         None => None,
     };
+    let mut candidate = match (&cfg.swap, &fdi) {
+        (Some(p), Some(_)) if p.switch_tick >= p.join_tick => Some(RobotObserver::new(
+            nominal.clone(),
+            p.model.clone(),
+            cfg.plant.rate_hz,
+        )?),
+        (Some(p), Some(_)) => {
+            return Err(format!(
+                "a swap cannot switch (tick {}) before its candidate joins (tick {})",
+                p.switch_tick, p.join_tick
+            ))
+        }
+        (Some(_), None) => return Err("a swap needs a diagnosis (fdi) to swap out".into()),
+        (None, _) => None,
+    };
     let mut comp = match (cfg.comp, &fdi) {
         (Some(c), Some(_)) => {
             let effort: Vec<f64> = nominal
@@ -218,9 +247,22 @@ pub fn run_robot_probed(
     let start = std::time::Instant::now();
     for k in 0..ticks {
         let t = plant.time();
-        if let Some(f) = fdi.as_mut() {
-            let tau_prev = (k > 0).then_some(&tau[..n]);
-            let d = f.step(t, plant.q(), plant.qd(), tau_prev);
+        let tau_prev = (k > 0).then_some(&tau[..n]);
+        let swapped = cfg.swap.as_ref().is_some_and(|p| k >= p.switch_tick);
+        let mut acted = match fdi.as_mut() {
+            Some(f) if !swapped => Some(f.step(t, plant.q(), plant.qd(), tau_prev)),
+            _ => None,
+        };
+        if let (Some(c), Some(p)) = (candidate.as_mut(), &cfg.swap) {
+            if k >= p.join_tick {
+                let tau_prev = tau_prev.filter(|_| k > p.join_tick);
+                let d = c.step(t, plant.q(), plant.qd(), tau_prev);
+                if swapped {
+                    acted = Some(d);
+                }
+            }
+        }
+        if let Some(d) = acted {
             probe(t, &d);
             log.record(t, &d);
         }

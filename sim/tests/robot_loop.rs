@@ -28,6 +28,7 @@ fn panda_loop(rate_hz: f64, faults: Vec<JointFault>, split_s: Option<f64>) -> Ro
         fdi: None,
         comp: None,
         trace: false,
+        swap: None,
     }
 }
 
@@ -137,6 +138,7 @@ fn the_ur5_tracks_at_500_hz() {
         fdi: None,
         comp: None,
         trace: false,
+        swap: None,
     };
     let r = run_robot(ur5.clone(), ur5, &cfg).unwrap();
     eprintln!(

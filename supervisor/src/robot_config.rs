@@ -345,6 +345,9 @@ pub fn run_args(file: Option<&RobotFile>, cli: &Overrides) -> anyhow::Result<Run
         fdi_command: None,
         no_plots: cli.no_plots,
         live: cli.live.clone(),
+        swap_at: None,
+        swap_model: None,
+        swap_warmup: 0.5,
     };
     if file.is_some() {
         check_against_robot(f, &sec, cli, &a)?;

@@ -10,7 +10,7 @@
 //! the replay waits for the diagnosis of k before it publishes k + 1, so no tick is skipped at
 //! any speed.
 
-use crate::robot_run::{diagnosis_report, percentiles_us, DiagnosisReport, Percentiles};
+use crate::robot_run_report::{diagnosis_report, percentiles_us, DiagnosisReport, Percentiles};
 use crate::robot_setup::{DiagnosisArgs, LoopArgs};
 use anyhow::{bail, Context};
 use ftc::robot_comp::RobotComp;

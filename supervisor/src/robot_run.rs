@@ -10,7 +10,9 @@
 //! compensation it sends to the controller with the gains, from the next tick on; in lockstep
 //! the supervisor acknowledges tick k once it has the diagnosis of k.
 
-use crate::robot_setup::{tracking_table, LoopArgs, Setup};
+use crate::robot_run_report::{diagnosis_report, figures, percentiles_us, render};
+use crate::robot_setup::{LoopArgs, Setup};
+use crate::robot_swap::RobotSwap;
 use anyhow::{bail, Context};
 use ftc::robot_comp::RobotComp;
 use ipc_types::samples_v3::{header_v3, MAX_JOINTS};
@@ -22,11 +24,7 @@ use node::robot_args::list_arg;
 use node::signals;
 use node::spawn::{self, ChildProc};
 use plant::robot_plant::RobotPlant;
-use plant::robot_process::period_ns;
-use serde::Serialize;
 use sim::diagnosis_log::DiagnosisLog;
-use sim::robot_loop::{DiagnosisRun, Tracking, TrackingAcc};
-use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
@@ -79,103 +77,23 @@ pub struct RunArgs {
     /// Serve the run over the Foxglove WebSocket protocol at ADDR (`live --contract v3`).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     pub live: Option<String>,
+    /// Swap the fdi at run time: at T s a second `fdi robot` joins the running stack and,
+    /// after --swap-warmup, its diagnosis is the one acted on; the first is stopped. Needs
+    /// --fdi.
+    #[arg(long, value_name = "T")]
+    pub swap_at: Option<f64>,
+    /// The swapped-in fdi's model (default: the first's): the same robot and rate.
+    #[arg(long, value_name = "FILE", requires = "swap_at")]
+    pub swap_model: Option<PathBuf>,
+    /// How long the swapped-in fdi diagnoses beside the first before it takes over (s).
+    #[arg(long, value_name = "S", default_value_t = 0.5)]
+    pub swap_warmup: f64,
 }
 
 /// Idle wake of the supervisor's wait: how soon it notices a child that died.
 const IDLE_WAKE: Duration = Duration::from_millis(200);
 /// With no new tick for this long, the run is stalled.
 const STALL: Duration = Duration::from_secs(10);
-
-#[derive(Debug, Serialize)]
-pub(crate) struct Percentiles {
-    p50: f64,
-    p99: f64,
-    max: f64,
-}
-
-pub(crate) fn percentiles_us(v: &mut [u64]) -> Option<Percentiles> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_unstable();
-    let at = |q: f64| v[((v.len() - 1) as f64 * q).round() as usize] as f64 / 1e3;
-    Some(Percentiles {
-        p50: at(0.5),
-        p99: at(0.99),
-        max: at(1.0),
-    })
-}
-
-#[derive(Debug, Serialize)]
-struct JointReport {
-    name: String,
-    rms_before_rad: f64,
-    rms_after_rad: Option<f64>,
-    peak_error_rad: f64,
-    tau_peak: f64,
-    effort_limit: Option<f64>,
-}
-
-#[derive(Debug, Serialize)]
-struct Report {
-    robot: String,
-    urdf_crc32: String,
-    joints: usize,
-    rate_hz: f64,
-    clock: &'static str,
-    duration_s: f64,
-    ticks: u64,
-    ticks_seen: u64,
-    torques_seen: u64,
-    deadline_misses: u64,
-    /// Ticks over which the plant held the last torque, and braked, for want of a torque.
-    ticks_holding: u64,
-    ticks_braking: u64,
-    split_s: Option<f64>,
-    settle_s: f64,
-    per_joint: Vec<JointReport>,
-    /// wake − deadline of every tick (µs): realtime only.
-    tick_jitter_us: Option<Percentiles>,
-    /// Publish of state k → receipt of torque k, as the plant saw it (µs).
-    round_trip_us: Option<Percentiles>,
-    plant_compute_us: Option<Percentiles>,
-    controller_compute_us: Option<Percentiles>,
-    /// With an fdi: publish of state k → receipt of the diagnosis of k (µs).
-    state_to_fdi_us: Option<Percentiles>,
-    fdi_compute_us: Option<Percentiles>,
-    diagnosis: Option<DiagnosisReport>,
-    wall_s: f64,
-    /// "duration", or "signal N" when an operator stopped the run.
-    ended_by: String,
-}
-
-#[derive(Debug, Serialize)]
-pub(crate) struct Isolation {
-    pub(crate) t_s: f64,
-    /// 1-based.
-    pub(crate) joint: usize,
-    pub(crate) name: String,
-    pub(crate) alpha_hat: f64,
-    pub(crate) fit_r2: f64,
-}
-
-#[derive(Debug, Serialize)]
-pub(crate) struct DiagnosisReport {
-    pub(crate) fitted_on: String,
-    pub(crate) fdi_samples_seen: u64,
-    pub(crate) alarms_s: Vec<f64>,
-    pub(crate) isolations: Vec<Isolation>,
-    pub(crate) payload_changes: Vec<(f64, f64)>,
-    pub(crate) comp_peak: Option<Vec<f64>>,
-    pub(crate) guard_held_ticks: Option<u64>,
-    pub(crate) guard_bounded_joint_ticks: Option<u64>,
-    /// With `--guard` and a third party's fdi: ticks an isolation was vetoed by the
-    /// supervisor's own observer, and the first veto (s, 1-based joint).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub(crate) own_check_vetoed_ticks: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub(crate) own_check_first_veto: Option<(f64, usize)>,
-}
 
 struct Children {
     list: Vec<ChildProc>,
@@ -324,6 +242,28 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     if lockstep {
         pl.push("--await-ack".into());
     }
+    // The shipped fdi's command line, and the swap's (checked before anything starts).
+    let first_fdi = match (&a.fdi_command, cfg.fdi.is_some()) {
+        (None, true) => {
+            let mut f = common(sup_core);
+            f.extend(a.lp.model.to_args()?);
+            f.extend([
+                "--rate".into(),
+                format!("{:?}", cfg.plant.rate_hz),
+                "--fdi-model".into(),
+                std::path::absolute(&model_path)?.display().to_string(),
+            ]);
+            Some(f)
+        }
+        _ => None,
+    };
+    let mut swap = match (&first_fdi, a.swap_at) {
+        (Some(f), Some(_)) => swap_plan(a, &setup, f)?,
+        (None, Some(_)) => {
+            bail!("--swap-at swaps the shipped fdi process: it needs --fdi observer")
+        }
+        (_, None) => None,
+    };
     let mut kids = Children { list: Vec::new() };
     kids.list.push(ChildProc::spawn(
         "controller",
@@ -340,19 +280,11 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             ChildProc::spawn("fdi", &program, &f, &logs.join("fdi.log"))
                 .with_context(|| format!("cannot start the fdi {}", program.display()))?,
         );
-    } else if cfg.fdi.is_some() {
-        let mut f = common(sup_core);
-        f.extend(a.lp.model.to_args()?);
-        f.extend([
-            "--rate".into(),
-            format!("{:?}", cfg.plant.rate_hz),
-            "--fdi-model".into(),
-            std::path::absolute(&model_path)?.display().to_string(),
-        ]);
+    } else if let Some(f) = &first_fdi {
         kids.list.push(ChildProc::spawn(
             "fdi",
             &spawn::stack_binary("fdi")?,
-            &f,
+            f,
             &logs.join("fdi.log"),
         )?);
     }
@@ -424,6 +356,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         }
         while let Ok(Some(f)) = fdi_sub.receive() {
             match validate_v3::fdi(&f, n) {
+                Ok(()) if swap.as_mut().is_some_and(|s| !s.acts_on(&f)) => {}
                 Ok(()) if fdis.len() < fdis.capacity() => {
                     let f = *f;
                     fdis.push(f);
@@ -453,6 +386,15 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                         gains.effective_tick = k + 1;
                         gains_out.send(gains).map_err(anyhow::Error::msg)?;
                     }
+                    if let Some(sw) = swap.as_mut().filter(|s| s.retire_due(k)) {
+                        // The candidate's diagnosis acts from here: the first fdi goes, and
+                        // is reaped at the end (SIGTERM now, no wait inside the loop).
+                        if let Some(i) = kids.list.iter().position(|c| c.name == "fdi") {
+                            let first = kids.list.remove(i);
+                            first.signal(libc::SIGTERM);
+                            sw.retired = Some(first);
+                        }
+                    }
                 }
                 Ok(()) => {}
                 Err(e) => {
@@ -470,6 +412,26 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                     gains.effective_tick = k + 1;
                     gains_out.send(gains).map_err(anyhow::Error::msg)?;
                 }
+            }
+        }
+        if let Some(sw) = swap.as_mut() {
+            if states.last().is_some_and(|s| sw.due(s.t)) {
+                kids.list.push(ChildProc::spawn(
+                    "fdi-b",
+                    &spawn::stack_binary("fdi")?,
+                    &sw.args,
+                    &logs.join("fdi-b.log"),
+                )?);
+                sw.started();
+            }
+            if sw.never_joined() {
+                let tail = kids.list.iter().find(|c| c.name == "fdi-b");
+                bail!(
+                    "the swapped-in fdi diagnosed no tick within {} s of its start; its log \
+                     ends:\n{}",
+                    crate::robot_swap::JOIN_TIMEOUT.as_secs(),
+                    tail.map(|c| c.log_tail(8)).unwrap_or_default()
+                );
             }
         }
         if states.len() + torques.len() > before {
@@ -500,13 +462,20 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                 "no tick for {} s after {} ticks: the plant's log ends:\n{}",
                 STALL.as_secs(),
                 states.len(),
-                kids.list.last().map(|p| p.log_tail(8)).unwrap_or_default()
+                kids.list
+                    .iter()
+                    .find(|c| c.name == "plant")
+                    .map(|p| p.log_tail(8))
+                    .unwrap_or_default()
             );
         }
     }
     let wall_s = started.elapsed().as_secs_f64();
     let interrupted = signals::termination_requested();
     drop(kids);
+    if let Some(first) = swap.as_mut().and_then(|s| s.retired.as_mut()) {
+        first.terminate(Duration::from_secs(2));
+    }
     drop(live);
     bus.try_cleanup_dead_nodes();
     if let Some(e) = first_refusal {
@@ -532,6 +501,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             dr.own_check_first_veto = first.map(|(t, j)| (t, j + 1));
         }
         r.diagnosis = Some(dr);
+        r.swap = swap.as_ref().map(RobotSwap::report);
         let mut lat: Vec<u64> = fdis
             .iter()
             .filter(|f| f.state_stamp_ns > 0)
@@ -615,187 +585,33 @@ fn diagnosis_setup(a: &RunArgs, setup: &mut Setup) -> anyhow::Result<Option<Stri
     )
 }
 
-pub(crate) fn diagnosis_report(
-    setup: &Setup,
-    d: &DiagnosisRun,
-    fitted_on: String,
-    fdis: &[FdiSampleV3],
-) -> DiagnosisReport {
-    let comp = setup.cfg.comp;
-    DiagnosisReport {
-        fitted_on,
-        fdi_samples_seen: fdis.len() as u64,
-        alarms_s: d.alarms_s.clone(),
-        isolations: d
-            .isolations
-            .iter()
-            .zip(&d.fits)
-            .map(|(&(t_s, j, alpha_hat), &(fit_r2, _))| Isolation {
-                t_s,
-                joint: j + 1,
-                name: setup.robot.joints()[j].name.clone(),
-                alpha_hat,
-                fit_r2,
-            })
-            .collect(),
-        payload_changes: d.payload_changes.clone(),
-        comp_peak: comp.map(|_| d.comp_peak.clone()),
-        guard_held_ticks: comp.and_then(|c| c.guard).map(|_| d.guard_ticks.0),
-        guard_bounded_joint_ticks: comp.and_then(|c| c.guard).map(|_| d.guard_ticks.1),
-        own_check_vetoed_ticks: None,
-        own_check_first_veto: None,
-    }
-}
-
-fn figures(
-    setup: &Setup,
-    clock: Clock,
-    ticks: u64,
-    states: &[StateSampleV3],
-    torques: &[TorqueSampleV3],
-    wall_s: f64,
-) -> Report {
-    let (robot, cfg) = (&setup.robot, &setup.cfg);
-    let n = robot.dof();
-    let (mut before, mut after) = (TrackingAcc::new(), TrackingAcc::new());
-    let mut e = [0.0; MAX_JOINTS];
-    for s in states {
-        for (j, e) in e[..n].iter_mut().enumerate() {
-            *e = cfg.trajectory.eval(j, s.t).0 - s.q[j];
-        }
-        if s.t >= cfg.settle_s {
-            match cfg.split_s {
-                Some(sp) if s.t >= sp => after.add(&e[..n]),
-                _ => before.add(&e[..n]),
-            }
-        }
-    }
-    let (b, af): (Tracking, Tracking) = (before.done(n), after.done(n));
-    let mut tau_peak = vec![0.0f64; n];
-    for t in torques {
-        for (p, tau) in tau_peak.iter_mut().zip(&t.tau[..n]) {
-            *p = p.max(tau.abs());
-        }
-    }
-    let realtime = clock == Clock::Realtime;
-    let mut jitter: Vec<u64> = states
-        .iter()
-        .map(|s| s.wake_ns.saturating_sub(s.deadline_ns))
-        .collect();
-    let mut rtt: Vec<u64> = states
-        .iter()
-        .skip(1)
-        .map(|s| s.rtt_prev_ns)
-        .filter(|r| *r > 0)
-        .collect();
-    let mut plant_c: Vec<u64> = states.iter().skip(1).map(|s| s.compute_ns).collect();
-    let mut ctl_c: Vec<u64> = torques.iter().map(|t| t.compute_ns).collect();
-    Report {
-        robot: robot.name().to_string(),
-        urdf_crc32: format!("{:08x}", robot.urdf_crc32()),
-        joints: n,
-        rate_hz: cfg.plant.rate_hz,
-        clock: clock.as_str(),
-        duration_s: cfg.duration_s,
-        ticks,
-        ticks_seen: states.len() as u64,
-        torques_seen: torques.len() as u64,
-        deadline_misses: states.last().map_or(0, |s| s.deadline_misses),
-        ticks_holding: states.iter().filter(|s| s.safety_mode == 1).count() as u64,
-        ticks_braking: states.iter().filter(|s| s.safety_mode == 2).count() as u64,
-        split_s: cfg.split_s,
-        settle_s: cfg.settle_s,
-        per_joint: robot
-            .joints()
-            .iter()
-            .enumerate()
-            .map(|(j, info)| JointReport {
-                name: info.name.clone(),
-                rms_before_rad: b.rms[j],
-                rms_after_rad: cfg.split_s.map(|_| af.rms[j]),
-                peak_error_rad: b.peak[j].max(af.peak.get(j).copied().unwrap_or(0.0)),
-                tau_peak: tau_peak[j],
-                effort_limit: info.effort_limit,
-            })
-            .collect(),
-        tick_jitter_us: if realtime {
-            percentiles_us(&mut jitter)
-        } else {
-            None
-        },
-        round_trip_us: percentiles_us(&mut rtt),
-        plant_compute_us: percentiles_us(&mut plant_c),
-        controller_compute_us: percentiles_us(&mut ctl_c),
-        state_to_fdi_us: None,
-        fdi_compute_us: None,
-        diagnosis: None,
-        wall_s,
-        ended_by: match signals::termination_signal() {
-            Some(sig) => format!("signal {sig}"),
-            None => "duration".into(),
-        },
-    }
-}
-
-fn render(setup: &Setup, r: &Report) -> String {
-    let (robot, cfg) = (&setup.robot, &setup.cfg);
-    let mut s = String::new();
-    let _ = writeln!(
-        s,
-        "robot run: {} ({} joints), {} Hz, {} clock, {} of {} ticks seen, {} deadline misses{}, \
-         ±{} % uncertainty",
-        robot.name(),
-        r.joints,
-        r.rate_hz,
-        r.clock,
-        r.ticks_seen,
-        r.ticks,
-        r.deadline_misses,
-        if r.ticks_holding + r.ticks_braking > 0 {
-            format!(
-                " (last torque held {} ticks, braked {})",
-                r.ticks_holding, r.ticks_braking
-            )
-        } else {
-            String::new()
-        },
-        100.0 * cfg.plant.uncertainty_bound
-    );
-    let before = Tracking {
-        rms: r.per_joint.iter().map(|j| j.rms_before_rad).collect(),
-        ..Default::default()
+/// The swap `--swap-at` asks for, with the candidate's command line: the first fdi's `first`
+/// with its own model and instance 1.
+fn swap_plan(a: &RunArgs, setup: &Setup, first: &[String]) -> anyhow::Result<Option<RobotSwap>> {
+    let Some(at) = a.swap_at else {
+        return Ok(None);
     };
-    let after = Tracking {
-        rms: r
-            .per_joint
+    let duration = setup.cfg.duration_s;
+    if !(at.is_finite() && at > 0.0 && at < duration) {
+        bail!("--swap-at {at}: not a time within the run (0 to {duration} s)");
+    }
+    if !(a.swap_warmup.is_finite() && a.swap_warmup >= 0.0) {
+        bail!("--swap-warmup {}: not a duration", a.swap_warmup);
+    }
+    let mut args = first.to_vec();
+    if let Some(m) = &a.swap_model {
+        let (model, _) = fdi::robot_model_file::load(m).map_err(anyhow::Error::msg)?;
+        model
+            .check(&setup.robot, setup.cfg.plant.rate_hz)
+            .map_err(|e| anyhow::anyhow!("--swap-model {}: {e}", m.display()))?;
+        let i = args
             .iter()
-            .map(|j| j.rms_after_rad.unwrap_or(0.0))
-            .collect(),
-        ..Default::default()
-    };
-    let peak: Vec<f64> = r.per_joint.iter().map(|j| j.tau_peak).collect();
-    s += &tracking_table(robot, cfg, &before, &after, &peak);
-    let line = |s: &mut String, what: &str, p: &Option<Percentiles>| {
-        if let Some(p) = p {
-            let _ = writeln!(
-                s,
-                "  {what:<22} p50 {:>8.1} µs  p99 {:>8.1} µs  max {:>8.1} µs",
-                p.p50, p.p99, p.max
-            );
-        }
-    };
-    line(&mut s, "tick jitter", &r.tick_jitter_us);
-    line(&mut s, "state → torque", &r.round_trip_us);
-    line(&mut s, "plant compute", &r.plant_compute_us);
-    line(&mut s, "controller compute", &r.controller_compute_us);
-    line(&mut s, "state → fdi", &r.state_to_fdi_us);
-    line(&mut s, "fdi compute", &r.fdi_compute_us);
-    let _ = writeln!(
-        s,
-        "  {:.2} s of wall time for {} s simulated (period {} µs)",
-        r.wall_s,
-        r.duration_s,
-        period_ns(r.rate_hz) as f64 / 1e3
-    );
-    s
+            .position(|x| x == "--fdi-model")
+            .expect("the first's model")
+            + 1;
+        args[i] = std::path::absolute(m)?.display().to_string();
+    }
+    args.extend(["--instance".into(), "1".into()]);
+    let rate = setup.cfg.plant.rate_hz;
+    Ok(Some(RobotSwap::new(at, a.swap_warmup, rate, args)))
 }

@@ -117,6 +117,7 @@ impl LoopArgs {
             fdi: None,
             comp: None,
             trace: false,
+            swap: None,
         };
         Ok(Setup {
             robot,

@@ -296,3 +296,212 @@ fn a_joining_fdi_is_connected_between_ticks_not_inside_one() {
         host_context(&out)
     );
 }
+
+/// `supervisor robot run` on the Panda at 1 kHz with the shipped fdi and `--swap-at`.
+fn robot_swap_run(test: &str, extra: &[&str]) -> (serde_json::Value, std::path::PathBuf) {
+    let out = out_dir(test);
+    let ns = namespace(test);
+    let mut args = vec!["robot", "run", "--robot", "panda", "--rate", "1000"];
+    args.extend(["--namespace", &ns, "--out", out.to_str().unwrap()]);
+    args.extend([
+        "--fault",
+        "4:0.5@3",
+        "--fdi",
+        "observer",
+        "--comp",
+        "--guard",
+        "--calibration-runs",
+        "2",
+        "--swap-at",
+        "4",
+        "--no-plots",
+    ]);
+    args.extend(extra);
+    let o = supervisor(&args);
+    assert!(o.status.success(), "{}; {}", stderr(&o), host_context(&out));
+    assert!(nodes_of(&ns).is_empty(), "nodes left: {:?}", nodes_of(&ns));
+    let log = std::fs::read_to_string(out.join("logs/fdi-b.log")).unwrap_or_default();
+    assert!(log.contains("fdi[1]:"), "the candidate did not run: {log}");
+    (report(&out), out)
+}
+
+fn swap_ticks(r: &serde_json::Value) -> (u64, u64) {
+    let sw = &r["swap"];
+    let (join, switch) = (sw["join_tick"].as_u64(), sw["switch_tick"].as_u64());
+    (join.expect("joined"), switch.expect("switched"))
+}
+
+/// The n-joint fdi swapped at run time (`robot run --swap-at 4`): a second `fdi robot` joins
+/// the running stack, diagnoses beside the first for the 0.5 s warm-up and takes over; the
+/// first is stopped. In lockstep every tick's diagnosis comes from exactly one of them, and the
+/// run is the in-process loop with the same swap (the ticks the report gives) to the bit. The
+/// loss on joint 4 (3 s), isolated by the first, is isolated by the second before the handover:
+/// one alarm, one isolation, the compensation carried on.
+#[test]
+#[ignore = "multiprocess: phase 2 of scripts/test"]
+fn a_lockstep_swap_of_the_n_joint_fdi_answers_every_tick_once_as_in_process() {
+    let (r, out) = robot_swap_run(
+        "robot-swap-lockstep",
+        &["--clock", "lockstep", "--duration", "6"],
+    );
+    let d = &r["diagnosis"];
+    assert_eq!(d["fdi_samples_seen"], 6000);
+    let (join, switch) = swap_ticks(&r);
+    // The candidate starts within a second of the request and warms up for 500 ticks, every
+    // one of which reached the supervisor.
+    assert!((4000..5000).contains(&join), "joined at tick {join}");
+    assert_eq!(switch, join + 500);
+    assert_eq!(r["swap"]["warmup_outputs"], 500);
+
+    let (model, _) = fdi::robot_model_file::load(&out.join("fdi-model.json")).unwrap();
+    let loop_args = supervisor::robot_setup::LoopArgs {
+        model: node::robot_args::ModelArgs {
+            urdf: None,
+            robot: Some("panda".into()),
+            tip: None,
+            gravity: None,
+        },
+        rate: 1000.0,
+        duration: 6.0,
+        home: None,
+        traj: None,
+        faults: vec!["4:0.5@3".into()],
+        gains: "damped".into(),
+        uncertainty: 0.05,
+        seed: 1,
+        payload: None,
+    };
+    let (robot, mut cfg) = loop_args.setup().unwrap();
+    cfg.fdi = Some(model.clone());
+    cfg.comp = Some(ftc::robot_comp::RobotCompConfig {
+        guard: Some(ftc::robot_comp::RobotGuardConfig::default()),
+        ..Default::default()
+    });
+    cfg.swap = Some(sim::robot_loop::RobotSwapPlan {
+        join_tick: join,
+        switch_tick: switch,
+        model,
+    });
+    cfg.trace = true;
+    let run = sim::robot_loop::run_robot(robot.clone(), robot.clone(), &cfg).unwrap();
+    let want = run.diagnosis.as_ref().unwrap();
+    let got: Vec<f64> = serde_json::from_value(d["alarms_s"].clone()).unwrap();
+    assert_eq!(got, want.alarms_s);
+    assert_eq!(got.len(), 1, "the alarm fell at the handover: {got:?}");
+    let iso = d["isolations"].as_array().unwrap();
+    assert_eq!(iso.len(), 1, "{iso:?}");
+    assert_eq!(iso[0]["joint"], 4);
+    assert_eq!(
+        (iso[0]["t_s"].as_f64(), iso[0]["alpha_hat"].as_f64()),
+        (Some(want.isolations[0].0), Some(want.isolations[0].2))
+    );
+    let comp: Vec<f64> = serde_json::from_value(d["comp_peak"].clone()).unwrap();
+    assert_eq!(comp, want.comp_peak);
+    let trace = run.trace.as_ref().unwrap();
+    for j in 0..7 {
+        let q = recorded_column(&out, &format!("q{}", j + 1));
+        assert_eq!(q, trace.q[j], "q{}", j + 1);
+    }
+    // The handover costs the compensation next to nothing: against the same loop without a
+    // swap, joint 4's factor differs by at most 0.1 % at any tick (measured 0.032 %), and the
+    // tracking RMS after the fault by at most 1e-4 relative on any joint (measured ≤ 8.8e-6).
+    let mut plain = cfg.clone();
+    plain.swap = None;
+    let base = sim::robot_loop::run_robot(robot.clone(), robot, &plain).unwrap();
+    let (c, c0) = (&trace.comp[3], &base.trace.as_ref().unwrap().comp[3]);
+    let worst = c
+        .iter()
+        .zip(c0)
+        .map(|(a, b)| (a / b - 1.0).abs())
+        .fold(0.0, f64::max);
+    let rms: Vec<f64> = (0..7)
+        .map(|j| run.after.rms[j] / base.after.rms[j] - 1.0)
+        .collect();
+    eprintln!(
+        "FIGURE robot swap: joined {join}, switched {switch}, comp4 worst {worst:.5}, rms after {rms:?}"
+    );
+    assert!(worst < 1e-3, "comp differs by {worst}");
+    assert!(rms.iter().all(|d| d.abs() < 1e-4), "{rms:?}");
+}
+
+/// The same swap on the real clock at 1 kHz: no tick without a diagnosis, the candidate's
+/// warm-up whole, both processes reaped and their iceoryx2 nodes gone, the loss isolated once.
+#[test]
+#[ignore = "realtime: phase 2 of scripts/test"]
+fn a_realtime_swap_of_the_n_joint_fdi_at_1_khz_loses_no_tick() {
+    let (r, out) = robot_swap_run("robot-swap-realtime", &["--duration", "6"]);
+    assert_eq!(r["ticks_seen"], 6000, "{}", host_context(&out));
+    assert_eq!(
+        r["diagnosis"]["fdi_samples_seen"],
+        6000,
+        "{}",
+        host_context(&out)
+    );
+    let (join, switch) = swap_ticks(&r);
+    assert!((4000..5000).contains(&join), "joined at tick {join}");
+    assert!(
+        switch >= join + 500,
+        "switched at {switch}, joined at {join}"
+    );
+    assert_eq!(r["swap"]["warmup_outputs"], switch - join);
+    let iso = r["diagnosis"]["isolations"].as_array().unwrap();
+    assert_eq!(iso.len(), 1, "{iso:?}");
+    assert_eq!(iso[0]["joint"], 4);
+    // As the run without a swap (robot_stack.rs): ≤ 1 % of the ticks late.
+    let misses = r["deadline_misses"].as_u64().unwrap();
+    eprintln!("FIGURE robot swap realtime: {}, {misses} misses", r["swap"]);
+    assert!(misses <= 60, "{misses} misses; {}", host_context(&out));
+}
+
+/// A swap the run cannot make is one line from the supervisor, before any process starts.
+#[test]
+fn a_robot_swap_it_cannot_make_is_refused_before_spawning() {
+    for (args, want) in [
+        (
+            vec!["--swap-at", "4"],
+            "--swap-at swaps the shipped fdi process: it needs --fdi observer",
+        ),
+        (
+            vec![
+                "--fdi",
+                "observer",
+                "--calibration-runs",
+                "1",
+                "--duration",
+                "2",
+                "--swap-at",
+                "5",
+            ],
+            "--swap-at 5: not a time within the run (0 to 2 s)",
+        ),
+        (
+            vec![
+                "--fdi",
+                "observer",
+                "--swap-at",
+                "1",
+                "--swap-model",
+                "/nonexistent/m.json",
+            ],
+            "/nonexistent/m.json",
+        ),
+    ] {
+        let out = out_dir("robot-swap-refusals");
+        let mut a = vec![
+            "robot",
+            "run",
+            "--robot",
+            "panda",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        a.extend(&args);
+        let o = supervisor(&a);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
+        assert!(
+            !out.join("logs/plant.log").exists(),
+            "{args:?} spawned a plant"
+        );
+    }
+}

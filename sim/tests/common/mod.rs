@@ -71,6 +71,7 @@ pub fn loop_config(arm: &Arm, seed: u64, duration_s: f64, split_s: Option<f64>) 
         fdi: None,
         comp: None,
         trace: false,
+        swap: None,
     }
 }
 

@@ -272,6 +272,7 @@ impl Config {
             gains: self.gains(),
             ftc: self.ftc_config(),
             scenario: self.scenario(),
+            lost_torques: Vec::new(),
         }
     }
 
