@@ -30,6 +30,9 @@ const COLORS: [RGBColor; 8] = [
 
 type Area<'a> = DrawingArea<BitMapBackend<'a>, Shift>;
 
+/// The swap's marker: a teal apart from the joints' and the other events' colours.
+const SWAP: RGBColor = RGBColor(0, 150, 160);
+
 /// What the plot marks on its time axis.
 pub struct RobotPlotInput<'a> {
     pub title: &'a str,
@@ -41,6 +44,8 @@ pub struct RobotPlotInput<'a> {
     /// Fault onsets: (time s, 0-based joint, α).
     pub faults: Vec<(f64, usize, f64)>,
     pub payload_s: Option<f64>,
+    /// When a swapped-in fdi's diagnosis took over (`robot run --swap-at`).
+    pub swap_s: Option<f64>,
 }
 
 pub fn render_robot_run(path: &Path, p: &RobotPlotInput) -> Result<()> {
@@ -185,6 +190,9 @@ fn events(p: &RobotPlotInput) -> Vec<(f64, ShapeStyle)> {
     if let Some(s) = p.payload_s {
         v.push((s, orange.stroke_width(2)));
     }
+    if let Some(s) = p.swap_s {
+        v.push((s, SWAP.stroke_width(2)));
+    }
     if let Some(d) = p.diagnosis {
         v.extend(
             d.alarms_s
@@ -236,6 +244,12 @@ fn legend(side: &Area, p: &RobotPlotInput) -> Result<()> {
         ev.push((
             RGBColor(255, 127, 14).stroke_width(2),
             format!("payload picked up at {s} s"),
+        ));
+    }
+    if let Some(s) = p.swap_s {
+        ev.push((
+            SWAP.stroke_width(2),
+            format!("second fdi answers from {s:.3} s"),
         ));
     }
     if let Some(d) = p.diagnosis {

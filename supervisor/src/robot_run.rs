@@ -539,6 +539,19 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     if !a.no_plots {
         let png = a.out.join("robot.png");
         let trace = crate::robot_record::plot_trace(&setup, &states, &torques, &fdis, &comp_hist);
+        // The swap as it happened, for the plot to mark (the in-process loop's plan).
+        let report = swap.as_ref().map(RobotSwap::report);
+        if let (Some(join_tick), Some(switch_tick), Some(model)) = (
+            report.as_ref().and_then(|r| r.join_tick),
+            report.as_ref().and_then(|r| r.switch_tick),
+            setup.cfg.fdi.clone(),
+        ) {
+            setup.cfg.swap = Some(sim::robot_loop::RobotSwapPlan {
+                join_tick,
+                switch_tick,
+                model,
+            });
+        }
         crate::robot_sim_cli::plot(&png, &setup.robot, &setup.cfg, diagnosis.as_ref(), &trace)?;
     }
     println!(

@@ -289,5 +289,27 @@ pub(crate) fn render(setup: &Setup, r: &Report) -> String {
         r.duration_s,
         period_ns(r.rate_hz) as f64 / 1e3
     );
+    if let Some(sw) = &r.swap {
+        let dt = 1.0 / r.rate_hz;
+        let _ = match (sw.join_tick, sw.switch_tick) {
+            (Some(j), Some(k)) => writeln!(
+                s,
+                "  fdi swap (requested at {} s): the second fdi joined at {:.3} s (tick {j}), \
+                 answered from {:.3} s (tick {k}) after {} warm-up outputs; {} of {} ticks \
+                 answered, each by one of the two",
+                sw.requested_s,
+                j as f64 * dt,
+                k as f64 * dt,
+                sw.warmup_outputs,
+                r.diagnosis.as_ref().map_or(0, |d| d.fdi_samples_seen),
+                r.ticks
+            ),
+            _ => writeln!(
+                s,
+                "  fdi swap (requested at {} s): never joined",
+                sw.requested_s
+            ),
+        };
+    }
     s
 }

@@ -178,6 +178,10 @@ pub(crate) fn plot(
             diagnosis,
             faults,
             payload_s: cfg.plant.payload.map(|p| p.start_s),
+            swap_s: cfg
+                .swap
+                .as_ref()
+                .map(|s| s.switch_tick as f64 / cfg.plant.rate_hz),
         },
     )?;
     println!("plot: {}", path.display());
