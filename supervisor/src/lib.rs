@@ -11,6 +11,7 @@ mod robot_live;
 pub mod robot_own;
 pub mod robot_record;
 pub mod robot_replay;
+mod robot_restart;
 pub mod robot_run;
 mod robot_run_report;
 pub mod robot_setup;

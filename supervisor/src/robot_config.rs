@@ -348,6 +348,7 @@ pub fn run_args(file: Option<&RobotFile>, cli: &Overrides) -> anyhow::Result<Run
         swap_at: None,
         swap_model: None,
         swap_warmup: 0.5,
+        fdi_restarts: 50,
     };
     if file.is_some() {
         check_against_robot(f, &sec, cli, &a)?;

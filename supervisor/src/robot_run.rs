@@ -10,6 +10,7 @@
 //! compensation it sends to the controller with the gains, from the next tick on; in lockstep
 //! the supervisor acknowledges tick k once it has the diagnosis of k.
 
+use crate::robot_restart::FdiRestarts;
 use crate::robot_run_report::{diagnosis_report, figures, percentiles_us, render};
 use crate::robot_setup::{LoopArgs, Setup};
 use crate::robot_swap::RobotSwap;
@@ -85,9 +86,13 @@ pub struct RunArgs {
     /// The swapped-in fdi's model (default: the first's): the same robot and rate.
     #[arg(long, value_name = "FILE", requires = "swap_at")]
     pub swap_model: Option<PathBuf>,
-    /// How long the swapped-in fdi diagnoses beside the first before it takes over (s).
+    /// How long the swapped-in fdi diagnoses beside the first before it takes over (s); also a
+    /// restarted fdi's warm-up, during which the diagnosis in force stays in force.
     #[arg(long, value_name = "S", default_value_t = 0.5)]
     pub swap_warmup: f64,
+    /// Restarts of a dead fdi over the run (0: a dead fdi ends the run).
+    #[arg(long, value_name = "N", default_value_t = 50)]
+    pub fdi_restarts: u32,
 }
 
 /// Idle wake of the supervisor's wait: how soon it notices a child that died.
@@ -271,23 +276,28 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         &ctl,
         &logs.join("controller.log"),
     )?);
-    if let Some(cmd) = &a.fdi_command {
-        // A third party's fdi takes the stack's namespace and clock only
-        // (docs/FDI-CONTRACT.md).
-        let (program, mut f) = crate::robot_setup::fdi_command(cmd)?;
-        f.extend(common(None).into_iter().skip(1).take(4));
+    // The fdi's program and arguments: started now, and again after a death.
+    let fdi_cmd = match (&a.fdi_command, &first_fdi) {
+        (Some(cmd), _) => {
+            // A third party's fdi takes the stack's namespace and clock only
+            // (docs/FDI-CONTRACT.md).
+            let (program, mut f) = crate::robot_setup::fdi_command(cmd)?;
+            f.extend(common(None).into_iter().skip(1).take(4));
+            Some((program, f))
+        }
+        (None, Some(f)) => Some((spawn::stack_binary("fdi")?, f.clone())),
+        (None, None) => None,
+    };
+    if let Some((program, f)) = &fdi_cmd {
         kids.list.push(
-            ChildProc::spawn("fdi", &program, &f, &logs.join("fdi.log"))
+            ChildProc::spawn("fdi", program, f, &logs.join("fdi.log"))
                 .with_context(|| format!("cannot start the fdi {}", program.display()))?,
         );
-    } else if let Some(f) = &first_fdi {
-        kids.list.push(ChildProc::spawn(
-            "fdi",
-            &spawn::stack_binary("fdi")?,
-            f,
-            &logs.join("fdi.log"),
-        )?);
     }
+    let mut restarts = FdiRestarts::new(a.fdi_restarts, a.swap_warmup, cfg.plant.rate_hz);
+    // The newest tick answered: by a diagnosis, or on its state while the fdi is down.
+    let mut answered: Option<u64> = None;
+    let mut cleanup_job: Option<std::thread::JoinHandle<()>> = None;
     // Outside `kids`: the run does not depend on the view, so its exit is reaped, not watched.
     let mut live = Children { list: Vec::new() };
     if let Some(addr) = &a.live {
@@ -357,10 +367,14 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         while let Ok(Some(f)) = fdi_sub.receive() {
             match validate_v3::fdi(&f, n) {
                 Ok(()) if swap.as_mut().is_some_and(|s| !s.acts_on(&f)) => {}
+                Ok(()) if !restarts.acts_on(f.header.tick, answered) => {}
                 Ok(()) if fdis.len() < fdis.capacity() => {
                     let f = *f;
                     fdis.push(f);
                     let k = f.header.tick;
+                    // Not yet answered on its state while the fdi was down (a restarted fdi's
+                    // first tick can be one): acknowledged once only.
+                    let fresh = answered.is_none_or(|a| k > a);
                     let t = k as f64 * dt;
                     let d = fdi::robot_process::from_sample(&f);
                     log.record(t, &d);
@@ -375,16 +389,19 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                         for (p, &c) in comp_peak.iter_mut().zip(c.comp()) {
                             *p = p.max(c);
                         }
-                        if comp_hist.len() < comp_hist.capacity() {
+                        if fresh && comp_hist.len() < comp_hist.capacity() {
                             comp_hist.push(gains.comp);
                         }
                         gains.comp[..n].copy_from_slice(c.update(t, &d));
                     }
-                    if comp.is_some() || lockstep {
+                    if (comp.is_some() || lockstep) && fresh {
                         gains.header = header_v3(k);
                         gains.seq += 1;
                         gains.effective_tick = k + 1;
                         gains_out.send(gains).map_err(anyhow::Error::msg)?;
+                    }
+                    if fresh {
+                        answered = Some(k);
                     }
                     if let Some(sw) = swap.as_mut().filter(|s| s.retire_due(k)) {
                         // The candidate's diagnosis acts from here: the first fdi goes, and
@@ -414,6 +431,48 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                 }
             }
         }
+        if restarts.down() {
+            // No diagnosis to act on: the compensation in force stays, and in lockstep each
+            // tick is acknowledged on its state.
+            let new = states
+                .iter()
+                .rev()
+                .take_while(|s| answered.is_none_or(|a| s.header.tick > a))
+                .count();
+            for s in &states[states.len() - new..] {
+                let k = s.header.tick;
+                restarts.missing_ticks += 1;
+                if comp.is_some() && comp_hist.len() < comp_hist.capacity() {
+                    comp_hist.push(gains.comp);
+                }
+                if lockstep {
+                    gains.header = header_v3(k);
+                    gains.seq += 1;
+                    gains.effective_tick = k + 1;
+                    gains_out.send(gains).map_err(anyhow::Error::msg)?;
+                }
+                answered = Some(k);
+            }
+            if restarts.start_due() {
+                // The dead process's node is cleaned before the new one starts, on a thread of
+                // its own: the cleanup takes 14–22 ms here, and this loop must drain its
+                // 16-sample buffers within 16 ms at 1 kHz or lose states. The new process is
+                // spawned from this thread, whose exit its PR_SET_PDEATHSIG is tied to.
+                let ns = a.namespace.clone();
+                cleanup_job = Some(std::thread::spawn(move || {
+                    if let Ok(b) = Bus::new(&ns, "supervisor-cleanup") {
+                        b.try_cleanup_dead_nodes();
+                    }
+                }));
+                restarts.started();
+            }
+        }
+        if cleanup_job.as_ref().is_some_and(|j| j.is_finished()) {
+            let _ = cleanup_job.take().map(|j| j.join());
+            let (program, f) = fdi_cmd.as_ref().expect("an fdi that died");
+            kids.list
+                .push(ChildProc::spawn("fdi", program, f, &logs.join("fdi.log"))?);
+        }
         if let Some(sw) = swap.as_mut() {
             if states.last().is_some_and(|s| sw.due(s.t)) {
                 kids.list.push(ChildProc::spawn(
@@ -441,11 +500,19 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         if plant_done {
             break;
         }
-        for c in &mut kids.list {
+        let mut dead_fdi = None;
+        for (i, c) in kids.list.iter_mut().enumerate() {
             if let Some(st) = c.poll_exit() {
+                let tick = states.last().map_or(0, |s| s.header.tick);
                 if c.name == "plant" && st.success() {
                     // One more pass drains what it published last.
                     plant_done = true;
+                } else if c.name == "fdi" && restarts.died(tick, spawn::describe(&st)) {
+                    eprintln!(
+                        "supervisor: the fdi exited ({}) at tick {tick}; restarting it",
+                        spawn::describe(&st)
+                    );
+                    dead_fdi = Some(i);
                 } else {
                     bail!(
                         "{} exited ({}) after {} ticks; its log ends:\n{}",
@@ -456,6 +523,9 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                     );
                 }
             }
+        }
+        if let Some(i) = dead_fdi {
+            kids.list.remove(i);
         }
         if last_progress.elapsed() > STALL {
             bail!(
@@ -502,6 +572,8 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         }
         r.diagnosis = Some(dr);
         r.swap = swap.as_ref().map(RobotSwap::report);
+        r.fdi_missing_ticks = Some(restarts.missing_ticks);
+        r.restarts = restarts.records.clone();
         let mut lat: Vec<u64> = fdis
             .iter()
             .filter(|f| f.state_stamp_ns > 0)

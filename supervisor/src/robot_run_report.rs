@@ -73,6 +73,13 @@ pub(crate) struct Report {
     /// With `--swap-at`: when the second fdi joined and took over.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub(crate) swap: Option<crate::robot_swap::SwapReport>,
+    /// With an fdi: ticks with no diagnosis to act on (the fdi dead, starting or warming up
+    /// after a restart; the compensation in force held).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub(crate) fdi_missing_ticks: Option<u64>,
+    /// Every restart of a dead fdi.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub(crate) restarts: Vec<crate::robot_restart::RestartRecord>,
     pub(crate) wall_s: f64,
     /// "duration", or "signal N" when an operator stopped the run.
     pub(crate) ended_by: String,
@@ -221,6 +228,8 @@ pub(crate) fn figures(
         fdi_compute_us: None,
         diagnosis: None,
         swap: None,
+        fdi_missing_ticks: None,
+        restarts: Vec::new(),
         wall_s,
         ended_by: match signals::termination_signal() {
             Some(sig) => format!("signal {sig}"),
@@ -289,6 +298,22 @@ pub(crate) fn render(setup: &Setup, r: &Report) -> String {
         r.duration_s,
         period_ns(r.rate_hz) as f64 / 1e3
     );
+    for x in &r.restarts {
+        let _ = writeln!(
+            s,
+            "  fdi restarted: {} at tick {}, answering again after {}",
+            x.reason,
+            x.tick,
+            x.recovery_ms
+                .map_or("(never)".into(), |ms| format!("{ms:.0} ms")),
+        );
+    }
+    if let Some(m) = r.fdi_missing_ticks.filter(|&m| m > 0) {
+        let _ = writeln!(
+            s,
+            "  {m} ticks without a diagnosis to act on (the compensation in force held)"
+        );
+    }
     if let Some(sw) = &r.swap {
         let dt = 1.0 / r.rate_hz;
         let _ = match (sw.join_tick, sw.switch_tick) {
