@@ -347,6 +347,7 @@ pub fn run_args(file: Option<&RobotFile>, cli: &Overrides) -> anyhow::Result<Run
         live: cli.live.clone(),
         swap_at: None,
         swap_model: None,
+        swap_command: None,
         swap_warmup: 0.5,
         fdi_restarts: 50,
     };

@@ -86,6 +86,15 @@ pub struct RunArgs {
     /// The swapped-in fdi's model (default: the first's): the same robot and rate.
     #[arg(long, value_name = "FILE", requires = "swap_at")]
     pub swap_model: Option<PathBuf>,
+    /// Swap in your own fdi process: a program and its arguments, as --fdi-command; the run
+    /// appends `--namespace NS --clock C --instance N`.
+    #[arg(
+        long,
+        value_name = "\"PROGRAM ARGS..\"",
+        requires = "swap_at",
+        conflicts_with = "swap_model"
+    )]
+    pub swap_command: Option<String>,
     /// How long the swapped-in fdi diagnoses beside the first before it takes over (s); also a
     /// restarted fdi's warm-up, during which the diagnosis in force stays in force.
     #[arg(long, value_name = "S", default_value_t = 0.5)]
@@ -247,27 +256,47 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     if lockstep {
         pl.push("--await-ack".into());
     }
-    // The shipped fdi's command line, and the swap's (checked before anything starts).
+    // The shipped fdi's command line on a model file, and the swap's (checked before
+    // anything starts).
+    let shipped_fdi = |model: &std::path::Path| -> anyhow::Result<Vec<String>> {
+        let mut f = common(sup_core);
+        f.extend(a.lp.model.to_args()?);
+        f.extend([
+            "--rate".into(),
+            format!("{:?}", cfg.plant.rate_hz),
+            "--fdi-model".into(),
+            std::path::absolute(model)?.display().to_string(),
+        ]);
+        Ok(f)
+    };
     let first_fdi = match (&a.fdi_command, cfg.fdi.is_some()) {
-        (None, true) => {
-            let mut f = common(sup_core);
-            f.extend(a.lp.model.to_args()?);
-            f.extend([
-                "--rate".into(),
-                format!("{:?}", cfg.plant.rate_hz),
-                "--fdi-model".into(),
-                std::path::absolute(&model_path)?.display().to_string(),
-            ]);
-            Some(f)
-        }
+        (None, true) => Some(shipped_fdi(&model_path)?),
         _ => None,
     };
-    let mut swap = match (&first_fdi, a.swap_at) {
-        (Some(f), Some(_)) => swap_plan(a, &setup, f)?,
-        (None, Some(_)) => {
-            bail!("--swap-at swaps the shipped fdi process: it needs --fdi observer")
+    let mut swap = match a.swap_at {
+        Some(_) if !with_fdi => {
+            bail!("--swap-at swaps the fdi: it needs --fdi observer or --fdi-command")
         }
-        (_, None) => None,
+        Some(_) => {
+            let (program, args) = match (&a.swap_command, &a.swap_model, &first_fdi) {
+                (Some(cmd), _, _) => {
+                    let (program, mut f) = crate::robot_setup::fdi_command(cmd)?;
+                    f.extend(common(None).into_iter().skip(1).take(4));
+                    (program, f)
+                }
+                (None, Some(m), _) => {
+                    check_swap_model(m, &setup)?;
+                    (spawn::stack_binary("fdi")?, shipped_fdi(m)?)
+                }
+                (None, None, Some(f)) => (spawn::stack_binary("fdi")?, f.clone()),
+                (None, None, None) => bail!(
+                    "--swap-at with your own fdi needs --swap-command or --swap-model: the run \
+                     has no diagnosis model of its own to start the shipped fdi on"
+                ),
+            };
+            Some(swap_plan(a, &setup, program, args)?)
+        }
+        None => None,
     };
     let mut kids = Children { list: Vec::new() };
     kids.list.push(ChildProc::spawn(
@@ -298,6 +327,8 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     // The newest tick answered: by a diagnosis, or on its state while the fdi is down.
     let mut answered: Option<u64> = None;
     let mut cleanup_job: Option<std::thread::JoinHandle<()>> = None;
+    // Lockstep: a tick whose acknowledgement waits for the swap's candidate to join.
+    let mut held_ack: Option<u64> = None;
     // Outside `kids`: the run does not depend on the view, so its exit is reaped, not watched.
     let mut live = Children { list: Vec::new() };
     if let Some(addr) = &a.live {
@@ -394,11 +425,15 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                         }
                         gains.comp[..n].copy_from_slice(c.update(t, &d));
                     }
-                    if (comp.is_some() || lockstep) && fresh {
+                    let held = swap.as_ref().is_some_and(|s| s.holds(k));
+                    if (comp.is_some() || lockstep) && fresh && !held {
                         gains.header = header_v3(k);
                         gains.seq += 1;
                         gains.effective_tick = k + 1;
                         gains_out.send(gains).map_err(anyhow::Error::msg)?;
+                    }
+                    if held && fresh {
+                        held_ack = Some(k);
                     }
                     if fresh {
                         answered = Some(k);
@@ -473,15 +508,29 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             kids.list
                 .push(ChildProc::spawn("fdi", program, f, &logs.join("fdi.log"))?);
         }
+        if let (Some(k), Some(sw)) = (held_ack, swap.as_ref()) {
+            if !sw.holds(k) {
+                gains.header = header_v3(k);
+                gains.seq += 1;
+                gains.effective_tick = k + 1;
+                gains_out.send(gains).map_err(anyhow::Error::msg)?;
+                held_ack = None;
+            }
+        }
         if let Some(sw) = swap.as_mut() {
+            if sw.holding() {
+                // The stack waits for the candidate on purpose (see `never_joined`).
+                last_progress = Instant::now();
+            }
             if states.last().is_some_and(|s| sw.due(s.t)) {
-                kids.list.push(ChildProc::spawn(
-                    "fdi-b",
-                    &spawn::stack_binary("fdi")?,
-                    &sw.args,
-                    &logs.join("fdi-b.log"),
-                )?);
-                sw.started();
+                if lockstep {
+                    sw.hold_from(answered.map_or(0, |a| a + 1));
+                }
+                let (program, args) = sw.start();
+                kids.list.push(
+                    ChildProc::spawn("fdi-b", &program, &args, &logs.join("fdi-b.log"))
+                        .with_context(|| format!("cannot start the fdi {}", program.display()))?,
+                );
             }
             if sw.never_joined() {
                 let tail = kids.list.iter().find(|c| c.name == "fdi-b");
@@ -670,12 +719,14 @@ fn diagnosis_setup(a: &RunArgs, setup: &mut Setup) -> anyhow::Result<Option<Stri
     )
 }
 
-/// The swap `--swap-at` asks for, with the candidate's command line: the first fdi's `first`
-/// with its own model and instance 1.
-fn swap_plan(a: &RunArgs, setup: &Setup, first: &[String]) -> anyhow::Result<Option<RobotSwap>> {
-    let Some(at) = a.swap_at else {
-        return Ok(None);
-    };
+/// The swap `--swap-at` asks for, with the candidate's program and arguments.
+fn swap_plan(
+    a: &RunArgs,
+    setup: &Setup,
+    program: PathBuf,
+    args: Vec<String>,
+) -> anyhow::Result<RobotSwap> {
+    let at = a.swap_at.expect("a swap");
     let duration = setup.cfg.duration_s;
     if !(at.is_finite() && at > 0.0 && at < duration) {
         bail!("--swap-at {at}: not a time within the run (0 to {duration} s)");
@@ -683,20 +734,14 @@ fn swap_plan(a: &RunArgs, setup: &Setup, first: &[String]) -> anyhow::Result<Opt
     if !(a.swap_warmup.is_finite() && a.swap_warmup >= 0.0) {
         bail!("--swap-warmup {}: not a duration", a.swap_warmup);
     }
-    let mut args = first.to_vec();
-    if let Some(m) = &a.swap_model {
-        let (model, _) = fdi::robot_model_file::load(m).map_err(anyhow::Error::msg)?;
-        model
-            .check(&setup.robot, setup.cfg.plant.rate_hz)
-            .map_err(|e| anyhow::anyhow!("--swap-model {}: {e}", m.display()))?;
-        let i = args
-            .iter()
-            .position(|x| x == "--fdi-model")
-            .expect("the first's model")
-            + 1;
-        args[i] = std::path::absolute(m)?.display().to_string();
-    }
-    args.extend(["--instance".into(), "1".into()]);
     let rate = setup.cfg.plant.rate_hz;
-    Ok(Some(RobotSwap::new(at, a.swap_warmup, rate, args)))
+    Ok(RobotSwap::new(at, a.swap_warmup, rate, program, args))
+}
+
+/// `--swap-model`: a robot-observer model of this robot at this rate.
+fn check_swap_model(m: &std::path::Path, setup: &Setup) -> anyhow::Result<()> {
+    let (model, _) = fdi::robot_model_file::load(m).map_err(anyhow::Error::msg)?;
+    model
+        .check(&setup.robot, setup.cfg.plant.rate_hz)
+        .map_err(|e| anyhow::anyhow!("--swap-model {}: {e}", m.display()))
 }

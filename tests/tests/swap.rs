@@ -347,9 +347,10 @@ fn a_lockstep_swap_of_the_n_joint_fdi_answers_every_tick_once_as_in_process() {
     let d = &r["diagnosis"];
     assert_eq!(d["fdi_samples_seen"], 6000);
     let (join, switch) = swap_ticks(&r);
-    // The candidate starts within a second of the request and warms up for 500 ticks, every
-    // one of which reached the supervisor.
-    assert!((4000..5000).contains(&join), "joined at tick {join}");
+    // In lockstep the stack waits for the candidate: it joins on the tick of the request (the
+    // first one not yet acknowledged) and warms up for 500 ticks, every one of which reached
+    // the supervisor.
+    assert!((4000..=4001).contains(&join), "joined at tick {join}");
     assert_eq!(switch, join + 500);
     assert_eq!(r["swap"]["warmup_outputs"], 500);
 
@@ -403,8 +404,9 @@ fn a_lockstep_swap_of_the_n_joint_fdi_answers_every_tick_once_as_in_process() {
         assert_eq!(q, trace.q[j], "q{}", j + 1);
     }
     // The handover costs the compensation next to nothing: against the same loop without a
-    // swap, joint 4's factor differs by at most 0.1 % at any tick (measured 0.032 %), and the
-    // tracking RMS after the fault by at most 1e-4 relative on any joint (measured ≤ 8.8e-6).
+    // swap, joint 4's factor differs by at most 0.2 % at any tick (measured 0.091 %, joined at
+    // 4001), and the tracking RMS after the fault by at most 2e-4 relative on any joint
+    // (measured ≤ 6.2e-5).
     let mut plain = cfg.clone();
     plain.swap = None;
     let base = sim::robot_loop::run_robot(robot.clone(), robot, &plain).unwrap();
@@ -420,8 +422,8 @@ fn a_lockstep_swap_of_the_n_joint_fdi_answers_every_tick_once_as_in_process() {
     eprintln!(
         "FIGURE robot swap: joined {join}, switched {switch}, comp4 worst {worst:.5}, rms after {rms:?}"
     );
-    assert!(worst < 1e-3, "comp differs by {worst}");
-    assert!(rms.iter().all(|d| d.abs() < 1e-4), "{rms:?}");
+    assert!(worst < 2e-3, "comp differs by {worst}");
+    assert!(rms.iter().all(|d| d.abs() < 2e-4), "{rms:?}");
 }
 
 /// The same swap on the real clock at 1 kHz: no tick without a diagnosis, the candidate's
@@ -459,7 +461,7 @@ fn a_robot_swap_it_cannot_make_is_refused_before_spawning() {
     for (args, want) in [
         (
             vec!["--swap-at", "4"],
-            "--swap-at swaps the shipped fdi process: it needs --fdi observer",
+            "--swap-at swaps the fdi: it needs --fdi observer or --fdi-command",
         ),
         (
             vec![
@@ -504,4 +506,66 @@ fn a_robot_swap_it_cannot_make_is_refused_before_spawning() {
             "{args:?} spawned a plant"
         );
     }
+}
+
+/// Your own fdi swapped in at run time (`--swap-command`): the Python momentum observer on
+/// Pinocchio (docs/examples/robot_fdi_pinocchio.py) joins a lockstep Panda run at 1 s beside the
+/// shipped fdi (the lockstep stack waits for its start), fits its own bands over its first
+/// second, takes over after the 1.5 s warm-up,
+/// and finds the loss on joint 4 at 3 s; the comp rule answers it. Every tick is answered by
+/// exactly one of the two.
+#[test]
+#[ignore = "multiprocess: phase 2 of scripts/test"]
+fn your_own_fdi_swapped_in_at_run_time_diagnoses_the_rest_of_the_run() {
+    let Some(cmd) = pinocchio_fdi_command("the swap to a Python fdi") else {
+        return;
+    };
+    let out = out_dir("robot-swap-own");
+    let ns = namespace("robot-swap-own");
+    let o = supervisor(&[
+        "robot",
+        "run",
+        "--robot",
+        "panda",
+        "--rate",
+        "1000",
+        "--clock",
+        "lockstep",
+        "--duration",
+        "6",
+        "--fault",
+        "4:0.5@3",
+        "--fdi",
+        "observer",
+        "--comp",
+        "--calibration-runs",
+        "2",
+        "--no-plots",
+        "--swap-at",
+        "1",
+        "--swap-warmup",
+        "1.5",
+        "--swap-command",
+        &cmd,
+        "--namespace",
+        &ns,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(nodes_of(&ns).is_empty(), "nodes left: {:?}", nodes_of(&ns));
+    let r = report(&out);
+    let d = &r["diagnosis"];
+    assert_eq!(d["fdi_samples_seen"], 6000, "{d}");
+    let (join, switch) = swap_ticks(&r);
+    assert!((1000..=1001).contains(&join), "joined at tick {join}");
+    assert_eq!(switch, join + 1500);
+    let alarm = d["alarms_s"][0].as_f64().expect("an alarm");
+    eprintln!("FIGURE swap to the Python fdi: {} {d}", r["swap"]);
+    assert!(
+        alarm > switch as f64 / 1000.0 && (3.0..3.2).contains(&alarm),
+        "alarm at {alarm} s"
+    );
+    assert_eq!(d["isolations"][0]["joint"], 4, "{d}");
+    assert!(d["comp_peak"][3].as_f64().unwrap() > 1.5, "{d}");
 }
