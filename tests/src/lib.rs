@@ -422,3 +422,25 @@ pub fn pinocchio_fdi_command(what: &str) -> Option<String> {
         urdf.display()
     ))
 }
+
+/// `supervisor robot run --robot panda ARGS` fails with `want` in its stderr, before it starts
+/// a plant.
+pub fn robot_run_refuses(test: &str, args: &[&str], want: &str) {
+    let out = out_dir(test);
+    let mut a = vec![
+        "robot",
+        "run",
+        "--robot",
+        "panda",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    a.extend(args);
+    let o = supervisor(&a);
+    assert!(!o.status.success(), "{args:?}");
+    assert!(stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
+    assert!(
+        !out.join("logs/plant.log").exists(),
+        "{args:?} spawned a plant"
+    );
+}

@@ -399,23 +399,7 @@ fn a_robot_run_refuses_bad_options_before_spawning() {
             "--guard guards the compensation",
         ),
     ] {
-        let out = out_dir("robot-refusals");
-        let mut a = vec![
-            "robot",
-            "run",
-            "--robot",
-            "panda",
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        a.extend(&args);
-        let o = supervisor(&a);
-        assert!(!o.status.success(), "{args:?}");
-        assert!(stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
-        assert!(
-            !out.join("logs/plant.log").exists(),
-            "{args:?} spawned a plant"
-        );
+        robot_run_refuses("robot-refusals", &args, want);
     }
 }
 

@@ -488,32 +488,15 @@ fn a_robot_swap_it_cannot_make_is_refused_before_spawning() {
             "/nonexistent/m.json",
         ),
     ] {
-        let out = out_dir("robot-swap-refusals");
-        let mut a = vec![
-            "robot",
-            "run",
-            "--robot",
-            "panda",
-            "--out",
-            out.to_str().unwrap(),
-        ];
-        a.extend(&args);
-        let o = supervisor(&a);
-        assert!(!o.status.success(), "{args:?}");
-        assert!(stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
-        assert!(
-            !out.join("logs/plant.log").exists(),
-            "{args:?} spawned a plant"
-        );
+        robot_run_refuses("robot-swap-refusals", &args, want);
     }
 }
 
 /// Your own fdi swapped in at run time (`--swap-command`): the Python momentum observer on
 /// Pinocchio (docs/examples/robot_fdi_pinocchio.py) joins a lockstep Panda run at 1 s beside the
 /// shipped fdi (the lockstep stack waits for its start), fits its own bands over its first
-/// second, takes over after the 1.5 s warm-up,
-/// and finds the loss on joint 4 at 3 s; the comp rule answers it. Every tick is answered by
-/// exactly one of the two.
+/// second, takes over after the 1.5 s warm-up and finds the loss on joint 4 at 3 s; the comp
+/// rule answers it. Every tick is answered by exactly one of the two.
 #[test]
 #[ignore = "multiprocess: phase 2 of scripts/test"]
 fn your_own_fdi_swapped_in_at_run_time_diagnoses_the_rest_of_the_run() {
