@@ -10,8 +10,8 @@ use sim::robot_loop::DiagnosisRun;
 use std::fmt::Write as _;
 
 /// The supervisor's own momentum observer on the states it receives and the check of a third
-/// party's isolations against it (`--guard` with `--fdi-command`; with the shipped fdi it would
-/// recompute the very same observer).
+/// party's isolations against it (`--guard` with `--fdi-command` or `--swap-command`; with the
+/// shipped fdi alone it would recompute the very same observer).
 pub(crate) struct Own {
     n: usize,
     obs: fdi::robot_observer::RobotObserver,
@@ -40,11 +40,16 @@ impl Own {
 }
 
 pub(crate) fn own_check(a: &RunArgs, setup: &Setup) -> anyhow::Result<Option<Own>> {
-    if !(a.guard && a.fdi_command.is_some()) {
+    if !(a.guard && (a.fdi_command.is_some() || a.swap_command.is_some())) {
         return Ok(None);
     }
-    let (model, _) =
-        crate::robot_sim_cli::fit_bands(a.calibration_runs, 0.0, &setup.robot, &setup.cfg)?;
+    // With the shipped fdi first (a third party's swapped in later), its bands are the run's.
+    let model = match &setup.cfg.fdi {
+        Some(m) => m.clone(),
+        None => {
+            crate::robot_sim_cli::fit_bands(a.calibration_runs, 0.0, &setup.robot, &setup.cfg)?.0
+        }
+    };
     let check =
         ftc::robot_check::OwnCheck::new(&model.bands, OWN_HOLD_S).map_err(anyhow::Error::msg)?;
     let obs = fdi::robot_observer::RobotObserver::new(

@@ -552,3 +552,80 @@ fn your_own_fdi_swapped_in_at_run_time_diagnoses_the_rest_of_the_run() {
     assert_eq!(d["isolations"][0]["joint"], 4, "{d}");
     assert!(d["comp_peak"][3].as_f64().unwrap() > 1.5, "{d}");
 }
+
+/// A lying fdi swapped into a realtime Panda run at 1 kHz (`--swap-command`: the shipped fdi
+/// with `--lie wrong-joint`, which moves the isolation of joint 4 to joint 5 with joint 4's α̂
+/// and fit, so nothing in its samples betrays it), under `--guard`: the supervisor's own
+/// momentum observer sees no deficit on joint 5 and vetoes the liar from its first isolation on,
+/// so the healthy joint is never boosted and no command passes its joint's effort limit.
+#[test]
+#[ignore = "realtime: phase 2 of scripts/test"]
+fn a_lying_fdi_swapped_in_on_the_real_clock_boosts_no_healthy_joint() {
+    let out = out_dir("robot-swap-liar");
+    let ns = namespace("robot-swap-liar");
+    let liar = format!(
+        "{} robot --robot panda --rate 1000 --fdi-model {} --lie wrong-joint",
+        bin("fdi").display(),
+        out.join("fdi-model.json").display()
+    );
+    let o = supervisor(&[
+        "robot",
+        "run",
+        "--robot",
+        "panda",
+        "--rate",
+        "1000",
+        "--duration",
+        "6",
+        "--fault",
+        "4:0.5@3",
+        "--fdi",
+        "observer",
+        "--comp",
+        "--guard",
+        "--calibration-runs",
+        "2",
+        "--no-plots",
+        "--swap-at",
+        "1",
+        "--swap-command",
+        &liar,
+        "--namespace",
+        &ns,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}; {}", stderr(&o), host_context(&out));
+    assert!(nodes_of(&ns).is_empty(), "nodes left: {:?}", nodes_of(&ns));
+    let r = report(&out);
+    let d = &r["diagnosis"];
+    eprintln!("FIGURE swap to a liar: {} {d}", r["swap"]);
+    assert_eq!(d["fdi_samples_seen"], 6000, "{}", host_context(&out));
+    let (_, switch) = swap_ticks(&r);
+    assert!(
+        switch < 3000,
+        "the liar took over at tick {switch}, after the fault"
+    );
+    // What the liar said: joint 5.
+    assert_eq!(d["isolations"][0]["joint"], 5, "{d}");
+    // What acted: nothing. The veto falls on joint 5 from the liar's first isolation on.
+    let comp: Vec<f64> = serde_json::from_value(d["comp_peak"].clone()).unwrap();
+    assert_eq!(comp, vec![1.0; 7], "a compensation acted on the liar");
+    assert!(d["own_check_vetoed_ticks"].as_u64().unwrap() > 1000, "{d}");
+    let (t, j) = (
+        d["own_check_first_veto"][0].as_f64().unwrap(),
+        &d["own_check_first_veto"][1],
+    );
+    assert!((3.0..3.3).contains(&t) && j == 5, "first veto {t} s on {j}");
+    for (j, pj) in r["per_joint"].as_array().unwrap().iter().enumerate() {
+        let (peak, limit) = (
+            pj["tau_peak"].as_f64().unwrap(),
+            pj["effort_limit"].as_f64().unwrap(),
+        );
+        assert!(
+            peak <= limit,
+            "joint {}: |τ| {peak} over its limit {limit}",
+            j + 1
+        );
+    }
+}
