@@ -67,7 +67,9 @@ impl Topic {
             max_publishers: 4,
             max_subscribers: MAX_SUBSCRIBERS,
             max_nodes: NODES,
-            buffer: 16,
+            // 64 ms at 1 kHz: the supervisor records every sample, and a host stall longer than
+            // its buffer loses one (16 lost a state in a fresh-clone CI run whose VM stalled).
+            buffer: 64,
             history: 1,
         };
         match self {

@@ -89,26 +89,29 @@ impl FdiRestarts {
     }
 
     /// Whether the output of tick `k` is acted on. While the new process warms up it is not;
-    /// its first output fixes the tick it takes over at. `last_acted` is the last tick answered
-    /// before the death: an output of that tick or older is the dead process's last word.
-    pub(crate) fn acts_on(&mut self, k: u64, last_acted: Option<u64>) -> bool {
+    /// its first output fixes the tick it takes over at. `answered` is the newest tick already
+    /// answered (by a diagnosis, or on its state while the fdi was away): an output of that
+    /// tick or older is the dead process's last word, or comes after its tick was answered, and
+    /// each tick is answered once.
+    pub(crate) fn acts_on(&mut self, k: u64, answered: Option<u64>) -> bool {
+        let late = answered.is_some_and(|a| k <= a);
         match self.stage {
             Stage::Up => true,
             Stage::Waiting(_) => false,
-            Stage::Warming(None) if last_acted.is_some_and(|l| k <= l) => false,
+            Stage::Warming(None) if late => false,
             Stage::Warming(None) => {
                 self.stage = Stage::Warming(Some(k + self.warmup_ticks));
-                self.up_if(k)
+                self.up_if(k, late)
             }
-            Stage::Warming(Some(_)) => self.up_if(k),
+            Stage::Warming(Some(_)) => self.up_if(k, late),
         }
     }
 
-    fn up_if(&mut self, k: u64) -> bool {
+    fn up_if(&mut self, k: u64, late: bool) -> bool {
         let Stage::Warming(Some(from)) = self.stage else {
             return false;
         };
-        if k < from {
+        if k < from || late {
             return false;
         }
         self.stage = Stage::Up;
@@ -137,7 +140,10 @@ mod tests {
         // The new process's first output (tick 130) starts a 5-tick warm-up.
         assert!(!r.acts_on(130, Some(100)));
         assert!((131..135).all(|k| !r.acts_on(k, Some(100))));
-        assert!(r.acts_on(135, Some(100)) && !r.down());
+        // Tick 135 was answered on its state before the new process's output of it came: the
+        // new process takes over at the next tick, so no tick is answered twice.
+        assert!(!r.acts_on(135, Some(135)) && r.down());
+        assert!(r.acts_on(136, Some(135)) && !r.down());
         assert!(r.records[0].recovery_ms.is_some());
     }
 

@@ -306,7 +306,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         &logs.join("controller.log"),
     )?);
     // The fdi's program and arguments: started now, and again after a death.
-    let fdi_cmd = match (&a.fdi_command, &first_fdi) {
+    let mut fdi_cmd = match (&a.fdi_command, &first_fdi) {
         (Some(cmd), _) => {
             // A third party's fdi takes the stack's namespace and clock only
             // (docs/FDI-CONTRACT.md).
@@ -446,6 +446,11 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
                             first.signal(libc::SIGTERM);
                             sw.retired = Some(first);
                         }
+                        // From here the candidate is the fdi: restarted, if it dies, as itself.
+                        if let Some(c) = kids.list.iter_mut().find(|c| c.name == "fdi-b") {
+                            c.name = "fdi".into();
+                        }
+                        fdi_cmd = Some(sw.command());
                     }
                 }
                 Ok(()) => {}
@@ -490,8 +495,8 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
             }
             if restarts.start_due() {
                 // The dead process's node is cleaned before the new one starts, on a thread of
-                // its own: the cleanup takes 14–22 ms here, and this loop must drain its
-                // 16-sample buffers within 16 ms at 1 kHz or lose states. The new process is
+                // its own: the cleanup takes 14–22 ms here, a third of what the subscriber
+                // buffers hold at 1 kHz (with buffers of 16 it lost states). The new process is
                 // spawned from this thread, whose exit its PR_SET_PDEATHSIG is tied to.
                 let ns = a.namespace.clone();
                 cleanup_job = Some(std::thread::spawn(move || {

@@ -91,9 +91,14 @@ impl RobotSwap {
         self.spawned = Some(Instant::now());
         let instance = self.first_instance.map_or(1, |i| i.wrapping_add(1));
         self.instance = Some(instance);
-        let mut args = self.args.clone();
-        args.extend(["--instance".into(), instance.to_string()]);
-        (self.program.clone(), args)
+        self.args.extend(["--instance".into(), instance.to_string()]);
+        (self.program.clone(), self.args.clone())
+    }
+
+    /// The candidate's command line as it was started: once it has taken over, a restart
+    /// starts it again, with its instance.
+    pub(crate) fn command(&self) -> (PathBuf, Vec<String>) {
+        (self.program.clone(), self.args.clone())
     }
 
     /// Lockstep: the stack waits (its acknowledgement of tick `from` on is withheld) until the

@@ -226,6 +226,7 @@ fn robot_run_with_a_killed_fdi(
     test: &str,
     clock: &str,
     kill_at: u64,
+    extra: &[&str],
 ) -> (serde_json::Value, std::path::PathBuf) {
     let out = out_dir(test);
     let ns = namespace(test);
@@ -251,18 +252,23 @@ fn robot_run_with_a_killed_fdi(
         ])
         .args(["--clock", clock, "--no-plots", "--namespace", &ns, "--out"])
         .arg(&out)
+        .args(extra)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .unwrap();
     wait_for_tick_recorded(&out, kill_at, Duration::from_secs(60));
-    let fdi = children_of(sup.id())
+    // Every fdi child: after a swap the retired one may linger unreaped beside the one in use.
+    let fdis: Vec<u32> = children_of(sup.id())
         .into_iter()
-        .find(|p| {
+        .filter(|p| {
             std::fs::read_to_string(format!("/proc/{p}/comm")).is_ok_and(|c| c.trim() == "fdi")
         })
-        .expect("the fdi process");
-    unsafe { libc::kill(fdi as i32, libc::SIGKILL) };
+        .collect();
+    assert!(!fdis.is_empty(), "no fdi process");
+    for p in fdis {
+        unsafe { libc::kill(p as i32, libc::SIGKILL) };
+    }
     let o = sup.wait_with_output().unwrap();
     assert!(o.status.success(), "{}; {}", stderr(&o), host_context(&out));
     assert!(nodes_of(&ns).is_empty(), "nodes left: {:?}", nodes_of(&ns));
@@ -296,7 +302,7 @@ fn robot_run_with_a_killed_fdi(
 #[test]
 #[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
 fn a_killed_n_joint_fdi_is_restarted_and_its_compensation_held() {
-    let (r, out) = robot_run_with_a_killed_fdi("robot-fdi-kill", "realtime", 6000);
+    let (r, out) = robot_run_with_a_killed_fdi("robot-fdi-kill", "realtime", 6000, &[]);
     let x = &r["restarts"][0];
     let recovery = x["recovery_ms"].as_f64().expect("answering again");
     let missing = r["fdi_missing_ticks"].as_u64().unwrap();
@@ -330,6 +336,24 @@ fn a_killed_n_joint_fdi_is_restarted_and_its_compensation_held() {
 #[test]
 #[ignore = "multiprocess: scripts/test runs it alone, after the CPU-bound tests"]
 fn a_killed_n_joint_fdi_in_lockstep_does_not_stop_the_arm() {
-    let (r, _) = robot_run_with_a_killed_fdi("robot-fdi-kill-lockstep", "lockstep", 4000);
+    let (r, _) = robot_run_with_a_killed_fdi("robot-fdi-kill-lockstep", "lockstep", 4000, &[]);
     assert!(r["fdi_missing_ticks"].as_u64().unwrap() >= 500);
+}
+
+/// After a swap the fdi in use is the swapped-in one: killed, it is the one restarted (its own
+/// command and instance), and the isolation goes on.
+#[test]
+#[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
+fn a_swapped_in_n_joint_fdi_that_dies_is_restarted_as_itself() {
+    let (r, out) = robot_run_with_a_killed_fdi(
+        "robot-fdi-kill-swapped",
+        "realtime",
+        6000,
+        &["--swap-at", "3"],
+    );
+    let switch = r["swap"]["switch_tick"].as_u64().expect("switched");
+    let killed = r["restarts"][0]["tick"].as_u64().unwrap();
+    assert!(switch < killed, "switched at {switch}, killed at {killed}");
+    let log = std::fs::read_to_string(out.join("logs/fdi.log")).unwrap();
+    assert!(log.contains("fdi[1]:"), "the restart was not the swapped-in fdi: {log}");
 }
