@@ -91,7 +91,8 @@ impl RobotSwap {
         self.spawned = Some(Instant::now());
         let instance = self.first_instance.map_or(1, |i| i.wrapping_add(1));
         self.instance = Some(instance);
-        self.args.extend(["--instance".into(), instance.to_string()]);
+        self.args
+            .extend(["--instance".into(), instance.to_string()]);
         (self.program.clone(), self.args.clone())
     }
 

@@ -355,5 +355,8 @@ fn a_swapped_in_n_joint_fdi_that_dies_is_restarted_as_itself() {
     let killed = r["restarts"][0]["tick"].as_u64().unwrap();
     assert!(switch < killed, "switched at {switch}, killed at {killed}");
     let log = std::fs::read_to_string(out.join("logs/fdi.log")).unwrap();
-    assert!(log.contains("fdi[1]:"), "the restart was not the swapped-in fdi: {log}");
+    assert!(
+        log.contains("fdi[1]:"),
+        "the restart was not the swapped-in fdi: {log}"
+    );
 }
