@@ -11,6 +11,7 @@ pub mod limits;
 pub mod noise;
 pub mod process;
 pub mod profile;
+pub mod robot_nuisance;
 pub mod robot_plant;
 pub mod robot_process;
 pub mod robot_safety;

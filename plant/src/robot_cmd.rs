@@ -3,6 +3,7 @@
 use anyhow::Context;
 use node::cli::CommonArgs;
 use node::robot_args::{parse_list, ModelArgs};
+use plant::robot_nuisance::{EncoderSpike, FrictionDrift, TipContact};
 use plant::robot_plant::{JointFault, RobotPlantConfig, TipPayload};
 use plant::robot_process::{self, period_ns, RobotProcessConfig};
 use std::time::Duration;
@@ -34,6 +35,15 @@ pub struct RobotArgs {
     /// A point mass picked up at the tip, `KG@T`.
     #[arg(long, value_parser = TipPayload::parse)]
     payload: Option<TipPayload>,
+    /// One sample of a joint's encoder off, `JOINT:MRAD@T`, repeatable.
+    #[arg(long = "encoder-spike", value_parser = EncoderSpike::parse, allow_hyphen_values = true)]
+    encoder_spikes: Vec<EncoderSpike>,
+    /// A force at the tip, `FX,FY,FZ@T:DUR_S` (N, root frame), repeatable.
+    #[arg(long = "contact", value_parser = TipContact::parse, allow_hyphen_values = true)]
+    contacts: Vec<TipContact>,
+    /// The friction's relative change reached at a time, `CHANGE@OVER_S`.
+    #[arg(long, value_parser = FrictionDrift::parse, allow_hyphen_values = true)]
+    friction_drift: Option<FrictionDrift>,
     /// Torque budget after the deadline (µs; default half a tick).
     #[arg(long)]
     budget_us: Option<u64>,
@@ -60,6 +70,9 @@ pub fn run(a: &RobotArgs) -> anyhow::Result<()> {
     plant.uncertainty_seed = a.seed;
     plant.faults = a.faults.clone();
     plant.payload = a.payload;
+    plant.nuisance.spikes = a.encoder_spikes.clone();
+    plant.nuisance.contacts = a.contacts.clone();
+    plant.nuisance.friction_drift = a.friction_drift;
     let cfg = RobotProcessConfig {
         namespace: a.common.namespace.clone(),
         wake: a.common.wake,

@@ -15,6 +15,7 @@
 // The loops index several per-joint arrays by joint number.
 #![allow(clippy::needless_range_loop)]
 
+use crate::robot_nuisance::{FrictionDrift, Nuisances, TipContact};
 use crate::uncertainty::Uncertainty;
 use robot::{JointKind, Robot, Workspace, MAX_JOINTS};
 
@@ -96,6 +97,9 @@ pub struct RobotPlantConfig {
     pub friction: bool,
     pub faults: Vec<JointFault>,
     pub payload: Option<TipPayload>,
+    /// Encoder outliers, tip contacts, friction drift (`crate::robot_nuisance`); none by
+    /// default.
+    pub nuisance: Nuisances,
 }
 
 impl RobotPlantConfig {
@@ -112,6 +116,7 @@ impl RobotPlantConfig {
             friction: true,
             faults: Vec::new(),
             payload: None,
+            nuisance: Nuisances::default(),
         }
     }
 }
@@ -148,6 +153,8 @@ pub enum RobotPlantError {
     Uncertainty(f64),
     #[error("payload: {0}")]
     Payload(String),
+    #[error("{0}")]
+    Nuisance(String),
 }
 
 /// The true arm, stepped one tick at a time.
@@ -170,6 +177,15 @@ pub struct RobotPlant {
     faults: [(f64, f64); MAX_JOINTS],
     q: [f64; MAX_JOINTS],
     qd: [f64; MAX_JOINTS],
+    /// The encoders' reading at the tick: q, but for an outlier's sample.
+    q_meas: [f64; MAX_JOINTS],
+    /// (tick, joint, rad) in tick order, and the first not yet read.
+    spikes: Vec<(u64, usize, f64)>,
+    next_spike: usize,
+    contacts: Vec<TipContact>,
+    /// The contact force on the current sub-step (N, root frame), decided at its start.
+    force: Option<[f64; 3]>,
+    drift: Option<FrictionDrift>,
     tau_applied: [f64; MAX_JOINTS],
     tick: u64,
 }
@@ -258,12 +274,22 @@ impl RobotPlant {
             )),
             None => None,
         };
+        cfg.nuisance
+            .check(n, robot.name())
+            .map_err(RobotPlantError::Nuisance)?;
+        let mut spikes: Vec<(u64, usize, f64)> = cfg
+            .nuisance
+            .spikes
+            .iter()
+            .map(|s| ((s.at_s * cfg.rate_hz).round() as u64, s.joint, s.rad))
+            .collect();
+        spikes.sort_by_key(|s| s.0);
         let unc = if cfg.uncertainty_bound > 0.0 {
             Uncertainty::seeded(cfg.uncertainty_seed, cfg.uncertainty_bound)
         } else {
             Uncertainty::none()
         };
-        Ok(Self {
+        let mut p = Self {
             robot,
             loaded,
             carrying: false,
@@ -277,9 +303,31 @@ impl RobotPlant {
             faults,
             q,
             qd,
+            q_meas: q,
+            spikes,
+            next_spike: 0,
+            contacts: cfg.nuisance.contacts.clone(),
+            force: None,
+            drift: cfg.nuisance.friction_drift,
             tau_applied: [0.0; MAX_JOINTS],
             tick: 0,
-        })
+        };
+        p.read_encoders();
+        Ok(p)
+    }
+
+    /// The encoders' reading at the current tick, outliers due at it added.
+    fn read_encoders(&mut self) {
+        self.q_meas = self.q;
+        while let Some(&(k, j, rad)) = self.spikes.get(self.next_spike) {
+            if k > self.tick {
+                break;
+            }
+            if k == self.tick {
+                self.q_meas[j] += rad;
+            }
+            self.next_spike += 1;
+        }
     }
 
     pub fn robot(&self) -> &Robot {
@@ -293,6 +341,11 @@ impl RobotPlant {
     }
     pub fn qd(&self) -> &[f64] {
         &self.qd[..self.n]
+    }
+    /// The joint positions the encoders report at the tick: [`Self::q`] but for an encoder
+    /// outlier's sample. What a controller and a diagnosis read.
+    pub fn q_measured(&self) -> &[f64] {
+        &self.q_meas[..self.n]
     }
     /// The torque the drives delivered over the last tick (after the limit and the faults).
     pub fn tau_applied(&self) -> &[f64] {
@@ -322,6 +375,15 @@ impl RobotPlant {
         for i in 0..self.substeps {
             let t = t0 + i as f64 * h;
             self.carrying = self.loaded.as_ref().is_some_and(|(_, start)| t >= *start);
+            self.force = None;
+            for c in &self.contacts {
+                if t >= c.start_s && t < c.start_s + c.duration_s {
+                    let f = self.force.get_or_insert([0.0; 3]);
+                    for (a, b) in f.iter_mut().zip(c.force) {
+                        *a += b;
+                    }
+                }
+            }
             for j in 0..self.n {
                 let (start, alpha) = self.faults[j];
                 let scale = if t >= start { 1.0 - alpha } else { 1.0 };
@@ -331,19 +393,33 @@ impl RobotPlant {
             self.rk4(t, h);
         }
         self.tick += 1;
+        self.read_encoders();
     }
 
     /// q̈ at (t, q, q̇) under the applied torque.
     fn accel(&mut self, t: f64, q: &[f64], qd: &[f64], out: &mut [f64]) {
         let n = self.n;
         let mut tau = [0.0; MAX_JOINTS];
+        let warm = self.drift.map(|d| d.scale(t));
         for j in 0..n {
-            let f = if self.friction {
+            let mut f = if self.friction {
                 self.robot.joints()[j].friction_torque(qd[j])
             } else {
                 0.0
             };
+            if let Some(s) = warm {
+                f *= s;
+            }
             tau[j] = self.tau_applied[j] - f;
+        }
+        if let Some(force) = self.force {
+            // τ_ext = J_vᵀF at this stage's q: the contact acts on the arm where it is.
+            let mut jv = [0.0; 3 * MAX_JOINTS];
+            self.robot
+                .tip_jacobian_linear(&mut self.ws, q, &mut jv[..3 * n]);
+            for j in 0..n {
+                tau[j] += (0..3).map(|r| jv[r * n + j] * force[r]).sum::<f64>();
+            }
         }
         let k = self.unc.factors(t);
         let robot = match &self.loaded {

@@ -234,3 +234,126 @@ fn a_payload_loads_the_arm_from_its_pick_up_on() {
     let e = RobotPlant::new(panda(), &bad).unwrap_err().to_string();
     assert!(e.starts_with("payload: ") && e.contains("-1 kg"), "{e}");
 }
+
+/// An encoder outlier is one sample of one joint's reading: the arm itself does not move
+/// differently, and the tick before and after read the true angle.
+#[test]
+fn an_encoder_spike_corrupts_one_reading_and_not_the_arm() {
+    use crate::robot_nuisance::EncoderSpike;
+    let r = panda();
+    let mut g = [0.0; 7];
+    r.gravity_torque(&mut Workspace::default(), &PANDA_HOME, &mut g);
+    let mut cfg = RobotPlantConfig::at(1000.0, &PANDA_HOME);
+    let mut clean = RobotPlant::new(r.clone(), &cfg).unwrap();
+    cfg.nuisance.spikes = vec![EncoderSpike {
+        joint: 2,
+        rad: 4e-3,
+        at_s: 0.05,
+    }];
+    let mut spiked = RobotPlant::new(r, &cfg).unwrap();
+    for k in 0..100u64 {
+        assert_eq!(spiked.q(), clean.q(), "tick {k}: the arm moved differently");
+        for j in 0..7 {
+            let d = spiked.q_measured()[j] - spiked.q()[j];
+            let want = if k == 50 && j == 2 { 4e-3 } else { 0.0 };
+            assert_eq!(d, want, "tick {k} joint {}", j + 1);
+        }
+        assert_eq!(clean.q_measured(), clean.q());
+        spiked.advance(&g);
+        clean.advance(&g);
+    }
+}
+
+/// A contact acts through J_vᵀF: an arm held against gravity by g − J_vᵀF stays put while the
+/// force pushes (and only then), and sags once it is gone; held by g alone it moves under it.
+#[test]
+fn a_tip_contact_loads_the_joints_through_the_jacobian_transpose() {
+    use crate::robot_nuisance::TipContact;
+    let r = panda();
+    let mut ws = Workspace::default();
+    let mut g = [0.0; 7];
+    r.gravity_torque(&mut ws, &PANDA_HOME, &mut g);
+    let mut jv = [0.0; 21];
+    r.tip_jacobian_linear(&mut ws, &PANDA_HOME, &mut jv);
+    let force = [5.0, -8.0, 20.0];
+    let mut held = g;
+    for j in 0..7 {
+        held[j] -= (0..3).map(|k| jv[k * 7 + j] * force[k]).sum::<f64>();
+    }
+    let mut cfg = RobotPlantConfig::at(1000.0, &PANDA_HOME);
+    cfg.uncertainty_bound = 0.0;
+    cfg.friction = false;
+    cfg.nuisance.contacts = vec![TipContact {
+        force,
+        start_s: 0.0,
+        duration_s: 0.1,
+    }];
+    let moved = |p: &RobotPlant| {
+        p.q()
+            .iter()
+            .zip(PANDA_HOME)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    };
+    let mut a = RobotPlant::new(r.clone(), &cfg).unwrap();
+    let mut b = RobotPlant::new(r.clone(), &cfg).unwrap();
+    for _ in 0..100 {
+        a.advance(&held);
+        b.advance(&g);
+    }
+    // Only round-off: J_v is evaluated at the stage's q, which stays the home pose.
+    assert!(moved(&a) < 1e-12, "held through the contact: {}", moved(&a));
+    assert!(moved(&b) > 1e-4, "the contact's push: {}", moved(&b));
+    for _ in 0..50 {
+        a.advance(&held);
+    }
+    assert!(moved(&a) > 1e-5, "after the contact: {}", moved(&a));
+    cfg.nuisance.contacts[0].duration_s = -0.1;
+    let e = RobotPlant::new(r, &cfg).unwrap_err().to_string();
+    assert!(e.contains("duration -0.1"), "{e}");
+}
+
+/// Friction that drifts scales the URDF's friction torque: a coasting Panda whose friction has
+/// fallen by half loses less energy to it than the one with its URDF friction.
+#[test]
+fn friction_drift_scales_the_friction_the_arm_feels() {
+    use crate::robot_nuisance::FrictionDrift;
+    let r = Robot::shipped(
+        "panda",
+        &Options {
+            gravity: [0.0; 3],
+            ..Options::default()
+        },
+    )
+    .unwrap();
+    let mut cfg = RobotPlantConfig::at(1000.0, &PANDA_HOME);
+    cfg.uncertainty_bound = 0.0;
+    cfg.qd0 = vec![0.5; 7];
+    let energy = |p: &RobotPlant| {
+        let mut m = [0.0; 49];
+        p.robot()
+            .mass_matrix(&mut Workspace::default(), p.q(), &mut m);
+        let qd = p.qd();
+        (0..7)
+            .map(|i| {
+                (0..7)
+                    .map(|k| 0.5 * qd[i] * m[i * 7 + k] * qd[k])
+                    .sum::<f64>()
+            })
+            .sum::<f64>()
+    };
+    let mut urdf = RobotPlant::new(r.clone(), &cfg).unwrap();
+    cfg.nuisance.friction_drift = Some(FrictionDrift {
+        change: -0.5,
+        over_s: 0.01,
+    });
+    let mut warm = RobotPlant::new(r, &cfg).unwrap();
+    let e0 = energy(&urdf);
+    for _ in 0..1000 {
+        urdf.advance(&[0.0; 7]);
+        warm.advance(&[0.0; 7]);
+    }
+    let (lost_urdf, lost_warm) = (e0 - energy(&urdf), e0 - energy(&warm));
+    eprintln!("energy lost in 1 s: URDF friction {lost_urdf:.5} J, half of it {lost_warm:.5} J");
+    assert!(lost_warm > 0.0 && lost_warm < 0.6 * lost_urdf && lost_warm > 0.4 * lost_urdf);
+}

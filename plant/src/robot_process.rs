@@ -152,7 +152,8 @@ pub fn run(cfg: &RobotProcessConfig) -> anyhow::Result<RobotPlantStats> {
             rtt_prev_ns: rtt_prev,
             ..Default::default()
         };
-        s.q[..n].copy_from_slice(plant.q());
+        // What the encoders read: an outlier reaches every consumer of the state.
+        s.q[..n].copy_from_slice(plant.q_measured());
         s.qd[..n].copy_from_slice(plant.qd());
         if k > 0 {
             s.tau_cmd_prev[..n].copy_from_slice(&tau[..n]);
