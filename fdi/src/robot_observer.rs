@@ -16,9 +16,10 @@
 // The loops index several per-joint arrays by joint number.
 #![allow(clippy::needless_range_loop)]
 
+use crate::robot_contact::ContactFit;
 use crate::robot_momentum::RobotMomentum;
 use crate::robot_payload::PayloadChannel;
-use robot::{Robot, MAX_JOINTS};
+use robot::{Robot, Workspace, MAX_JOINTS};
 use serde::{Deserialize, Serialize};
 
 /// What a robot's diagnosis is calibrated to: one robot at one tick rate.
@@ -47,7 +48,26 @@ pub struct RobotObserverModel {
     /// added to the nominal model, and no joint is isolated. 0: off.
     #[serde(default)]
     pub payload_max_kg: f64,
+    /// The largest contact force (N) the arm may meet at its tip; > 0 turns on the
+    /// external-wrench hypothesis (`crate::robot_contact`): an alarm whose residual a force at
+    /// the tip explains better than a fault on any one joint is a contact, and no joint is
+    /// isolated while it lasts (at most [`CONTACT_MAX_S`]). 0: off.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub contact_max_n: f64,
 }
+
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+/// A fitted force below this (N) is no contact: a residual that creeps over its band (a weak
+/// loss) changes so little over the window that a few hundredths of a newton "explain" it.
+pub const CONTACT_MIN_N: f64 = 1.0;
+/// A contact is over once every residual is back inside its band for this long (s).
+pub const CONTACT_QUIET_S: f64 = 0.05;
+/// A force that has not gone after this long (s) is not a passing contact: the alarm is raised
+/// and its window isolates a joint (or finds a payload) as without the hypothesis.
+pub const CONTACT_MAX_S: f64 = 1.0;
 
 impl RobotObserverModel {
     /// Infinite bands (never alarms), to collect calibration data with.
@@ -64,6 +84,7 @@ impl RobotObserverModel {
             alpha_tau_s: 1.0,
             clear_after_s: 3.0,
             payload_max_kg: 0.0,
+            contact_max_n: 0.0,
         }
     }
 
@@ -126,6 +147,12 @@ impl RobotObserverModel {
             return Err(format!(
                 "payload_max_kg = {} is not a mass ≥ 0",
                 self.payload_max_kg
+            ));
+        }
+        if !(self.contact_max_n.is_finite() && self.contact_max_n >= 0.0) {
+            return Err(format!(
+                "contact_max_n = {} is not a force ≥ 0",
+                self.contact_max_n
             ));
         }
         Ok(())
@@ -196,6 +223,10 @@ pub struct RobotDiagnosis {
     pub payload_kg: f64,
     /// When the latest payload change was recognized (s).
     pub payload_change_s: Option<f64>,
+    /// When the contact in force was recognized (s); None without one.
+    pub contact_s: Option<f64>,
+    /// Its force at the tip, fitted over the alarm's window (N, root frame; 0 without one).
+    pub contact_force: [f64; 3],
 }
 
 impl Default for RobotDiagnosis {
@@ -209,6 +240,8 @@ impl Default for RobotDiagnosis {
             alpha_fit: [0.0; MAX_JOINTS],
             payload_kg: 0.0,
             payload_change_s: None,
+            contact_s: None,
+            contact_force: [0.0; 3],
         }
     }
 }
@@ -266,6 +299,21 @@ pub struct RobotObserver {
     hyp: Hypotheses,
     /// Estimating a recognized payload change until then (s).
     adapt_until: Option<f64>,
+    /// The contact hypothesis is on: the window's force fit, and the tip Jacobian's scratch.
+    contact_on: bool,
+    cfit: ContactFit,
+    /// Σ Δr_j² over the window (Δr: the change since the tick before the alarm), the
+    /// single-joint side of the contact test.
+    rr_delta: [f64; MAX_JOINTS],
+    /// The residual of the tick before, and of the last tick before the alarm.
+    r_last: [f64; MAX_JOINTS],
+    r_before: [f64; MAX_JOINTS],
+    ws: Workspace,
+    jv: [f64; 3 * MAX_JOINTS],
+    contact_quiet_since: Option<f64>,
+    /// The contact in force outlasted [`CONTACT_MAX_S`]: this alarm's window may not take it
+    /// for a contact again.
+    contact_timed_out: bool,
 }
 
 impl RobotObserver {
@@ -284,6 +332,15 @@ impl RobotObserver {
             payload_base: 0.0,
             hyp: Hypotheses::default(),
             adapt_until: None,
+            contact_on: model.contact_max_n > 0.0,
+            cfit: ContactFit::default(),
+            rr_delta: [0.0; MAX_JOINTS],
+            r_last: [0.0; MAX_JOINTS],
+            r_before: [0.0; MAX_JOINTS],
+            ws: Workspace::default(),
+            jv: [0.0; 3 * MAX_JOINTS],
+            contact_quiet_since: None,
+            contact_timed_out: false,
             lambda: (-1.0 / (rate_hz * model.alpha_tau_s)).exp(),
             model,
             momentum,
@@ -370,7 +427,27 @@ impl RobotObserver {
         if self.adapt_until.is_some() {
             return self.out;
         }
+        if let Some(since) = self.out.contact_s {
+            if (0..n).all(|j| self.outside(j) == 0.0) {
+                let quiet = *self.contact_quiet_since.get_or_insert(t);
+                if t - quiet + 1e-9 >= CONTACT_QUIET_S {
+                    self.out.contact_s = None;
+                    self.out.contact_force = [0.0; 3];
+                    self.contact_quiet_since = None;
+                }
+                return self.out;
+            }
+            self.contact_quiet_since = None;
+            if t - since < CONTACT_MAX_S {
+                return self.out;
+            }
+            self.out.contact_s = None;
+            self.out.contact_force = [0.0; 3];
+            self.contact_timed_out = true;
+        }
+        let r_last = std::mem::replace(&mut self.r_last, r_base);
         if !self.out.alarm {
+            self.r_before = r_last;
             if t + 1e-9 < self.model.arm_after_s || (0..n).all(|j| self.outside(j) == 0.0) {
                 return self.out;
             }
@@ -378,6 +455,8 @@ impl RobotObserver {
             self.out.alarm_s = Some(t);
             self.iso_score = [0.0; MAX_JOINTS];
             self.hyp = Hypotheses::default();
+            self.cfit = ContactFit::default();
+            self.rr_delta = [0.0; MAX_JOINTS];
             self.iso_until = t + self.model.isolation_window_s;
         }
         match self.out.isolated {
@@ -386,6 +465,21 @@ impl RobotObserver {
                     self.iso_score[j] += self.outside(j);
                 }
                 self.hyp.add(&r_base[..n], &r_u[..n]);
+                if self.contact_on {
+                    let jv = &mut self.jv[..3 * n];
+                    self.momentum
+                        .robot()
+                        .tip_jacobian_linear(&mut self.ws, q, jv);
+                    // The change since the last tick before the alarm: the healthy residual
+                    // (model error, newtons on a heavy joint) is nearly constant over the
+                    // window and would otherwise take a share of both fits.
+                    let mut rw = [0.0; MAX_JOINTS];
+                    for j in 0..n {
+                        rw[j] = r_base[j] - self.r_before[j];
+                        self.rr_delta[j] += rw[j] * rw[j];
+                    }
+                    self.cfit.add(jv, &rw[..n]);
+                }
                 if t + 1e-9 >= self.iso_until {
                     self.decide(t);
                 }
@@ -415,6 +509,23 @@ impl RobotObserver {
             self.out.payload_change_s = Some(t);
             self.adapt_until = Some(t + self.model.alpha_tau_s);
             return;
+        }
+        let timed_out = std::mem::take(&mut self.contact_timed_out);
+        if self.contact_on && !timed_out {
+            let best_joint = self.rr_delta.iter().cloned().fold(0.0, f64::max);
+            let contact = self.cfit.fit().filter(|(f, explained)| {
+                let norm = f.iter().map(|x| x * x).sum::<f64>().sqrt();
+                *explained > best_joint
+                    && (CONTACT_MIN_N..=self.model.contact_max_n).contains(&norm)
+            });
+            if let Some((f, _)) = contact {
+                self.out.alarm = false;
+                self.out.alarm_s = None;
+                self.out.contact_s = Some(t);
+                self.out.contact_force = f;
+                self.contact_quiet_since = None;
+                return;
+            }
         }
         let best = (0..n)
             .max_by(|&a, &b| self.iso_score[a].total_cmp(&self.iso_score[b]))
@@ -591,6 +702,54 @@ mod tests {
         let mut h = Hypotheses::default();
         h.add(&[0.0, 1.5, 0.0, 0.9, 0.0, 0.0, 0.0], &[0.0; 7]);
         assert_eq!(h.payload(), None, "no payload signature (r_u = 0)");
+    }
+
+    /// The held Panda pushed at its tip for 0.3 s (the controller holding it with g − J_vᵀF):
+    /// with the contact hypothesis a contact, nothing isolated, over once the push ends; the
+    /// same arm losing 30 % on joint 4 is isolated on joint 4 with the hypothesis on.
+    #[test]
+    fn a_push_at_the_tip_is_a_contact_and_a_loss_still_a_joint() {
+        let robot = panda();
+        let mut m = banded(&robot, 0.5);
+        m.contact_max_n = 50.0;
+        let mut ws = Workspace::default();
+        let mut g = [0.0; 7];
+        robot.gravity_torque(&mut ws, &Q, &mut g);
+        let mut jv = [0.0; 21];
+        robot.tip_jacobian_linear(&mut ws, &Q, &mut jv);
+        let force = [0.0, 15.0, -20.0];
+        let mut pushed = g;
+        for j in 0..7 {
+            pushed[j] -= (0..3).map(|i| jv[i * 7 + j] * force[i]).sum::<f64>();
+        }
+        let mut obs = RobotObserver::new(robot.clone(), m.clone(), 1000.0).unwrap();
+        let mut saw = None;
+        for k in 0..3000u64 {
+            let tau = if (2000..2300).contains(&k) {
+                &pushed
+            } else {
+                &g
+            };
+            let d = obs.step(k as f64 * 1e-3, &Q, &[0.0; 7], (k > 0).then_some(&tau[..]));
+            assert!(d.isolated.is_none(), "tick {k}");
+            if let Some(t) = d.contact_s {
+                saw.get_or_insert((t, d.contact_force));
+            }
+            if k == 2999 {
+                assert!(d.contact_s.is_none() && !d.alarm, "the contact is over");
+            }
+        }
+        let (t, f) = saw.expect("a contact");
+        assert!((2.0..2.2).contains(&t), "recognized at {t}");
+        // The window reads the force through the observer's lag, so F̂ points along F but is
+        // shorter.
+        let dot: f64 = (0..3).map(|i| f[i] * force[i]).sum();
+        let (nf, nforce) = (f.iter().map(|x| x * x).sum::<f64>().sqrt(), 25.0);
+        assert!(dot / (nf * nforce) > 0.99, "{f:?}");
+        let mut obs = RobotObserver::new(robot, m, 1000.0).unwrap();
+        hold(&mut obs, 0, 2000, None);
+        let out = hold(&mut obs, 2000, 4000, Some((3, 0.3)));
+        assert_eq!((out.isolated, out.contact_s), (Some(3), None));
     }
 
     #[test]

@@ -84,6 +84,10 @@ pub fn from_sample(s: &FdiSampleV3) -> RobotDiagnosis {
         alpha_fit: s.alpha_fit,
         payload_kg: s.payload_kg,
         payload_change_s: some(s.payload_change_s),
+        // The v3 sample has no field for a contact yet: a process's contact is seen as what it
+        // does (no alarm, nothing isolated), not named.
+        contact_s: None,
+        contact_force: [0.0; 3],
     }
 }
 

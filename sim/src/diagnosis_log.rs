@@ -1,5 +1,5 @@
 //! What an n-joint diagnosis did over a run, from its output tick by tick: the alarms, the
-//! isolations with their α̂ and fit, the payload changes. One bookkeeping for the in-process
+//! isolations with their α̂ and fit, the payload changes, the contacts. One bookkeeping for the in-process
 //! loop and the multiprocess run (`supervisor robot run`), so that their reports agree.
 
 use crate::robot_loop::DiagnosisRun;
@@ -11,6 +11,7 @@ pub struct DiagnosisLog {
     isolations: Vec<(f64, usize, f64)>,
     fits: Vec<(f64, f64)>,
     payload_changes: Vec<(f64, f64)>,
+    contacts: Vec<(f64, [f64; 3], Option<f64>)>,
     last: RobotDiagnosis,
 }
 
@@ -41,6 +42,15 @@ impl DiagnosisLog {
             (Some(tc), _) => self.payload_changes.push((tc, d.payload_kg)),
             _ => {}
         }
+        match (d.contact_s, self.last.contact_s) {
+            (Some(tc), prev) if prev != Some(tc) => self.contacts.push((tc, d.contact_force, None)),
+            (None, Some(_)) => {
+                if let Some(c) = self.contacts.last_mut() {
+                    c.2 = Some(t);
+                }
+            }
+            _ => {}
+        }
         self.last = *d;
     }
 
@@ -57,6 +67,7 @@ impl DiagnosisLog {
             guard_ticks,
             comp_peak,
             payload_changes: self.payload_changes,
+            contacts: self.contacts,
         }
     }
 }

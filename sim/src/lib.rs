@@ -6,6 +6,7 @@ pub mod closed_loop;
 pub mod diagnosis_log;
 pub mod robot_calibrate;
 pub mod robot_loop;
+pub mod robot_nuisance;
 pub mod robot_population;
 
 pub use closed_loop::*;

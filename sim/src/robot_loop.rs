@@ -83,6 +83,8 @@ pub struct DiagnosisRun {
     pub comp_peak: Vec<f64>,
     /// Every payload change the diagnosis recognized: (time s, payload it then believed, kg).
     pub payload_changes: Vec<(f64, f64)>,
+    /// Every contact the diagnosis recognized: (time s, fitted tip force N, when it ended).
+    pub contacts: Vec<(f64, [f64; 3], Option<f64>)>,
 }
 
 /// RMS and peak of |q_d − q| per joint over a window (rad or m).
@@ -250,13 +252,13 @@ pub fn run_robot_probed(
         let tau_prev = (k > 0).then_some(&tau[..n]);
         let swapped = cfg.swap.as_ref().is_some_and(|p| k >= p.switch_tick);
         let mut acted = match fdi.as_mut() {
-            Some(f) if !swapped => Some(f.step(t, plant.q(), plant.qd(), tau_prev)),
+            Some(f) if !swapped => Some(f.step(t, plant.q_measured(), plant.qd(), tau_prev)),
             _ => None,
         };
         if let (Some(c), Some(p)) = (candidate.as_mut(), &cfg.swap) {
             if k >= p.join_tick {
                 let tau_prev = tau_prev.filter(|_| k > p.join_tick);
-                let d = c.step(t, plant.q(), plant.qd(), tau_prev);
+                let d = c.step(t, plant.q_measured(), plant.qd(), tau_prev);
                 if swapped {
                     acted = Some(d);
                 }
@@ -266,7 +268,13 @@ pub fn run_robot_probed(
             probe(t, &d);
             log.record(t, &d);
         }
-        ctl.step(t, plant.q(), plant.qd(), &mut tau[..n], &mut q_ref[..n]);
+        ctl.step(
+            t,
+            plant.q_measured(),
+            plant.qd(),
+            &mut tau[..n],
+            &mut q_ref[..n],
+        );
         if let Some(c) = comp.as_mut() {
             c.apply(&mut tau[..n]);
             for (j, &f) in c.comp().iter().enumerate() {
@@ -280,14 +288,14 @@ pub fn run_robot_probed(
             c.update(t, log.last());
         }
         for j in 0..n {
-            e[j] = q_ref[j] - plant.q()[j];
+            e[j] = q_ref[j] - plant.q_measured()[j];
             tau_peak[j] = tau_peak[j].max(tau[j].abs());
         }
         if cfg.trace {
             trace.t.push(t);
             for j in 0..n {
                 trace.e[j].push(e[j]);
-                trace.q[j].push(plant.q()[j]);
+                trace.q[j].push(plant.q_measured()[j]);
                 trace.qd[j].push(plant.qd()[j]);
                 trace.tau[j].push(tau[j]);
                 // What the drives delivered over the tick that ended here (0 before the first),
