@@ -121,7 +121,7 @@ pub fn run_out(
 }
 
 /// Where a payload from Zenoh goes in the stack.
-pub struct In<T: Debug + Wire + Stamped + iceoryx2::prelude::ZeroCopySend + 'static> {
+pub struct In<T: Wire + Stamped + bus::Sample> {
     publisher: bus::Pub<T>,
     waker: bus::Waker,
     /// Keep the producer's stamp (a mirrored state: its stamp is what an fdi's answer refers
@@ -132,7 +132,7 @@ pub struct In<T: Debug + Wire + Stamped + iceoryx2::prelude::ZeroCopySend + 'sta
     pub counts: Counts,
 }
 
-impl<T: Debug + Wire + Stamped + iceoryx2::prelude::ZeroCopySend + 'static> In<T> {
+impl<T: Wire + Stamped + bus::Sample> In<T> {
     pub fn open(
         bus: &Bus,
         channel: Channel,

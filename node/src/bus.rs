@@ -146,7 +146,7 @@ impl Bus {
         }
     }
 
-    fn service<T: Debug + ZeroCopySend + Copy + 'static>(
+    fn open_service<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: Topic,
     ) -> Result<PortFactoryPubSub<T>, BusError> {
@@ -196,11 +196,19 @@ impl Bus {
             })
     }
 
-    pub fn publisher<T: Debug + ZeroCopySend + Copy + 'static>(
+    pub fn publisher<T: Sample>(&self, topic: Topic) -> Result<Pub<T>, BusError> {
+        T::open_publisher(self, topic)
+    }
+
+    pub fn subscriber<T: Sample>(&self, topic: Topic) -> Result<Sub<T>, BusError> {
+        T::open_subscriber(self, topic)
+    }
+
+    fn open_publisher<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: Topic,
     ) -> Result<Pub<T>, BusError> {
-        let f = self.service::<T>(topic)?;
+        let f = self.open_service::<T>(topic)?;
         f.publisher_builder()
             .max_loaned_samples(2)
             .create()
@@ -211,11 +219,11 @@ impl Bus {
             })
     }
 
-    pub fn subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+    fn open_subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: Topic,
     ) -> Result<Sub<T>, BusError> {
-        let f = self.service::<T>(topic)?;
+        let f = self.open_service::<T>(topic)?;
         f.subscriber_builder()
             .buffer_size(topic.qos().buffer)
             .create()
@@ -250,25 +258,25 @@ impl Bus {
     }
 
     /// Subscribers currently connected to a topic (start-up checks only).
-    pub fn subscriber_count<T: Debug + ZeroCopySend + Copy + 'static>(
-        &self,
-        topic: Topic,
-    ) -> Result<usize, BusError> {
-        Ok(self
-            .service::<T>(topic)?
-            .dynamic_config()
-            .number_of_subscribers())
+    pub fn subscriber_count<T: Sample>(&self, topic: Topic) -> Result<usize, BusError> {
+        Ok(T::open_counts(self, topic)?.subscribers)
     }
 
     /// Publishers currently connected to a topic.
-    pub fn publisher_count<T: Debug + ZeroCopySend + Copy + 'static>(
+    pub fn publisher_count<T: Sample>(&self, topic: Topic) -> Result<usize, BusError> {
+        Ok(T::open_counts(self, topic)?.publishers)
+    }
+
+    fn open_counts<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: Topic,
-    ) -> Result<usize, BusError> {
-        Ok(self
-            .service::<T>(topic)?
-            .dynamic_config()
-            .number_of_publishers())
+    ) -> Result<PortCounts, BusError> {
+        let service = self.open_service::<T>(topic)?;
+        let c = service.dynamic_config();
+        Ok(PortCounts {
+            publishers: c.number_of_publishers(),
+            subscribers: c.number_of_subscribers(),
+        })
     }
 
     /// This process's own inbox.
@@ -513,7 +521,7 @@ impl Bus {
     ///
     /// Refuses to wake a round-trip inbox whose listener runs on the other wake-up backend: its
     /// notifications would reach nobody, and every tick would miss its torque.
-    pub fn outlet<T: Debug + ZeroCopySend + Copy + Stamped + 'static>(
+    pub fn outlet<T: Sample + Stamped>(
         &self,
         topic: Topic,
         inboxes: &[Inbox],
@@ -627,15 +635,52 @@ pub trait Stamped {
     fn header_mut(&mut self) -> &mut ipc_types::Header;
 }
 
-macro_rules! stamped {
+/// The sample types of the stack's topics, whose ports are opened by functions compiled once,
+/// in this crate. Opened through a generic function, each port would instantiate iceoryx2's
+/// service builder (its shared-memory set-up, the static config's serde) again in every crate
+/// that opens one, and again for that crate's unit tests: more than half of the controller
+/// library's generated code (`cargo llvm-lines`, docs/TESTING.md). Implemented for the samples
+/// of `ipc_types` only.
+pub trait Sample: Debug + ZeroCopySend + Copy + 'static {
+    #[doc(hidden)]
+    fn open_publisher(bus: &Bus, topic: Topic) -> Result<Pub<Self>, BusError>;
+    #[doc(hidden)]
+    fn open_subscriber(bus: &Bus, topic: Topic) -> Result<Sub<Self>, BusError>;
+    #[doc(hidden)]
+    fn open_counts(bus: &Bus, topic: Topic) -> Result<PortCounts, BusError>;
+}
+
+/// The ports connected to a topic's service.
+#[doc(hidden)]
+#[derive(Debug, Clone, Copy)]
+pub struct PortCounts {
+    pub publishers: usize,
+    pub subscribers: usize,
+}
+
+macro_rules! samples {
     ($($t:ty),*) => {$(
         impl Stamped for $t {
             fn header(&self) -> &ipc_types::Header { &self.header }
             fn header_mut(&mut self) -> &mut ipc_types::Header { &mut self.header }
         }
+        impl Sample for $t {
+            #[inline(never)]
+            fn open_publisher(bus: &Bus, topic: Topic) -> Result<Pub<Self>, BusError> {
+                bus.open_publisher::<Self>(topic)
+            }
+            #[inline(never)]
+            fn open_subscriber(bus: &Bus, topic: Topic) -> Result<Sub<Self>, BusError> {
+                bus.open_subscriber::<Self>(topic)
+            }
+            #[inline(never)]
+            fn open_counts(bus: &Bus, topic: Topic) -> Result<PortCounts, BusError> {
+                bus.open_counts::<Self>(topic)
+            }
+        }
     )*};
 }
-stamped!(
+samples!(
     ipc_types::StateSample,
     ipc_types::TorqueSample,
     ipc_types::FdiSample,

@@ -41,9 +41,7 @@ pub fn poll_until<E>(
 /// must not start without: a sample sent before them is lost to them). `also` is asked on
 /// every poll too, e.g. whether a child that should subscribe has died; its error ends the wait.
 /// A termination signal ends it quietly.
-pub fn wait_for_subscribers<
-    T: std::fmt::Debug + iceoryx2::prelude::ZeroCopySend + Copy + 'static,
->(
+pub fn wait_for_subscribers<T: crate::bus::Sample>(
     bus: &crate::bus::Bus,
     topic: ipc_types::services::Topic,
     n: usize,
