@@ -6,7 +6,7 @@ mod cli_v3;
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
 use fdi::anfis_file::AnfisFile;
-use fdi_lab::anfis_train::{self, Dataset, TrainOptions};
+use fdi_lab::anfis_train::{self, Dataset, RidgeToward, TrainOptions};
 use fdi_lab::bench_v2::{evaluate_v2, render_v2, EvalV2Config};
 use fdi_lab::dataset::{healthy_rows, par_map, simulate, write_csv, Row, Table};
 use fdi_lab::eval::{evaluate, parse_methods, render, EvalConfig};
@@ -260,6 +260,23 @@ struct FitArgs {
     /// quantile (at the input's quantiles) or kmeans (1-D k-means clusters).
     #[arg(long, default_value = "grid")]
     init: String,
+    /// λ of the consequents' least squares: auto (with --check: at every epoch the one of lowest
+    /// checking error of λ = s·tr(AᵀA)/P, s = 1e-8, 1e-7, …, 1e2; without: 1e-6, MATLAB's
+    /// anfis) or a fixed λ ≥ 0.
+    #[arg(long, default_value = "auto")]
+    ridge: String,
+    /// What the ridge pulls the consequents toward: linear (every rule the affine least-squares
+    /// fit; the default with --ridge auto and --check) or zero (MATLAB's anfis; the default
+    /// otherwise).
+    #[arg(long, value_parser = ["zero", "linear"])]
+    ridge_toward: Option<String>,
+    /// With --check: write the linear fit (as an ANFIS whose every rule has its affine
+    /// consequent) when it checks better than the ANFIS (yes), or the ANFIS anyway (no).
+    #[arg(long, value_parser = ["yes", "no"], default_value = "yes")]
+    fallback: String,
+    /// z-score the inputs inside the model (yes) or fit on the raw inputs as MATLAB's anfis (no).
+    #[arg(long, value_parser = ["yes", "no"], default_value = "yes")]
+    normalize: String,
     #[arg(long)]
     out: PathBuf,
 }
@@ -267,7 +284,7 @@ struct FitArgs {
 #[derive(Subcommand)]
 enum AnfisCmd {
     /// Train an ANFIS (grid partition, gbell MFs, hybrid learning) on CSV columns.
-    Fit(FitArgs),
+    Fit(Box<FitArgs>),
     /// Apply an ANFIS model to CSV data: RMSE if the target column is present, else predictions.
     Predict {
         #[arg(long)]
@@ -292,7 +309,7 @@ fn dispatch(cmd: Cmd) -> Result<()> {
         Cmd::Eval(a) => cmd_eval(a),
         Cmd::Dataset(a) => cmd_dataset(a),
         Cmd::Anfis { cmd } => match cmd {
-            AnfisCmd::Fit(a) => cmd_fit(a),
+            AnfisCmd::Fit(a) => cmd_fit(*a),
             AnfisCmd::Predict { model, data } => cmd_predict(model, data),
         },
     }
@@ -743,10 +760,36 @@ fn cmd_fit(a: FitArgs) -> Result<()> {
         .as_deref()
         .map(|p| read_dataset(p, &cols, &a.target, "--check"))
         .transpose()?;
+    let auto = a.ridge == "auto";
+    let ridge = if auto {
+        TrainOptions::default().ridge
+    } else {
+        match a.ridge.parse::<f64>() {
+            Ok(v) if v.is_finite() && v >= 0.0 => v,
+            _ => bail!(
+                "--ridge '{}' is neither auto nor a finite number ≥ 0",
+                a.ridge
+            ),
+        }
+    };
+    let select = auto && check.is_some();
+    let toward = match &a.ridge_toward {
+        Some(t) => RidgeToward::parse(t).map_err(anyhow::Error::msg)?,
+        None if select => RidgeToward::Linear,
+        None => RidgeToward::Zero,
+    };
     let opts = TrainOptions {
         mfs: a.mfs,
         epochs: a.epochs,
         init,
+        ridge,
+        ridge_grid: if select {
+            anfis_train::RIDGE_GRID.to_vec()
+        } else {
+            Vec::new()
+        },
+        ridge_toward: toward,
+        normalize: a.normalize == "yes",
         ..TrainOptions::default()
     };
     let start = Instant::now();
@@ -756,7 +799,7 @@ fn cmd_fit(a: FitArgs) -> Result<()> {
     let secs = start.elapsed().as_secs_f64();
     let epoch = report.chosen_epoch();
     let model = report.chosen_model(&trained).clone();
-    let train_rmse = report.epoch_rmse[epoch];
+    let mut train_rmse = report.epoch_rmse[epoch];
 
     println!("epoch  training RMSE  checking RMSE");
     for (e, tr) in report.epoch_rmse.iter().enumerate() {
@@ -765,7 +808,11 @@ fn cmd_fit(a: FitArgs) -> Result<()> {
             .get(e)
             .map_or_else(|| "-".to_string(), |c| format!("{c:.6e}"));
         let mark = if e == epoch { "  <- chosen" } else { "" };
-        println!("{:>5}  {tr:>13.6e}  {ck:>13}{mark}", e + 1);
+        let lambda = report
+            .ridge_scales
+            .get(e)
+            .map_or_else(String::new, |s| format!("  ridge s {s:.0e}"));
+        println!("{:>5}  {tr:>13.6e}  {ck:>13}{lambda}{mark}", e + 1);
     }
     let curve = |v: &[f64]| {
         let (imin, min) = v
@@ -792,7 +839,18 @@ fn cmd_fit(a: FitArgs) -> Result<()> {
     } else {
         "lowest training error"
     };
-    println!("chosen epoch {} ({rule})", epoch + 1);
+    println!(
+        "chosen epoch {} ({rule}); least squares: {}",
+        epoch + 1,
+        match (report.ridge_scales.get(epoch), report.ridges.get(epoch)) {
+            (Some(s), Some(l)) => format!(
+                "ridge λ = {s:.0e}·tr(AᵀA)/P = {l:.3e} toward {} (s of 1e-8 … 1e2 chosen on the \
+                 checking data)",
+                toward.name()
+            ),
+            _ => format!("ridge λ = {ridge:.1e} toward {}", toward.name()),
+        }
+    );
 
     // The affine baseline on the same data the choice was made on.
     let linear = anfis_train::LinearFit::fit(&d)?;
@@ -812,6 +870,30 @@ fn cmd_fit(a: FitArgs) -> Result<()> {
             ""
         }
     );
+
+    // With checking data the file gets whichever of the ANFIS and the linear fit checks better,
+    // so that what is written never checks worse than the baseline printed above.
+    let mut model = model;
+    if let (Some(c), true) = (&check, a.fallback == "yes") {
+        let (chosen, v) = anfis_train::against_linear(&model, &linear, c)?;
+        if v.linear_chosen {
+            train_rmse = anfis_train::rmse(&chosen, &d)?;
+            println!(
+                "written: the linear fit (every rule y = w·x + b): checking RMSE {:.6e} against \
+                 the ANFIS's {:.6e}, which is worse",
+                v.linear_rmse, v.anfis_rmse
+            );
+        } else {
+            println!(
+                "written: the ANFIS of epoch {}: checking RMSE {:.6e}, not worse than the linear \
+                 fit's {:.6e}",
+                epoch + 1,
+                v.anfis_rmse,
+                v.linear_rmse
+            );
+        }
+        model = chosen;
+    }
 
     let file = AnfisFile {
         inputs: cols,

@@ -175,6 +175,43 @@ fn write_noisy_csv(path: &Path, rows: usize, noise: f64, seed: u64) {
     std::fs::write(path, s).unwrap();
 }
 
+/// Rows of a two-link-like data set with the issue's shape: six correlated inputs τ1, τ2, q1,
+/// q2, q̇1, q̇2 along `runs` smooth trajectories of `rows` ticks each, and a target that is
+/// mostly affine in them (a next-step residual: a torque term, gravity cos q1, a small
+/// velocity product) plus noise. Deterministic for a seed.
+fn write_six_input_csv(path: &Path, runs: usize, rows: usize, seed: u64) {
+    let mut state = seed;
+    let mut next = || {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut s = String::from("tau1,tau2,q1,q2,qd1,qd2,y\n");
+    for _ in 0..runs {
+        let (a1, a2, w1, w2, p1, p2) = (
+            0.3 + 0.5 * next(),
+            0.3 + 0.6 * next(),
+            0.5 + 2.0 * next(),
+            0.5 + 2.0 * next(),
+            std::f64::consts::TAU * next(),
+            std::f64::consts::TAU * next(),
+        );
+        for k in 0..rows {
+            let t = k as f64 * 0.02;
+            let (q1, q2) = (a1 * (w1 * t + p1).sin(), a2 * (w2 * t + p2).sin());
+            let (qd1, qd2) = (a1 * w1 * (w1 * t + p1).cos(), a2 * w2 * (w2 * t + p2).cos());
+            let tau1 = 12.0 * q1.cos() + 3.0 * qd1 + 0.5 * (next() - 0.5);
+            let tau2 = 4.0 * (q1 + q2).cos() + 1.5 * qd2 + 0.5 * (next() - 0.5);
+            let y = 1e-3
+                * (tau1 - 0.6 * tau2 - 11.0 * q1.cos() + 0.4 * q2 - 0.2 * qd1 + 0.1 * qd1 * qd2)
+                + 2e-4 * (next() - 0.5);
+            s += &format!("{tau1},{tau2},{q1},{q2},{qd1},{qd2},{y}\n");
+        }
+    }
+    std::fs::write(path, s).unwrap();
+}
+
 /// The number after `key` in `text` (e.g. "chosen epoch 12" → 12).
 fn number_after(text: &str, key: &str) -> f64 {
     let rest = &text[text
@@ -191,8 +228,9 @@ fn number_after(text: &str, key: &str) -> f64 {
 fn anfis_fit_with_checking_data_keeps_the_lowest_checking_error_and_prints_the_linear_baseline() {
     let d = tmp("check");
     let (train, check, model) = (d.join("tr.csv"), d.join("ck.csv"), d.join("m.anfis"));
-    // 60 noisy rows for 16 rules: the training error falls every epoch, the checking error
-    // turns up (an overfit the linear fit does not suffer).
+    // 60 noisy rows for 16 rules: with MATLAB's least squares (a fixed λ = 1e-6 toward 0, and
+    // the ANFIS written whatever it checks), the training error falls every epoch, the checking
+    // error turns up (an overfit the linear fit does not suffer).
     write_noisy_csv(&train, 60, 0.3, 7);
     write_noisy_csv(&check, 300, 0.0, 8);
     let fit = |extra: &[&str]| {
@@ -224,6 +262,10 @@ fn anfis_fit_with_checking_data_keeps_the_lowest_checking_error_and_prints_the_l
         "4",
         "--epochs",
         "30",
+        "--ridge",
+        "1e-6",
+        "--fallback",
+        "no",
     ]);
     let chosen = number_after(&text, "chosen epoch ") as usize;
     // The chosen epoch is the one the checking curve's lowest value names, and it is not the
@@ -325,6 +367,24 @@ fn bad_checking_data_is_one_clear_line() {
         m.to_str().unwrap(),
     ]);
     assert_one_line_error(&out, "unknown MF initialisation 'fcm'");
+    for bad in ["abc", "nan", "inf"] {
+        let out = fdi(&[
+            "anfis",
+            "fit",
+            "--data",
+            train.to_str().unwrap(),
+            "--inputs",
+            "x1,x2",
+            "--target",
+            "y",
+            "--ridge",
+            bad,
+            "--out",
+            m.to_str().unwrap(),
+        ]);
+        assert_one_line_error(&out, "neither auto nor a finite number");
+    }
+    assert!(!m.exists(), "a model was written despite the errors");
     std::fs::remove_dir_all(&d).ok();
 }
 
@@ -541,5 +601,95 @@ fn dataset_exports_the_documented_columns() {
     ));
     // 76 healthy runs, ticks 200, 400, ... 4600 (t >= 1 s): 23 rows each.
     assert_eq!(text.lines().count(), 1 + 76 * 23);
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[test]
+fn anfis_fit_with_checking_data_never_writes_a_model_that_checks_worse_than_the_linear_fit() {
+    // Issue 25's situation in small: 6 inputs, 2 MFs each (64 rules, 448 consequents), 400
+    // training rows from 4 trajectories of a nearly affine target. MATLAB's least squares
+    // (λ = 1e-6 toward 0, the old and only behaviour) fits the training rows' noise and checks
+    // worse than the linear fit on 2 other trajectories; the model written with --check must
+    // not.
+    let d = tmp("six");
+    let (train, check, model) = (d.join("tr.csv"), d.join("ck.csv"), d.join("m.anfis"));
+    write_six_input_csv(&train, 4, 100, 11);
+    write_six_input_csv(&check, 2, 150, 12);
+    let fit = |extra: &[&str]| {
+        let mut a = vec![
+            "anfis",
+            "fit",
+            "--data",
+            train.to_str().unwrap(),
+            "--check",
+            check.to_str().unwrap(),
+            "--inputs",
+            "tau1,tau2,q1,q2,qd1,qd2",
+            "--target",
+            "y",
+            "--epochs",
+            "10",
+            "--out",
+            model.to_str().unwrap(),
+        ];
+        a.extend_from_slice(extra);
+        let out = fdi(&a);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let text = String::from_utf8_lossy(&out.stdout).into_owned();
+        let base = text
+            .lines()
+            .find(|l| l.starts_with("checking data, 300 rows"))
+            .unwrap_or_else(|| panic!("{text}"))
+            .to_string();
+        let lin = number_after(&base, "linear least squares (y = w·x + b) RMSE ");
+        let out = fdi(&[
+            "anfis",
+            "predict",
+            "--model",
+            model.to_str().unwrap(),
+            "--data",
+            check.to_str().unwrap(),
+        ]);
+        let written = number_after(&String::from_utf8_lossy(&out.stdout), "rmse ");
+        (text, lin, written)
+    };
+    for init in ["grid", "quantile", "kmeans"] {
+        // The default: the written model checks no worse than the linear fit, and says which
+        // it is with both RMSEs.
+        let (text, lin, written) = fit(&["--init", init]);
+        assert!(
+            written <= lin * (1.0 + 1e-9),
+            "{init}: {written} > {lin}\n{text}"
+        );
+        let line = text
+            .lines()
+            .find(|l| l.starts_with("written: "))
+            .unwrap_or_else(|| panic!("{text}"));
+        assert!(line.contains("checking RMSE"), "{line}");
+        // The old least squares alone: worse than the linear fit by far (measured 20×, 109×,
+        // 107× for grid, quantile, k-means).
+        let (text, lin_old, old) = fit(&["--init", init, "--ridge", "1e-6", "--fallback", "no"]);
+        assert_eq!(lin_old, lin);
+        assert!(old > 10.0 * lin, "{init}: {old} vs {lin}\n{text}");
+        assert!(text.contains("worse than the linear fit"), "{text}");
+        assert!(!text.contains("written: "), "{text}");
+        // With the fallback, that model gives way to the linear fit, which is then what the
+        // file holds: its checking RMSE is the printed baseline's.
+        let (text, _, fell_back) = fit(&["--init", init, "--ridge", "1e-6"]);
+        assert!(text.contains("written: the linear fit"), "{text}");
+        assert!(
+            (fell_back - lin).abs() <= 1e-6 * lin,
+            "{fell_back} vs {lin}"
+        );
+        // The ridge chosen on the checking data does a little better than either (measured
+        // 0.977, 0.990, 0.982 × the linear fit's 1.471e-4 for grid, quantile, k-means: the
+        // target's nonlinearity is small beside its noise).
+        assert!(written < 0.995 * lin, "{init}: {written} vs {lin}\n{text}");
+        assert!(written > 0.95 * lin, "{init}: {written} vs {lin}\n{text}");
+    }
     std::fs::remove_dir_all(&d).ok();
 }

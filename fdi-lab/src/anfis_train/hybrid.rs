@@ -201,6 +201,97 @@ impl Workspace {
         data: &Dataset,
         ridge: f64,
     ) -> Result<(), AnfisError> {
+        self.normal_equations(model, data)?;
+        let p = self.params();
+        for i in 0..p {
+            self.ata[(i, i)] += ridge;
+        }
+        let ata = std::mem::replace(&mut self.ata, DMatrix::zeros(0, 0));
+        // Cholesky reads only the lower triangle, which is all we filled.
+        let chol = Cholesky::new(ata).ok_or(AnfisError::Singular)?;
+        chol.solve_mut(&mut self.aty);
+        self.ata = chol.unpack_dirty();
+        if self.aty.iter().any(|v| !v.is_finite()) {
+            return Err(AnfisError::Singular);
+        }
+        model.consequents.copy_from_slice(self.aty.as_slice());
+        Ok(())
+    }
+
+    /// The consequents for each ridge of `grid`, λ = s·tr(AᵀA)/P (s relative to the mean
+    /// eigenvalue of AᵀA, so that one grid fits any row count and input scale), pulled toward
+    /// `prior` (θ₀; None: toward 0): (AᵀA + λI)θ = Aᵀy + λθ₀. The one of lowest RMSE on `check`
+    /// is left in `model.consequents`; returns its s, its λ and that RMSE. A λ whose system is not
+    /// positive definite is skipped, and only if every one is the epoch fails.
+    ///
+    /// AᵀA and Aᵀy are formed once (the row loop is most of an epoch's cost); each λ costs one
+    /// Cholesky of P×P and one pass over the checking rows.
+    pub(super) fn fit_consequents_on_check(
+        &mut self,
+        model: &mut Anfis,
+        data: &Dataset,
+        check: &Dataset,
+        grid: &[f64],
+        prior: Option<&[f64]>,
+    ) -> Result<(f64, f64, f64), AnfisError> {
+        self.normal_equations(model, data)?;
+        let p = self.params();
+        let mean_eig = (0..p).map(|i| self.ata[(i, i)]).sum::<f64>() / p as f64;
+        let mut best: Option<(f64, f64, f64, Vec<f64>)> = None;
+        for &s in grid {
+            let lambda = s * mean_eig;
+            let Some(theta) = self.solve(lambda, prior) else {
+                continue;
+            };
+            model.consequents.copy_from_slice(theta.as_slice());
+            let e = super::rmse(model, check)?;
+            if e.is_finite() && best.as_ref().is_none_or(|(_, _, b, _)| e < *b) {
+                best = Some((s, lambda, e, theta.as_slice().to_vec()));
+            }
+        }
+        let (s, lambda, e, theta) = best.ok_or(AnfisError::Singular)?;
+        model.consequents.copy_from_slice(&theta);
+        Ok((s, lambda, e))
+    }
+
+    /// The consequents for a fixed ridge `lambda` pulled toward `prior` (θ₀):
+    /// (AᵀA + λI)θ = Aᵀy + λθ₀.
+    pub(super) fn fit_consequents_toward(
+        &mut self,
+        model: &mut Anfis,
+        data: &Dataset,
+        lambda: f64,
+        prior: &[f64],
+    ) -> Result<(), AnfisError> {
+        self.normal_equations(model, data)?;
+        let theta = self
+            .solve(lambda, Some(prior))
+            .ok_or(AnfisError::Singular)?;
+        model.consequents.copy_from_slice(theta.as_slice());
+        Ok(())
+    }
+
+    /// (AᵀA + λI)⁻¹(Aᵀy + λθ₀) from the accumulated normal equations, which are left as they
+    /// are for the next λ; None when the system is not positive definite or the solution is
+    /// not finite.
+    fn solve(&self, lambda: f64, prior: Option<&[f64]>) -> Option<DVector<f64>> {
+        let mut a = self.ata.clone();
+        let mut rhs = self.aty.clone();
+        for i in 0..self.params() {
+            a[(i, i)] += lambda;
+        }
+        if let Some(t0) = prior {
+            for (r, t) in rhs.iter_mut().zip(t0) {
+                *r += lambda * t;
+            }
+        }
+        // Cholesky reads only the lower triangle, which is all `normal_equations` fills.
+        Cholesky::new(a)?.solve_mut(&mut rhs);
+        rhs.iter().all(|v| v.is_finite()).then_some(rhs)
+    }
+
+    /// AᵀA (lower triangle) and Aᵀy of the consequents' regressors over all rows of `data`.
+    fn normal_equations(&mut self, model: &Anfis, data: &Dataset) -> Result<(), AnfisError> {
         let p = self.params();
         let stride = self.n + 1;
         self.ata.fill(0.0);
@@ -231,18 +322,6 @@ impl Workspace {
         if filled > 0 {
             self.accumulate(filled);
         }
-        for i in 0..p {
-            self.ata[(i, i)] += ridge;
-        }
-        let ata = std::mem::replace(&mut self.ata, DMatrix::zeros(0, 0));
-        // Cholesky reads only the lower triangle, which is all we filled.
-        let chol = Cholesky::new(ata).ok_or(AnfisError::Singular)?;
-        chol.solve_mut(&mut self.aty);
-        self.ata = chol.unpack_dirty();
-        if self.aty.iter().any(|v| !v.is_finite()) {
-            return Err(AnfisError::Singular);
-        }
-        model.consequents.copy_from_slice(self.aty.as_slice());
         Ok(())
     }
 

@@ -7,9 +7,12 @@
 //! 3. premise step along the normalized gradient of E = Σ (y − o)², then the
 //!    step-size update from the error history.
 //!
+//! With checking data and a ridge grid ([`TrainOptions::ridge_grid`]), step 1 solves the least
+//! squares for every ridge of the grid and keeps the consequents of lowest checking error.
+//!
 //! The pieces: [`dataset`] (validated rows), [`init`] (the untrained models), [`linear`]
-//! (the affine baseline), [`hybrid`] (the least squares, the premise gradient and the
-//! step-size rule); this module runs the epochs.
+//! (the affine baseline and the ANFIS that is exactly it), [`hybrid`] (the least squares, the
+//! premise gradient and the step-size rule); this module runs the epochs.
 
 use serde::{Deserialize, Serialize};
 
@@ -22,11 +25,13 @@ pub mod linear;
 
 #[cfg(test)]
 mod tests;
+#[cfg(test)]
+mod tests_generalize;
 
 pub use dataset::{rmse, Dataset};
 pub use hybrid::{fit_consequents, step_size_change, StepChange};
 pub use init::{initial_model, initial_model_with, without_normalizer, Init};
-pub use linear::LinearFit;
+pub use linear::{against_linear, LinearFit, Verdict};
 
 use hybrid::{premise_step, Workspace};
 
@@ -60,7 +65,53 @@ pub struct TrainOptions {
     /// raw regressors and the premise step is taken in raw units); ignored by `train_from`.
     #[serde(default = "yes")]
     pub normalize: bool,
+    /// With checking data: the relative ridges s tried at every epoch, λ = s·tr(AᵀA)/P, the
+    /// consequents of lowest checking RMSE kept ([`RIDGE_GRID`] is `fdi anfis fit`'s). Empty:
+    /// `ridge` alone at every epoch (MATLAB's `anfis`). Ignored without checking data.
+    #[serde(default)]
+    pub ridge_grid: Vec<f64>,
+    /// What the ridge pulls the consequents toward.
+    #[serde(default)]
+    pub ridge_toward: RidgeToward,
 }
+
+/// The target of the ridge term λ‖θ − θ₀‖² in the consequents' least squares.
+#[derive(Serialize, Deserialize, Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum RidgeToward {
+    /// θ₀ = 0 (MATLAB's recursive least squares from θ = 0): a large λ shrinks every rule's
+    /// output toward 0, so a strong ridge costs bias.
+    #[default]
+    Zero,
+    /// θ₀ = the affine least-squares fit of the training data in every rule ([`LinearFit`]):
+    /// a large λ tends to that fit exactly (Σ w̄_r = 1), a small one to the free ANFIS, so the
+    /// ridge grid runs from the ANFIS to its linear baseline.
+    Linear,
+}
+
+impl RidgeToward {
+    pub const ALL: [RidgeToward; 2] = [RidgeToward::Zero, RidgeToward::Linear];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            RidgeToward::Zero => "zero",
+            RidgeToward::Linear => "linear",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Self, String> {
+        Self::ALL
+            .into_iter()
+            .find(|t| t.name() == s)
+            .ok_or_else(|| format!("unknown ridge target '{s}' (zero, linear)"))
+    }
+}
+
+/// The relative ridges `fdi anfis fit --check` tries at each epoch: decades from 1e-8 to 1e2
+/// of the mean eigenvalue of AᵀA, from practically unregularized to practically the prior.
+pub const RIDGE_GRID: [f64; 11] = [
+    1e-8, 1e-7, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2, 1e-1, 1e0, 1e1, 1e2,
+];
 
 fn yes() -> bool {
     true
@@ -78,6 +129,8 @@ impl Default for TrainOptions {
             error_goal: 0.0,
             init: Init::Grid,
             normalize: true,
+            ridge_grid: Vec::new(),
+            ridge_toward: RidgeToward::Zero,
         }
     }
 }
@@ -109,6 +162,12 @@ pub struct TrainReport {
     pub best_check_model: Option<Anfis>,
     /// Step size in force at each epoch.
     pub step_sizes: Vec<f64>,
+    /// λ of each epoch's least squares (the grid's choice with a ridge grid and checking data).
+    #[serde(default)]
+    pub ridges: Vec<f64>,
+    /// With a ridge grid and checking data, each epoch's chosen s of λ = s·tr(AᵀA)/P.
+    #[serde(default)]
+    pub ridge_scales: Vec<f64>,
     pub stop: StopReason,
 }
 
@@ -168,17 +227,35 @@ pub fn train_from(
         best_check_epoch: None,
         best_check_model: None,
         step_sizes: Vec::with_capacity(opts.epochs),
+        ridges: Vec::with_capacity(opts.epochs),
+        ridge_scales: Vec::new(),
         stop: StopReason::Epochs,
     };
     let mut best: Option<(f64, Anfis)> = None;
     let mut best_check = f64::INFINITY;
+    let select = check.filter(|_| !opts.ridge_grid.is_empty());
+    let prior = match opts.ridge_toward {
+        RidgeToward::Zero => None,
+        RidgeToward::Linear => Some(LinearFit::fit(data)?.as_consequents(&model)?),
+    };
 
     for epoch in 0..opts.epochs {
-        let evaluated = ws
-            .fit_consequents(&mut model, data, opts.ridge)
-            .and_then(|()| ws.error_and_gradient(&model, data, &mut grad));
-        let sse = match evaluated {
-            Ok(sse) if sse.is_finite() => sse,
+        let lse = match select {
+            Some(c) => ws
+                .fit_consequents_on_check(&mut model, data, c, &opts.ridge_grid, prior.as_deref())
+                .map(|(scale, lambda, _)| (Some(scale), lambda)),
+            None => match &prior {
+                Some(t0) => ws.fit_consequents_toward(&mut model, data, opts.ridge, t0),
+                None => ws.fit_consequents(&mut model, data, opts.ridge),
+            }
+            .map(|()| (None, opts.ridge)),
+        };
+        let evaluated = lse.and_then(|ridge| {
+            ws.error_and_gradient(&model, data, &mut grad)
+                .map(|sse| (ridge, sse))
+        });
+        let ((scale, lambda), sse) = match evaluated {
+            Ok((ridge, sse)) if sse.is_finite() => (ridge, sse),
             Ok(_) | Err(_) if best.is_some() => {
                 report.stop = StopReason::Diverged { epoch };
                 break;
@@ -189,6 +266,8 @@ pub fn train_from(
         let err = (sse / data.len() as f64).sqrt();
         report.epoch_rmse.push(err);
         report.step_sizes.push(ss);
+        report.ridges.push(lambda);
+        report.ridge_scales.extend(scale);
         if best.as_ref().is_none_or(|(b, _)| err < *b) {
             best = Some((err, model.clone()));
             report.best_epoch = epoch;
@@ -283,6 +362,9 @@ fn check_options(o: &TrainOptions) -> Result<(), AnfisError> {
     }
     if !(o.ridge.is_finite() && o.ridge >= 0.0) {
         return bad("ridge", o.ridge);
+    }
+    if let Some(&s) = o.ridge_grid.iter().find(|s| !(s.is_finite() && **s > 0.0)) {
+        return bad("ridge_grid", s);
     }
     if o.error_goal.is_nan() {
         return bad("error_goal", o.error_goal);

@@ -23,7 +23,7 @@ impl Rng {
     }
 }
 
-fn dataset(rows: usize, n: usize, seed: u64, f: impl Fn(&[f64]) -> f64) -> Dataset {
+pub(super) fn dataset(rows: usize, n: usize, seed: u64, f: impl Fn(&[f64]) -> f64) -> Dataset {
     let mut rng = Rng(seed);
     let inputs: Vec<f64> = (0..rows * n).map(|_| rng.range(-2.0, 3.0)).collect();
     let targets = inputs.chunks_exact(n).map(&f).collect();
@@ -221,7 +221,7 @@ fn lse_recovers_a_same_structure_sugeno_model() {
     assert!(rmse(&exact, &data).unwrap() < 1e-9);
 }
 
-fn grid(n: usize, lo: f64, hi: f64, f: impl Fn(f64, f64) -> f64) -> Dataset {
+pub(super) fn grid(n: usize, lo: f64, hi: f64, f: impl Fn(f64, f64) -> f64) -> Dataset {
     let mut rows = Vec::new();
     let mut y = Vec::new();
     for i in 0..n {
@@ -527,7 +527,7 @@ fn bad_data_is_an_error_not_a_panic() {
 /// 40 noisy rows of sin(x1) + x2/2 for 4 MFs per input (48 consequents): the premise steps
 /// keep lowering the training error while the model drifts away from the function between
 /// the rows.
-fn overfitting_case() -> (Dataset, Dataset) {
+pub(super) fn overfitting_case() -> (Dataset, Dataset) {
     let mut rng = Rng(0x1234);
     let f = |a: f64, b: f64| a.sin() + 0.5 * b;
     let mut draw = |n: usize, noise: f64| {
