@@ -352,6 +352,13 @@ fn rmse_of(errors: impl Iterator<Item = f64>) -> f64 {
 /// Trains one ANFIS; with checking data and `check_epochs`, the epoch of the lowest checking
 /// RMSE is kept (MATLAB `anfis` with chkData), else the lowest training RMSE's. Returns the
 /// model, its training RMSE and its checking RMSE (NaN without checking data).
+///
+/// With checking data and `linear_fallback`, the rule of `fdi anfis fit --check`: when the
+/// affine least-squares fit checks better than that epoch's ANFIS, the ANFIS whose every rule
+/// is that fit is kept instead ([`anfis::against_linear`]). The least squares stay MATLAB's
+/// (λ = 1e-6 toward 0, no ridge chosen on the checking data): the shipped models were trained
+/// so, and a ridge grid would change every one of them.
+#[allow(clippy::too_many_arguments)]
 fn train_one(
     name: &str,
     x: Vec<f64>,
@@ -359,6 +366,7 @@ fn train_one(
     check: Option<(Vec<f64>, Vec<f64>)>,
     epochs: usize,
     normalize: bool,
+    linear_fallback: bool,
     bar: &ProgressBar,
 ) -> Result<Fitted, TrainError> {
     let wrap = |source| TrainError::Anfis {
@@ -382,19 +390,33 @@ fn train_one(
     .map_err(wrap)?;
     bar.finish();
     let epoch = report.chosen_epoch();
-    let linear_check = match &check {
-        Some(c) => anfis::LinearFit::fit(&data)
-            .and_then(|l| l.rmse(c))
-            .map_err(wrap)?,
-        None => f64::NAN,
+    let linear = check
+        .as_ref()
+        .map(|_| anfis::LinearFit::fit(&data))
+        .transpose()
+        .map_err(wrap)?;
+    let linear_check = match (&linear, &check) {
+        (Some(l), Some(c)) => l.rmse(c).map_err(wrap)?,
+        _ => f64::NAN,
     };
-    Ok(Fitted {
+    let mut fitted = Fitted {
         model: report.chosen_model(&model).clone(),
         epoch,
         train_rmse: report.epoch_rmse[epoch],
         check_rmse: report.check_rmse.get(epoch).copied().unwrap_or(f64::NAN),
         linear_check_rmse: linear_check,
-    })
+        linear_fallback: false,
+    };
+    if let (Some(l), Some(c), true) = (&linear, &check, linear_fallback) {
+        let (chosen, v) = anfis::against_linear(&fitted.model, l, c).map_err(wrap)?;
+        if v.linear_chosen {
+            fitted.train_rmse = anfis::rmse(&chosen, &data).map_err(wrap)?;
+            fitted.check_rmse = v.linear_rmse;
+            fitted.model = chosen;
+            fitted.linear_fallback = true;
+        }
+    }
+    Ok(fitted)
 }
 
 /// One trained ANFIS and its scores.
@@ -406,6 +428,8 @@ struct Fitted {
     check_rmse: f64,
     /// The affine least-squares fit of the same inputs on the checking data (NaN without).
     linear_check_rmse: f64,
+    /// The ANFIS checked worse than that fit, and the model is the fit written as an ANFIS.
+    linear_fallback: bool,
 }
 
 /// A closed-loop run of the training (no FTC): its configuration, an id for its rows (the
@@ -813,6 +837,7 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
                 check,
                 cfg.estimator_epochs,
                 cfg.normalize_inputs,
+                true,
                 &est_bars[i],
             )
         },
@@ -849,6 +874,11 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
                 format!("estimator.{n}.heldout_linear_rmse"),
                 fitted.linear_check_rmse,
             );
+        }
+        // Only when it fires, so that a model it leaves alone keeps its bytes.
+        if fitted.linear_fallback {
+            meta.metrics
+                .insert(format!("estimator.{n}.linear_fallback"), 1.0);
         }
         estimators.push(e);
     }
@@ -1001,6 +1031,9 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
                 check,
                 cfg.approximator_epochs,
                 cfg.normalize_inputs,
+                // The paper's approximators stay as the paper describes them, even where a
+                // plane checks better (its f1 on the realistic plant, docs/FDI.md).
+                v != Variant::Paper,
                 &ap_bars[i],
             )
             .map(|f| (f, domain))
@@ -1023,6 +1056,9 @@ pub fn train_plan(cfg: &TrainConfig, plan: &RunPlan) -> Result<Trained, TrainErr
                 .insert(format!("{key}.check_linear_rmse"), f.linear_check_rmse);
             meta.data_rows
                 .insert(format!("{key}.check"), check_rows.len() as u64);
+        }
+        if f.linear_fallback {
+            meta.metrics.insert(format!("{key}.linear_fallback"), 1.0);
         }
         fitted.push((f.model, domain));
     }
@@ -1414,6 +1450,41 @@ mod tests {
             RunPlan::v2(&cfg, "lab"),
             Err(TrainError::Config(_))
         ));
+    }
+
+    #[test]
+    fn the_linear_fallback_leaves_every_shipped_anfis_alone() {
+        // The fallback keeps an ANFIS that checks no worse than its linear fit, so it cannot
+        // change a model whose every fallback-eligible ANFIS beats the fit on its checking data:
+        // realistic.fdim's own recorded figures say so (manfis-paper's f1 is the documented
+        // exception the rule skips), and default.fdim had no checking data (paper protocol).
+        let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../fdi/models");
+        let realistic = ModelFile::load(&dir.join("realistic.fdim")).unwrap();
+        let m = &realistic.meta.metrics;
+        let mut compared = 0;
+        for o in ["q1", "q2", "qd1", "qd2"] {
+            let (a, l) = (
+                m[&format!("estimator.{o}.heldout_rmse")],
+                m[&format!("estimator.{o}.heldout_linear_rmse")],
+            );
+            assert!(a < 0.95 * l, "estimator {o}: {a} vs the linear fit's {l}");
+            compared += 1;
+        }
+        for j in [1, 2] {
+            let key = format!("approximator.manfis.f{j}");
+            let (a, l) = (
+                m[&format!("{key}.check_rmse")],
+                m[&format!("{key}.check_linear_rmse")],
+            );
+            assert!(a < 0.95 * l, "{key}: {a} vs the linear fit's {l}");
+            compared += 1;
+        }
+        assert_eq!(compared, 6);
+        let paper = "approximator.manfis-paper.f1";
+        assert!(m[&format!("{paper}.check_rmse")] > m[&format!("{paper}.check_linear_rmse")]);
+        assert!(!m.keys().any(|k| k.ends_with("linear_fallback")));
+        let default = ModelFile::load(&dir.join("default.fdim")).unwrap();
+        assert!(!default.meta.metrics.keys().any(|k| k.contains("check")));
     }
 
     #[test]
