@@ -22,6 +22,7 @@ pub mod momentum;
 pub mod observer;
 pub mod process;
 pub mod robot_contact;
+pub mod robot_friction;
 pub mod robot_model_file;
 pub mod robot_momentum;
 pub mod robot_observer;

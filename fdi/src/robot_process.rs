@@ -88,6 +88,8 @@ pub fn from_sample(s: &FdiSampleV3) -> RobotDiagnosis {
         // does (no alarm, nothing isolated), not named.
         contact_s: None,
         contact_force: [0.0; 3],
+        // Nor for the friction estimate: it is the fdi's own state, already out of `r`.
+        friction_delta: [[0.0; 2]; MAX_JOINTS],
     }
 }
 
