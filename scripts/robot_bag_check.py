@@ -1,8 +1,8 @@
 #!/usr/bin/env python3
 """Read an n-joint run's ROS 2 bag (`supervisor robot sim --record FILE.mcap`) with the `rosbags`
 package, an independent reader, and print what it found as one JSON object: per topic the
-message count and type, the joint names, and the first and last messages' values (repr, so
-that a caller can compare them bit for bit).
+message count and type, the joint names, the first and last messages' values (repr, so
+that a caller can compare them bit for bit), and the ground truth's messages (`truth`).
 
     pip install rosbags==0.11.9
     python3 scripts/robot_bag_check.py run.mcap
@@ -37,6 +37,10 @@ def main() -> int:
                     "velocity": [repr(float(v)) for v in msg.velocity],
                     "effort": [repr(float(v)) for v in msg.effort],
                 }
+            elif conn.msgtype == "std_msgs/msg/String":
+                # The ground truth (/ftc/faults): one JSON object per message.
+                row = {"stamp_ns": stamp, "data": json.loads(msg.data)}
+                out.setdefault("truth", []).append(row)
             else:
                 row = {
                     "stamp_ns": stamp,

@@ -9,5 +9,7 @@ pub mod metrics;
 pub mod plots;
 pub mod record;
 pub mod robot_bag;
+pub mod robot_bag_read;
+pub mod robot_bag_truth;
 pub mod robot_plot;
 pub mod ros2;

@@ -9,6 +9,7 @@
 //!
 //! Stamps are the run's simulated time (ns from 0), not wall time: the run is not in real time.
 
+use crate::robot_bag_truth::{GroundTruth, TruthEvent, TRUTH_TOPIC};
 use crate::ros2;
 use anyhow::{Context, Result};
 use sim::robot_loop::RobotTrace;
@@ -18,6 +19,18 @@ use std::path::Path;
 
 /// Writes `trace` to `path`; returns the messages written per topic.
 pub fn write_robot_bag(path: &Path, joint_names: &[String], trace: &RobotTrace) -> Result<u64> {
+    write_robot_bag_with(path, joint_names, trace, None)
+}
+
+/// [`write_robot_bag`] with the run's ground truth on [`TRUTH_TOPIC`] (docs/INTERFACES.md): its
+/// `recording` message with the first tick, each event at its onset (log time) before the first
+/// tick at or after it, an event after the last tick after it.
+pub fn write_robot_bag_with(
+    path: &Path,
+    joint_names: &[String],
+    trace: &RobotTrace,
+    truth: Option<&GroundTruth>,
+) -> Result<u64> {
     let n = joint_names.len();
     if trace.q.len() != n || trace.tau.len() != n {
         anyhow::bail!(
@@ -44,6 +57,40 @@ pub fn write_robot_bag(path: &Path, joint_names: &[String], trace: &RobotTrace) 
         ros2::FLOAT64_MULTI_ARRAY_MSGDEF.as_bytes(),
     )?;
     let ec = w.add_channel(ec, ros2::EFFORT_COMMAND, "cdr", &meta)?;
+    let gt = match truth {
+        Some(_) => {
+            let s = w.add_schema(ros2::STRING_TYPE, "ros2msg", ros2::STRING_MSGDEF.as_bytes())?;
+            Some(w.add_channel(s, TRUTH_TOPIC, "cdr", &meta)?)
+        }
+        None => None,
+    };
+    // The truth's messages in the order they are written: the header first.
+    let mut pending = truth
+        .map(|g| std::iter::once(g.header()).chain(g.events.iter().cloned()))
+        .into_iter()
+        .flatten()
+        .peekable();
+    let mut gt_seq = 0u32;
+    // A time in s as log time (ns); a negative one at 0.
+    let ns = |t: f64| (t.max(0.0) * 1e9).round() as u64;
+    let mut floor: Option<u64> = None;
+    let mut write_truth =
+        |w: &mut ::mcap::Writer<BufWriter<std::fs::File>>, e: &TruthEvent, at: u64| -> Result<()> {
+            let Some(ch) = gt else { return Ok(()) };
+            let mut buf = Vec::new();
+            ros2::encode_string(&serde_json::to_string(e)?, &mut buf)?;
+            w.write_to_known_channel(
+                &::mcap::records::MessageHeader {
+                    channel_id: ch,
+                    sequence: gt_seq,
+                    log_time: at,
+                    publish_time: at,
+                },
+                &buf,
+            )?;
+            gt_seq += 1;
+            Ok(())
+        };
     let names: Vec<&str> = joint_names.iter().map(|s| s.as_str()).collect();
     let (mut q, mut qd, mut eff, mut tau) =
         (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
@@ -56,6 +103,20 @@ pub fn write_robot_bag(path: &Path, joint_names: &[String], trace: &RobotTrace) 
             tau[j] = trace.tau[j][k];
         }
         let stamp = (t * 1e9).round() as u64;
+        // The header goes with the first tick; an event before the first tick at its onset.
+        while let Some(e) =
+            pending.next_if(|e| matches!(e, TruthEvent::Recording { .. }) || e.t_s() <= *t)
+        {
+            // At its onset, but never before a tick already written: the file stays in log
+            // time order.
+            let at = if matches!(e, TruthEvent::Recording { .. }) {
+                stamp
+            } else {
+                floor.unwrap_or(stamp).max(ns(e.t_s()))
+            };
+            write_truth(&mut w, &e, at)?;
+        }
+        floor = Some(stamp);
         let header = |channel_id, sequence| ::mcap::records::MessageHeader {
             channel_id,
             sequence,
@@ -66,6 +127,9 @@ pub fn write_robot_bag(path: &Path, joint_names: &[String], trace: &RobotTrace) 
         w.write_to_known_channel(&header(js, k as u32), &buf)?;
         ros2::encode_effort_command_of(&tau, &mut buf)?;
         w.write_to_known_channel(&header(ec, k as u32), &buf)?;
+    }
+    for e in pending {
+        write_truth(&mut w, &e, floor.unwrap_or(0).max(ns(e.t_s())))?;
     }
     w.finish()?;
     Ok(trace.t.len() as u64)

@@ -22,6 +22,9 @@ pub const JOINT_STATES: &str = "/joint_states";
 pub const EFFORT_COMMAND: &str = "/effort_command";
 pub const JOINT_STATE_TYPE: &str = "sensor_msgs/msg/JointState";
 pub const FLOAT64_MULTI_ARRAY_TYPE: &str = "std_msgs/msg/Float64MultiArray";
+pub const STRING_TYPE: &str = "std_msgs/msg/String";
+/// `std_msgs/msg/String`: one field, no dependencies.
+pub const STRING_MSGDEF: &str = "string data\n";
 /// The stack's joint names, in the order of its joint arrays.
 pub const JOINT_NAMES: [&str; 2] = ["joint1", "joint2"];
 pub const FRAME_ID: &str = "base_link";
@@ -252,6 +255,21 @@ pub fn encode_effort_command_of(tau: &[f64], buf: &mut Vec<u8>) -> Result<(), Ro
     )
 }
 
+#[derive(Serialize, Deserialize)]
+struct StringMsg<T> {
+    data: T,
+}
+
+/// A `std_msgs/msg/String` body, into `buf` (cleared first).
+pub fn encode_string(data: &str, buf: &mut Vec<u8>) -> Result<(), Ros2Error> {
+    encode(&StringMsg { data }, buf)
+}
+
+/// The `data` of a `std_msgs/msg/String` body.
+pub fn decode_string(data: &[u8]) -> Result<String, Ros2Error> {
+    decode::<StringMsg<String>>(data).map(|m| m.data)
+}
+
 pub fn decode_joint_state(data: &[u8]) -> Result<JointState, Ros2Error> {
     decode(data)
 }
@@ -302,5 +320,10 @@ mod tests {
         // A truncated body is an error, never a panic.
         buf[1] = 1;
         assert!(decode_float64_multi_array(&buf[..buf.len() - 3]).is_err());
+        // A String as rmw writes it: the length counts the terminating NUL.
+        encode_string("{\"kind\":\"fault\"}", &mut buf).unwrap();
+        assert_eq!(&buf[4..8], &17u32.to_le_bytes());
+        assert_eq!(buf.last(), Some(&0));
+        assert_eq!(decode_string(&buf).unwrap(), "{\"kind\":\"fault\"}");
     }
 }

@@ -71,22 +71,14 @@ pub struct ReplayArgs {
     pub out: PathBuf,
 }
 
-/// What the bag holds, in the URDF's joint order.
-pub struct Bag {
-    pub rate_hz: f64,
-    pub q: Vec<[f64; MAX_JOINTS]>,
-    pub qd: Vec<[f64; MAX_JOINTS]>,
-    pub tau: Vec<[f64; MAX_JOINTS]>,
-}
+pub use report::robot_bag_read::Bag;
 
-/// A real log's stamps jitter; a sample more than this far off its period is a gap.
-const PERIOD_TOLERANCE: f64 = 0.25;
 /// How long the fdi may take over one tick before the replay calls it dead.
 const FDI_TIMEOUT: Duration = Duration::from_secs(10);
 
 /// Reads `path`'s joint states and commands for the joints `names` (the URDF's chain) and
-/// derives the rate from the stamps. Refuses, naming the problem, what would make a replay
-/// wrong: a missing joint, a command of another length, a gap, a rate the stack does not run.
+/// derives the rate from the stamps (`report::robot_bag_read::to_bag`, which `fdi eval
+/// --recordings` shares). A torn file is refused here: a replay's report has no place to say so.
 pub fn read_bag(
     path: &Path,
     js_topic: &str,
@@ -94,131 +86,7 @@ pub fn read_bag(
     names: &[String],
 ) -> anyhow::Result<Bag> {
     let (stamps, states, commands) = report::robot_bag::read_topics(path, js_topic, ec_topic)?;
-    let n = names.len();
-    let Some(first) = states.first() else {
-        bail!(
-            "{}: no {js_topic} messages (sensor_msgs/msg/JointState)",
-            path.display()
-        );
-    };
-    if states.len() < 2 {
-        bail!(
-            "{}: one {js_topic} message; a replay needs at least two",
-            path.display()
-        );
-    }
-    // A driver that leaves the names empty publishes in its own order: accepted only when the
-    // count says it can be nothing else.
-    let index: Vec<usize> = if first.name.is_empty() && first.position.len() == n {
-        (0..n).collect()
-    } else {
-        names
-            .iter()
-            .map(|want| {
-                first.name.iter().position(|h| h == want).with_context(|| {
-                    format!(
-                        "{}: {js_topic} has no joint named '{want}' (it has: {}); the robot's \
-                         chain is {}",
-                        path.display(),
-                        first.name.join(", "),
-                        names.join(", ")
-                    )
-                })
-            })
-            .collect::<anyhow::Result<_>>()?
-    };
-    // Header stamps are the sensor's time; a bag without them falls back to the log time.
-    let t: Vec<u64> = if states.iter().all(|s| s.header.stamp.ns() == 0) {
-        stamps
-    } else {
-        states.iter().map(|s| s.header.stamp.ns()).collect()
-    };
-    // The mean of the periods near the median: a driver's stamps jitter around the period (the
-    // median itself can sit a jitter away from it, the mean of them all does not) and a gap,
-    // refused below, must not bias it.
-    let periods: Vec<f64> = t.windows(2).map(|w| w[1] as f64 - w[0] as f64).collect();
-    let mut sorted = periods.clone();
-    sorted.sort_unstable_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
-    let near: Vec<f64> = periods
-        .iter()
-        .copied()
-        .filter(|p| (p - median).abs() <= PERIOD_TOLERANCE * median)
-        .collect();
-    let period = near.iter().sum::<f64>() / near.len().max(1) as f64;
-    if period.is_nan() || period <= 0.0 {
-        bail!("{}: the {js_topic} stamps do not advance", path.display());
-    }
-    let t0 = t[0];
-    let rate_hz = (1e9 / period).round();
-    for (k, w) in t.windows(2).enumerate() {
-        let p = w[1] as f64 - w[0] as f64;
-        if (p - period).abs() > PERIOD_TOLERANCE * period {
-            bail!(
-                "{}: {js_topic} message {} (at {:.4} s) comes {:.3} ms after the one before, \
-                 against a period of {:.3} ms ({rate_hz} Hz): the replay needs one sample per \
-                 period (a dropped sample or a pause in the log)",
-                path.display(),
-                k + 1,
-                (w[1] - t0) as f64 / 1e9,
-                p / 1e6,
-                period / 1e6
-            );
-        }
-    }
-    if commands.len() + 1 < states.len() {
-        bail!(
-            "{}: {} {ec_topic} messages for {} joint states: each state but the last needs its \
-             command",
-            path.display(),
-            commands.len(),
-            states.len()
-        );
-    }
-    let mut bag = Bag {
-        rate_hz,
-        q: Vec::with_capacity(states.len()),
-        qd: Vec::with_capacity(states.len()),
-        tau: Vec::with_capacity(states.len()),
-    };
-    for (k, s) in states.iter().enumerate() {
-        if s.name != first.name || s.position.len() != first.position.len() {
-            bail!(
-                "{}: {js_topic} message {k} names other joints than the first",
-                path.display()
-            );
-        }
-        if s.velocity.len() != s.position.len() {
-            bail!(
-                "{}: {js_topic} message {k} has {} velocities for {} positions: the observer \
-                 needs both",
-                path.display(),
-                s.velocity.len(),
-                s.position.len()
-            );
-        }
-        let (mut q, mut qd) = ([0.0; MAX_JOINTS], [0.0; MAX_JOINTS]);
-        for (j, &i) in index.iter().enumerate() {
-            q[j] = s.position[i];
-            qd[j] = s.velocity[i];
-        }
-        bag.q.push(q);
-        bag.qd.push(qd);
-    }
-    for (k, c) in commands.iter().take(states.len()).enumerate() {
-        if c.data.len() != n {
-            bail!(
-                "{}: {ec_topic} message {k} has {} values for the {n} joints {}",
-                path.display(),
-                c.data.len(),
-                names.join(", ")
-            );
-        }
-        let mut tau = [0.0; MAX_JOINTS];
-        tau[..n].copy_from_slice(&c.data);
-        bag.tau.push(tau);
-    }
-    Ok(bag)
+    report::robot_bag_read::to_bag(path, js_topic, ec_topic, names, stamps, &states, &commands)
 }
 
 /// State k of the bag as the plant would have published it.
@@ -227,7 +95,7 @@ fn state_of(bag: &Bag, n: usize, k: usize) -> StateSampleV3 {
         header: header_v3(k as u64),
         joints: n as u64,
         rate_hz: bag.rate_hz,
-        t: k as f64 * (1.0 / bag.rate_hz),
+        t: bag.t(k),
         q: bag.q[k],
         qd: bag.qd[k],
         torque_tick_prev: u64::MAX,

@@ -648,10 +648,15 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         .iter()
         .map(|j| j.name.clone())
         .collect();
-    report::robot_bag::write_robot_bag(
+    report::robot_bag::write_robot_bag_with(
         &a.out.join("recording.mcap"),
         &names,
         &crate::robot_record::trace_of(n, &states, &torques),
+        Some(&report::robot_bag_truth::GroundTruth::of_run(
+            setup.robot.name(),
+            &names,
+            &setup.cfg,
+        )),
     )?;
     print!("{}", render(&setup, &r));
     if let (Some(d), Some(note), Some(_)) = (&diagnosis, &fitted, &setup.cfg.fdi) {

@@ -124,7 +124,9 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
     }
     if let (Some(path), Some(trace)) = (&a.record, &r.trace) {
         let names: Vec<String> = robot.joints().iter().map(|j| j.name.clone()).collect();
-        let n = report::robot_bag::write_robot_bag(path, &names, trace)?;
+        // The ground truth goes with it: `fdi eval --recordings` scores a diagnosis on it.
+        let truth = report::robot_bag_truth::GroundTruth::of_run(robot.name(), &names, &cfg);
+        let n = report::robot_bag::write_robot_bag_with(path, &names, trace, Some(&truth))?;
         println!(
             "recording: {} ({n} joint states, a ROS 2 bag)",
             path.display()
