@@ -3,7 +3,8 @@
 //! data ([`dataset`]), training the shipped model ([`training`]) and evaluating methods and FTC
 //! rules on the protocol ([`eval`]); protocol v2 ([`protocol_v2`]: disjoint splits, hours of
 //! healthy operation, four fault families in α bins), its evaluation ([`bench_v2`]) and figures
-//! ([`eval_plots`]), with the statistics both report ([`stats`]).
+//! ([`eval_plots`]), with the statistics both report ([`stats`]); the n-joint diagnosis scored
+//! over a directory of recorded ROS 2 bags against the ground truth they carry ([`recordings`]).
 
 pub mod anfis_train;
 pub mod bench_v2;
@@ -15,5 +16,6 @@ pub mod ftc_bench;
 pub mod oracle;
 pub mod protocol;
 pub mod protocol_v2;
+pub mod recordings;
 pub mod stats;
 pub mod training;

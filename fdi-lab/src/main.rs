@@ -2,6 +2,7 @@
 //! MATLAB-style `anfis fit` / `anfis predict` on CSV files. `fdi train …` forwards here.
 
 mod cli_v3;
+mod recordings_cli;
 
 use anyhow::{bail, Context, Result};
 use clap::{Args, Parser, Subcommand};
@@ -37,7 +38,7 @@ enum Cmd {
     Train(TrainArgs),
     /// Evaluate on a protocol's test split (writes DIR/eval.json, DIR/eval.txt and
     /// DIR/cases.json; v2 also the figures).
-    Eval(EvalArgs),
+    Eval(Box<EvalArgs>),
     /// Export the estimators' training data as CSV.
     Dataset(DatasetArgs),
     /// Fit or apply a single ANFIS on CSV data (like MATLAB's anfis / evalfis).
@@ -149,9 +150,46 @@ struct TrainArgs {
 
 #[derive(Args)]
 struct EvalArgs {
-    /// Output directory.
-    #[arg(long)]
+    /// Output directory (with --recordings default out/eval-recordings).
+    #[arg(
+        long,
+        // Derive makes a field without a default required; --recordings gives it one.
+        required = false,
+        required_unless_present = "recordings",
+        default_value_if(
+            "recordings",
+            clap::builder::ArgPredicate::IsPresent,
+            "out/eval-recordings"
+        )
+    )]
     out: PathBuf,
+    /// Score the n-joint diagnosis over every ROS 2 bag (.mcap) in DIR and below, against the
+    /// ground truth each carries (docs/ROBOTS.md, "Scoring a directory of recordings"); the
+    /// model is --model or the fdi-model.json beside each bag.
+    #[arg(long, value_name = "DIR")]
+    recordings: Option<PathBuf>,
+    /// --recordings: the robot (a shipped name; default: the diagnosis model's).
+    #[arg(
+        long,
+        value_name = "NAME",
+        conflicts_with = "urdf",
+        requires = "recordings"
+    )]
+    robot: Option<String>,
+    /// --recordings: the robot's URDF file.
+    #[arg(long, value_name = "FILE", requires = "recordings")]
+    urdf: Option<PathBuf>,
+    /// --recordings: seconds after the onset past which an undetected or unisolated case counts
+    /// as missed (default 2).
+    #[arg(long, value_name = "S", requires = "recordings")]
+    miss_after: Option<f64>,
+    /// --recordings: topic of the sensor_msgs/msg/JointState stream (default /joint_states).
+    #[arg(long, value_name = "TOPIC", requires = "recordings")]
+    joint_states: Option<String>,
+    /// --recordings: topic of the std_msgs/msg/Float64MultiArray commands (default
+    /// /effort_command).
+    #[arg(long, value_name = "TOPIC", requires = "recordings")]
+    effort_command: Option<String>,
     /// paper: the paper's protocol (146 trajectories, faults at 24 s, ideal plant); v2: disjoint
     /// splits, 10 h of healthy runs, four fault families with α in bins (docs/FDI.md); v3: the
     /// FTC benchmark under misdiagnosis, raw and guarded rules against the oracle (docs/FTC.md).
@@ -306,7 +344,7 @@ fn main() {
 fn dispatch(cmd: Cmd) -> Result<()> {
     match cmd {
         Cmd::Train(a) => cmd_train(a),
-        Cmd::Eval(a) => cmd_eval(a),
+        Cmd::Eval(a) => cmd_eval(*a),
         Cmd::Dataset(a) => cmd_dataset(a),
         Cmd::Anfis { cmd } => match cmd {
             AnfisCmd::Fit(a) => cmd_fit(*a),
@@ -531,6 +569,9 @@ fn parse_rules(s: &str) -> Result<Vec<FtcRule>> {
 }
 
 fn cmd_eval(a: EvalArgs) -> Result<()> {
+    if let Some(dir) = a.recordings.clone() {
+        return cmd_eval_recordings(a, dir);
+    }
     if a.protocol == "v2" {
         return cmd_eval_v2(a);
     }
@@ -606,6 +647,43 @@ fn cmd_eval(a: EvalArgs) -> Result<()> {
 }
 
 /// The model an eval runs (`--model`, or the built-in one) with its name, and the created --out.
+fn cmd_eval_recordings(a: EvalArgs, dir: PathBuf) -> Result<()> {
+    for (name, given) in [
+        ("--seed", a.seed.is_some()),
+        ("--alphas", a.alphas.is_some()),
+        ("--gains", a.gains.is_some()),
+        ("--paper-literal", a.paper_literal),
+        ("--min-amplitude", a.min_amplitude.is_some()),
+        ("--profile", a.profile.is_some()),
+        ("--split", a.split.is_some()),
+        ("--ftc-ramp", a.ftc_ramp.is_some()),
+        ("--ftc-period", a.ftc_period.is_some()),
+        ("--hours", a.hours.is_some()),
+        ("--per-bin", a.per_bin.is_some()),
+        ("--ftc", a.ftc.is_some()),
+        ("--guard", a.guard.is_some()),
+        ("--protocol", a.protocol != "paper"),
+    ] {
+        if given {
+            bail!("{name} belongs to the simulated protocols, not to --recordings (which scores the bags as recorded)");
+        }
+    }
+    let d = fdi_lab::recordings::RecordingsConfig::default();
+    recordings_cli::cmd_eval_recordings(recordings_cli::RecordingsArgs {
+        dir,
+        robot: a.robot,
+        urdf: a.urdf,
+        model: a.model,
+        method: a.method,
+        out: a.out,
+        cfg: fdi_lab::recordings::RecordingsConfig {
+            joint_states: a.joint_states.unwrap_or(d.joint_states),
+            effort_command: a.effort_command.unwrap_or(d.effort_command),
+            miss_after_s: a.miss_after.unwrap_or(d.miss_after_s),
+        },
+    })
+}
+
 fn eval_inputs(a: &EvalArgs) -> Result<(fdi::model_file::ModelFile, String)> {
     let model = fdi::methods::load_model(a.model.as_deref())?;
     let name = a
