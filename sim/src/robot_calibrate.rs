@@ -58,6 +58,8 @@ pub fn calibrate_observer_on(
         let mut c = cfg.clone();
         c.plant.faults.clear();
         c.plant.payload = None;
+        // Nor any nuisance: the bands are the healthy arm's, as it was identified.
+        c.plant.nuisance = Default::default();
         c.plant.uncertainty_seed = seed;
         c.fdi = Some(uncal.clone());
         c.comp = None;

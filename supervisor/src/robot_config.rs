@@ -342,6 +342,9 @@ pub fn run_args(file: Option<&RobotFile>, cli: &Overrides) -> anyhow::Result<Run
         comp,
         guard,
         payload_max: 0.0,
+        // Nuisances and the diagnosis's answers to them are command-line options of `robot
+        // run` only: a config describes the arm and its faults.
+        nz: Default::default(),
         fdi_command: None,
         no_plots: cli.no_plots,
         live: cli.live.clone(),

@@ -102,6 +102,8 @@ pub struct RunArgs {
     /// Restarts of a dead fdi over the run (0: a dead fdi ends the run).
     #[arg(long, value_name = "N", default_value_t = 50)]
     pub fdi_restarts: u32,
+    #[command(flatten)]
+    pub nz: crate::robot_setup::NuisanceArgs,
 }
 
 /// Idle wake of the supervisor's wait: how soon it notices a child that died.
@@ -124,7 +126,9 @@ impl Drop for Children {
 pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     ipc_types::services::validate_namespace(&a.namespace).map_err(anyhow::Error::msg)?;
     let mut setup = a.lp.resolve()?;
+    let nuisance = a.nz.nuisances(&setup.robot)?;
     let fitted = diagnosis_setup(a, &mut setup)?;
+    setup.cfg.plant.nuisance = nuisance;
     let with_fdi = setup.cfg.fdi.is_some() || a.fdi_command.is_some();
     let Setup {
         robot, cfg, home, ..
@@ -253,6 +257,7 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
     if let Some(p) = &cfg.plant.payload {
         pl.push(format!("--payload={}", p.to_arg()));
     }
+    pl.extend(crate::robot_setup::nuisance_args(&cfg.plant.nuisance));
     if lockstep {
         pl.push("--await-ack".into());
     }
@@ -710,10 +715,13 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
 /// would run with). Returns what the bands were fitted on.
 fn diagnosis_setup(a: &RunArgs, setup: &mut Setup) -> anyhow::Result<Option<String>> {
     if a.fdi_command.is_some() {
+        if a.nz.diagnosis_options() {
+            bail!("--contact-max and --friction-adapt set the shipped diagnosis; --fdi-command runs your own");
+        }
         setup.cfg.comp = crate::robot_setup::comp_config(a.comp, a.guard)?;
         return Ok(Some("its own (--fdi-command)".into()));
     }
-    crate::robot_setup::apply_diagnosis(
+    crate::robot_setup::apply_diagnosis_with(
         &crate::robot_setup::DiagnosisArgs {
             fdi: a.fdi.as_deref(),
             fdi_model: a.fdi_model.as_deref(),
@@ -724,6 +732,7 @@ fn diagnosis_setup(a: &RunArgs, setup: &mut Setup) -> anyhow::Result<Option<Stri
             comp: a.comp,
             guard: a.guard,
         },
+        &a.nz,
         &setup.robot,
         &mut setup.cfg,
     )

@@ -6,7 +6,9 @@
 use crate::robot_cli::ModelArgs;
 use anyhow::{bail, Context};
 use controller::robot_law::{RobotGains, RobotTrajectory};
+use fdi::robot_friction::FrictionAdaptConfig;
 use ftc::robot_comp::{RobotCompConfig, RobotGuardConfig};
+use plant::robot_nuisance::{EncoderSpike, FrictionDrift, Nuisances, TipContact};
 use plant::robot_plant::{JointFault, RobotPlantConfig, TipPayload};
 use robot::{JointKind, Robot};
 use sim::robot_loop::{RobotLoopConfig, Tracking};
@@ -46,6 +48,114 @@ pub struct LoopArgs {
     /// The arm picks up a point mass of KG at its tip at time T (s): no fault, other dynamics.
     #[arg(long, value_name = "KG@T", allow_hyphen_values = true)]
     pub payload: Option<String>,
+}
+
+/// Events that are not actuator faults (issue 25) on the plant, and the diagnosis's answers to
+/// them: the options `robot sim` and `robot run` share beside [`LoopArgs`].
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct NuisanceArgs {
+    /// One sample of a joint's encoder off by MRAD at T s (joint 1-based), repeatable.
+    #[arg(
+        long = "encoder-spike",
+        value_name = "J:MRAD@T",
+        allow_hyphen_values = true
+    )]
+    pub encoder_spikes: Vec<String>,
+    /// A force at the tip (N, root frame) from T s for DUR_S s, repeatable.
+    #[arg(
+        long = "contact",
+        value_name = "FX,FY,FZ@T:DUR_S",
+        allow_hyphen_values = true
+    )]
+    pub contacts: Vec<String>,
+    /// The URDF's friction changes smoothly by CHANGE (−0.3: 30 % less) over OVER_S s.
+    #[arg(long, value_name = "CHANGE@OVER_S", allow_hyphen_values = true)]
+    pub friction_drift: Option<String>,
+    /// Let the diagnosis tell a contact at the tip of up to N newtons from a joint fault (0:
+    /// off).
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 0.0,
+        allow_hyphen_values = true
+    )]
+    pub contact_max: f64,
+    /// Adapt each joint's Coulomb and viscous friction online, frozen from an alarm on: `on`
+    /// or TAU_S,MAX_CHANGE,MAX_RATE_PER_S (default 2,0.5,0.1). The bands are fitted with it.
+    #[arg(long, value_name = "on|TAU_S,MAX,RATE")]
+    pub friction_adapt: Option<String>,
+}
+
+/// Every value of a repeatable option through its parser, a refusal naming the option.
+fn parse_all<T>(
+    opt: &str,
+    v: &[String],
+    p: fn(&str) -> Result<T, String>,
+) -> anyhow::Result<Vec<T>> {
+    v.iter()
+        .map(|s| p(s).map_err(|e| anyhow::anyhow!("--{opt}: {e}")))
+        .collect()
+}
+
+impl NuisanceArgs {
+    /// The plant's events, parsed and checked against the robot; each refusal names its option.
+    pub fn nuisances(&self, robot: &Robot) -> anyhow::Result<Nuisances> {
+        let nz = Nuisances {
+            spikes: parse_all("encoder-spike", &self.encoder_spikes, EncoderSpike::parse)?,
+            contacts: parse_all("contact", &self.contacts, TipContact::parse)?,
+            friction_drift: self
+                .friction_drift
+                .as_deref()
+                .map(|s| {
+                    FrictionDrift::parse(s).map_err(|e| anyhow::anyhow!("--friction-drift: {e}"))
+                })
+                .transpose()?,
+        };
+        nz.check(robot.dof(), robot.name()).map_err(|e| {
+            let opt = if e.starts_with("encoder") {
+                "encoder-spike"
+            } else if e.starts_with("contact") {
+                "contact"
+            } else {
+                "friction-drift"
+            };
+            anyhow::anyhow!("--{opt}: {e}")
+        })?;
+        Ok(nz)
+    }
+
+    fn adapt(&self) -> anyhow::Result<Option<FrictionAdaptConfig>> {
+        self.friction_adapt
+            .as_deref()
+            .map(|s| {
+                FrictionAdaptConfig::parse(s).map_err(|e| anyhow::anyhow!("--friction-adapt: {e}"))
+            })
+            .transpose()
+    }
+
+    /// Whether any diagnosis option is given (they need the shipped diagnosis).
+    pub fn diagnosis_options(&self) -> bool {
+        self.contact_max != 0.0 || self.friction_adapt.is_some()
+    }
+}
+
+/// The plant process's options for `n`'s events (`plant robot --help`).
+pub fn nuisance_args(n: &Nuisances) -> Vec<String> {
+    let mut v: Vec<String> = n
+        .spikes
+        .iter()
+        .map(|s| format!("--encoder-spike={}", s.to_arg()))
+        .collect();
+    v.extend(
+        n.contacts
+            .iter()
+            .map(|c| format!("--contact={}", c.to_arg())),
+    );
+    v.extend(
+        n.friction_drift
+            .map(|d| format!("--friction-drift={}", d.to_arg())),
+    );
+    v
 }
 
 /// The resolved loop with the pieces a process needs as text.
@@ -238,7 +348,28 @@ pub fn apply_diagnosis(
     robot: &Robot,
     cfg: &mut RobotLoopConfig,
 ) -> anyhow::Result<Option<String>> {
+    apply_diagnosis_with(d, &NuisanceArgs::default(), robot, cfg)
+}
+
+/// [`apply_diagnosis`] with the contact hypothesis and the friction adaptation of `nz` (its
+/// events are the plant's, put in by the caller).
+pub fn apply_diagnosis_with(
+    d: &DiagnosisArgs,
+    nz: &NuisanceArgs,
+    robot: &Robot,
+    cfg: &mut RobotLoopConfig,
+) -> anyhow::Result<Option<String>> {
     let rate = cfg.plant.rate_hz;
+    let adapt = nz.adapt()?;
+    if d.fdi.is_none() && nz.diagnosis_options() {
+        bail!("--contact-max and --friction-adapt belong to a diagnosis: add --fdi observer");
+    }
+    if d.fdi_model.is_some() && adapt.is_some() {
+        bail!(
+            "--friction-adapt changes the residual the bands are fitted on: with --fdi-model the \
+             model file's own setting holds (fit one with --friction-adapt and --save-model)"
+        );
+    }
     match d.fdi {
         None if d.comp => bail!("--comp acts on a diagnosis: add --fdi observer"),
         None if d.fdi_model.is_some() || d.save_model.is_some() || d.payload_max != 0.0 => {
@@ -264,11 +395,12 @@ pub fn apply_diagnosis(
                     (m, format!("from {} ({note})", path.display()))
                 }
                 None => {
-                    let (m, note) = crate::robot_sim_cli::fit_bands(
+                    let (m, note) = crate::robot_sim_cli::fit_bands_with(
                         d.calibration_runs,
                         d.mass_spread,
                         robot,
                         cfg,
+                        adapt,
                     )?;
                     if let Some(path) = d.save_model {
                         fdi::robot_model_file::save(path, &m, &note).map_err(anyhow::Error::msg)?;
@@ -279,6 +411,9 @@ pub fn apply_diagnosis(
             m.payload_max_kg = d.payload_max;
             m.check(robot, rate)
                 .map_err(|e| anyhow::anyhow!("--payload-max: {e}"))?;
+            m.contact_max_n = nz.contact_max;
+            m.check(robot, rate)
+                .map_err(|e| anyhow::anyhow!("--contact-max: {e}"))?;
             cfg.fdi = Some(m);
             cfg.comp = comp_config(d.comp, d.guard)?;
             Ok(Some(note))

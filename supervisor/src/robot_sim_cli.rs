@@ -67,6 +67,8 @@ pub struct SimArgs {
         allow_hyphen_values = true
     )]
     pub payload_max: f64,
+    #[command(flatten)]
+    pub nz: crate::robot_setup::NuisanceArgs,
 }
 
 /// Band widening of the n-joint calibration: half the healthy band's width on each side, at
@@ -78,7 +80,8 @@ const TRAIN_INSTANCES: u64 = 100;
 
 pub fn run(a: &SimArgs) -> anyhow::Result<()> {
     let (robot, mut cfg) = a.lp.setup()?;
-    let fitted = crate::robot_setup::apply_diagnosis(
+    let nuisance = a.nz.nuisances(&robot)?;
+    let fitted = crate::robot_setup::apply_diagnosis_with(
         &crate::robot_setup::DiagnosisArgs {
             fdi: a.fdi.as_deref(),
             fdi_model: a.fdi_model.as_deref(),
@@ -89,9 +92,11 @@ pub fn run(a: &SimArgs) -> anyhow::Result<()> {
             comp: a.comp,
             guard: a.guard,
         },
+        &a.nz,
         &robot,
         &mut cfg,
     )?;
+    cfg.plant.nuisance = nuisance;
     cfg.trace = a.plot.is_some() || a.record.is_some();
     if !(0.0..1.0).contains(&a.mass_spread) {
         bail!("--mass-spread {} is outside [0, 1)", a.mass_spread);
@@ -199,13 +204,31 @@ pub(crate) fn fit_bands(
     robot: &Robot,
     cfg: &RobotLoopConfig,
 ) -> anyhow::Result<(RobotObserverModel, String)> {
+    fit_bands_with(calibration_runs, mass_spread, robot, cfg, None)
+}
+
+/// [`fit_bands`] with the friction adaptation the watched run will have: the bands are those
+/// of the residual it leaves.
+pub(crate) fn fit_bands_with(
+    calibration_runs: u64,
+    mass_spread: f64,
+    robot: &Robot,
+    cfg: &RobotLoopConfig,
+    adapt: Option<fdi::robot_friction::FrictionAdaptConfig>,
+) -> anyhow::Result<(RobotObserverModel, String)> {
     if calibration_runs == 0 {
         bail!("--calibration-runs must be at least 1: the bands come from healthy runs");
     }
     let seeds: Vec<u64> = (1..=calibration_runs)
         .map(|i| cfg.plant.uncertainty_seed.wrapping_add(i))
         .collect();
-    let base = RobotObserverModel::uncalibrated(robot, cfg.plant.rate_hz);
+    let mut base = RobotObserverModel::uncalibrated(robot, cfg.plant.rate_hz);
+    base.friction_adapt = adapt;
+    let adapted = if adapt.is_some() {
+        ", friction adapted"
+    } else {
+        ""
+    };
     let span = format!("seeds {}–{}", seeds[0], seeds[seeds.len() - 1]);
     if mass_spread > 0.0 {
         let train = (0..calibration_runs)
@@ -229,7 +252,7 @@ pub(crate) fn fit_bands(
     let c = calibrate_observer(robot, robot, cfg, &base, &seeds, BAND_MARGIN, BAND_FLOOR)
         .map_err(anyhow::Error::msg)?;
     let note = format!(
-        "bands fitted on {} healthy runs ({span}, {} samples)",
+        "bands fitted on {} healthy runs ({span}, {} samples{adapted})",
         seeds.len(),
         c.samples
     );
@@ -267,6 +290,17 @@ pub(crate) fn render_diagnosis(
             "  joint {} ({}) isolated at {t:.3} s, α̂ {a:.3} (fit R² {fit:.3})",
             j + 1,
             robot.joints()[*j].name
+        );
+    }
+    for (t, f, end) in &d.contacts {
+        let end = end.map_or("still on at the end".to_string(), |e| {
+            format!("over at {e:.3} s")
+        });
+        let norm = f.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let _ = writeln!(
+            s,
+            "  contact recognized at {t:.3} s: F̂ ({:.1}, {:.1}, {:.1}) N, |F̂| {norm:.1} N (no joint isolated), {end}",
+            f[0], f[1], f[2]
         );
     }
     for (t, kg) in &d.payload_changes {
