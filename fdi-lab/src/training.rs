@@ -1526,7 +1526,13 @@ mod tests {
             )
             .unwrap()
         };
-        let (a, b) = (run(1), run(2));
+        // Side by side: the one-thread run alone leaves a core idle for most of this test, the
+        // longest of the unit tests.
+        let (a, b) = std::thread::scope(|s| {
+            let one = s.spawn(|| run(1));
+            let two = run(2);
+            (one.join().unwrap(), two)
+        });
         assert_eq!(a.file.to_bytes().unwrap(), b.file.to_bytes().unwrap());
         let m = &a.file.meta.metrics;
         // The checking data chose an epoch and scored the linear fit beside each ANFIS.
