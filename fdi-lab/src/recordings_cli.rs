@@ -304,14 +304,18 @@ fn spread(s: &fdi_lab::stats::Spread) -> String {
     )
 }
 
+fn bags(n: usize) -> String {
+    format!("{n} bag{}", if n == 1 { "" } else { "s" })
+}
+
 pub fn render(dir: &Path, rows: &[FileRow], refused: &[Refused], s: &Summary) -> String {
     let mut o = String::new();
     let _ = writeln!(
         o,
-        "fdi eval --recordings {}: {} bags scored ({} torn, {} without ground truth), {} \
+        "fdi eval --recordings {}: {} scored ({} torn, {} without ground truth), {} \
          refused; method observer",
         dir.display(),
-        s.files_scored,
+        bags(s.files_scored),
         s.files_torn,
         s.files_without_truth,
         s.files_refused
