@@ -272,10 +272,10 @@ fn short<'a>(dir: &Path, file: &'a str) -> &'a str {
 
 fn rate(r: &fdi_lab::stats::Rate) -> String {
     if r.n == 0 {
-        return "no case".into();
+        return "no case (no bag with a fault)".into();
     }
     format!(
-        "{}/{} = {:.1} % [{:.1}, {:.1}]",
+        "{}/{} = {:.1} % [{:.1}, {:.1}] (Wilson 95 %)",
         r.k,
         r.n,
         100.0 * r.rate,
@@ -369,13 +369,13 @@ pub fn render(dir: &Path, rows: &[FileRow], refused: &[Refused], s: &Summary) ->
     }
     let _ = writeln!(
         o,
-        "detection  {} (Wilson 95 %), delay from the onset {}",
+        "detection  {}, delay from the onset {}",
         rate(&s.detection),
         spread(&s.detection_delay_s)
     );
     let _ = writeln!(
         o,
-        "isolation  {} (Wilson 95 %), delay from the onset {}",
+        "isolation  {}, delay from the onset {}",
         rate(&s.isolation),
         spread(&s.isolation_delay_s)
     );
