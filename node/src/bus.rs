@@ -9,6 +9,7 @@ use ipc_types::services::{event, Inbox, Topic, MAX_LISTENERS};
 use std::fmt::Debug;
 use std::time::Duration;
 
+pub use crate::sample_ports::{PortCounts, Sample, Stamped};
 pub use crate::wake::WakeBackend;
 use crate::wake::{futex_config, FutexIpc};
 use std::cell::{Cell, OnceCell};
@@ -204,7 +205,7 @@ impl Bus {
         T::open_subscriber(self, topic)
     }
 
-    fn open_publisher<T: Debug + ZeroCopySend + Copy + 'static>(
+    pub(crate) fn open_publisher<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: Topic,
     ) -> Result<Pub<T>, BusError> {
@@ -219,7 +220,7 @@ impl Bus {
             })
     }
 
-    fn open_subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
+    pub(crate) fn open_subscriber<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: Topic,
     ) -> Result<Sub<T>, BusError> {
@@ -267,7 +268,7 @@ impl Bus {
         Ok(T::open_counts(self, topic)?.publishers)
     }
 
-    fn open_counts<T: Debug + ZeroCopySend + Copy + 'static>(
+    pub(crate) fn open_counts<T: Debug + ZeroCopySend + Copy + 'static>(
         &self,
         topic: Topic,
     ) -> Result<PortCounts, BusError> {
@@ -628,71 +629,6 @@ pub fn drain(listener: &Inboxes) {
         Inboxes::Socket(l) => l.try_wait(|_| {}),
     };
 }
-
-/// Samples that carry a [`ipc_types::Header`].
-pub trait Stamped {
-    fn header(&self) -> &ipc_types::Header;
-    fn header_mut(&mut self) -> &mut ipc_types::Header;
-}
-
-/// The sample types of the stack's topics, whose ports are opened by functions compiled once,
-/// in this crate. Opened through a generic function, each port would instantiate iceoryx2's
-/// service builder (its shared-memory set-up, the static config's serde) again in every crate
-/// that opens one, and again for that crate's unit tests: more than half of the controller
-/// library's generated code (`cargo llvm-lines`, docs/TESTING.md). Implemented for the samples
-/// of `ipc_types` only.
-pub trait Sample: Debug + ZeroCopySend + Copy + 'static {
-    #[doc(hidden)]
-    fn open_publisher(bus: &Bus, topic: Topic) -> Result<Pub<Self>, BusError>;
-    #[doc(hidden)]
-    fn open_subscriber(bus: &Bus, topic: Topic) -> Result<Sub<Self>, BusError>;
-    #[doc(hidden)]
-    fn open_counts(bus: &Bus, topic: Topic) -> Result<PortCounts, BusError>;
-}
-
-/// The ports connected to a topic's service.
-#[doc(hidden)]
-#[derive(Debug, Clone, Copy)]
-pub struct PortCounts {
-    pub publishers: usize,
-    pub subscribers: usize,
-}
-
-macro_rules! samples {
-    ($($t:ty),*) => {$(
-        impl Stamped for $t {
-            fn header(&self) -> &ipc_types::Header { &self.header }
-            fn header_mut(&mut self) -> &mut ipc_types::Header { &mut self.header }
-        }
-        impl Sample for $t {
-            #[inline(never)]
-            fn open_publisher(bus: &Bus, topic: Topic) -> Result<Pub<Self>, BusError> {
-                bus.open_publisher::<Self>(topic)
-            }
-            #[inline(never)]
-            fn open_subscriber(bus: &Bus, topic: Topic) -> Result<Sub<Self>, BusError> {
-                bus.open_subscriber::<Self>(topic)
-            }
-            #[inline(never)]
-            fn open_counts(bus: &Bus, topic: Topic) -> Result<PortCounts, BusError> {
-                bus.open_counts::<Self>(topic)
-            }
-        }
-    )*};
-}
-samples!(
-    ipc_types::StateSample,
-    ipc_types::TorqueSample,
-    ipc_types::FdiSample,
-    ipc_types::GainsSample,
-    ipc_types::FaultCommand,
-    ipc_types::ControlRequest,
-    ipc_types::ControlResponse,
-    ipc_types::StateSampleV3,
-    ipc_types::TorqueSampleV3,
-    ipc_types::GainsSampleV3,
-    ipc_types::FdiSampleV3
-);
 
 /// iceoryx2 logs at Info by default, and warns about a missing config file on every start; keep
 /// our processes' output to what concerns the user unless `IOX2_LOG_LEVEL` asks for more.

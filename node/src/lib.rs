@@ -15,6 +15,7 @@ pub mod futex_event;
 pub mod procstat;
 pub mod robot_args;
 pub mod rt;
+pub mod sample_ports;
 pub mod signals;
 pub mod spawn;
 pub mod startup;
