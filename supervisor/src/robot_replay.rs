@@ -472,8 +472,26 @@ mod tests {
     use super::*;
     use sim::robot_loop::RobotTrace;
 
+    /// A bag in its own temporary directory, removed with it (also when the test fails).
+    struct TempBag(PathBuf);
+
+    impl std::ops::Deref for TempBag {
+        type Target = Path;
+        fn deref(&self) -> &Path {
+            &self.0
+        }
+    }
+
+    impl Drop for TempBag {
+        fn drop(&mut self) {
+            if let Some(d) = self.0.parent() {
+                let _ = std::fs::remove_dir_all(d);
+            }
+        }
+    }
+
     /// A bag of `n` joints named `names`, at stamps `t` (s), with q_j = j + k/1000.
-    fn bag_at(dir: &str, names: &[&str], t: &[f64]) -> PathBuf {
+    fn bag_at(dir: &str, names: &[&str], t: &[f64]) -> TempBag {
         let n = names.len();
         let per_joint = |f: &dyn Fn(usize, usize) -> f64| -> Vec<Vec<f64>> {
             (0..n)
@@ -493,7 +511,7 @@ mod tests {
         let p = d.join("bag.mcap");
         let names: Vec<String> = names.iter().map(|s| s.to_string()).collect();
         report::robot_bag::write_robot_bag(&p, &names, &trace).unwrap();
-        p
+        TempBag(p)
     }
 
     fn read(p: &Path, names: &[&str]) -> anyhow::Result<Bag> {
