@@ -5,6 +5,13 @@
     python3 scripts/mcap_to_table.py out/run/recording.mcap --svg out/run/joints.svg
     python3 scripts/mcap_to_table.py out/run/recording.mcap --compare out/run/recording.csv
 
+An n-joint run's recording (`supervisor robot run`, a ROS 2 bag) works the same way, its CDR
+messages decoded with the `rosbags` package's type store (`pip install rosbags==0.11.9`): the
+table has `tick`, `t`, and per joint j (1-based) `qj`, `qdj` (/joint_states position,
+velocity), `effort_prevj` (its effort: what the drive delivered over the tick before) and
+`tauj` (/effort_command), the columns of that run's recording.csv that the bag carries;
+`--compare` checks those against the CSV (the references, α and safety mode are not in the bag).
+
 The table has the columns of recording.csv, rebuilt from the channels through the file's
 `csv_columns` metadata (column -> "topic path"); `table_to_pandas()` turns it into a DataFrame
 when pandas is installed (it is not needed otherwise). The figure (joint angles against their
@@ -25,6 +32,11 @@ from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 
 TICK_TOPICS = ("/state", "/torque", "/fdi", "/gains")
+# The n-joint bag's tick topics and their ROS 2 types (docs/INTERFACES.md).
+ROBOT_TOPICS = {
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/effort_command": "std_msgs/msg/Float64MultiArray",
+}
 
 
 def read_mcap(path):
@@ -32,6 +44,7 @@ def read_mcap(path):
     file is complete (has its footer), the JSON Schemas by topic and the count of each ROS 2
     (CDR) channel's messages."""
     schemas, channels, messages, metadata, attachments, ros2 = {}, {}, [], {}, [], {}
+    cdr = {topic: [] for topic in ROBOT_TOPICS}
     complete = True
     with open(path, "rb") as f:
         try:
@@ -45,6 +58,8 @@ def read_mcap(path):
                     if ch.message_encoding != "json":
                         # The ROS 2 channels (CDR): scripts/ros2_bag_check.py reads those.
                         ros2[ch.topic] = ros2.get(ch.topic, 0) + 1
+                        if ch.topic in cdr:
+                            cdr[ch.topic].append(bytes(r.data))
                         continue
                     messages.append(
                         (ch.topic, r.log_time, r.publish_time, json.loads(r.data))
@@ -65,7 +80,7 @@ def read_mcap(path):
         for ch in channels.values()
         if ch.message_encoding == "json"
     }
-    return messages, metadata, attachments, complete, schema_of, ros2
+    return messages, metadata, attachments, complete, schema_of, ros2, cdr
 
 
 def lookup(msg, path):
@@ -107,6 +122,35 @@ def to_table(messages, metadata):
     return table
 
 
+def to_table_v3(cdr):
+    """An n-joint bag's table: one row per /joint_states message, the tick's command beside it
+    (the k-th of each topic is tick k: the bag holds both for every tick, in order)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_HUMBLE)
+    states = [store.deserialize_cdr(d, ROBOT_TOPICS["/joint_states"]) for d in cdr["/joint_states"]]
+    commands = [
+        store.deserialize_cdr(d, ROBOT_TOPICS["/effort_command"]) for d in cdr["/effort_command"]
+    ]
+    n = len(states[0].name) if states else 0
+    table = {"tick": [], "t": []}
+    for prefix in ("q", "qd", "effort_prev", "tau"):
+        for j in range(1, n + 1):
+            table[f"{prefix}{j}"] = []
+    for k, (js, ec) in enumerate(zip(states, commands)):
+        table["tick"].append(k)
+        table["t"].append(js.header.stamp.sec + js.header.stamp.nanosec * 1e-9)
+        for prefix, values in (
+            ("q", js.position),
+            ("qd", js.velocity),
+            ("effort_prev", js.effort),
+            ("tau", ec.data),
+        ):
+            for j in range(n):
+                table[f"{prefix}{j + 1}"].append(float(values[j]))
+    return table
+
+
 def check_schemas(messages, schema_of):
     """Every message has exactly its schema's fields with its types. Returns the problems."""
     problems = []
@@ -136,12 +180,18 @@ def read_csv(path):
     return {c: [float(r[i]) for r in body] for i, c in enumerate(header)}
 
 
-def compare(table, csv_table, prefix):
-    """Exact equality, column by column. With `prefix`, the MCAP may hold fewer ticks than the
-    CSV (a killed writer): its ticks must be the CSV's first ones."""
+def compare(table, csv_table, prefix, columns=None):
+    """Exact equality, column by column (`columns`: only these, each in both). With `prefix`,
+    the MCAP may hold fewer ticks than the CSV (a killed writer): its ticks must be the CSV's
+    first ones."""
     n = len(table["tick"])
     m = len(csv_table["tick"])
-    if set(table) != set(csv_table):
+    if columns is not None:
+        missing = [c for c in columns if c not in table or c not in csv_table]
+        if missing:
+            return [f"columns missing: {missing}"]
+        csv_table = {c: csv_table[c] for c in columns}
+    elif set(table) != set(csv_table):
         return [f"columns differ: {sorted(set(table) ^ set(csv_table))}"]
     if n != m and not (prefix and n <= m):
         return [f"{n} ticks in the MCAP, {m} in the CSV"]
@@ -164,17 +214,28 @@ def table_to_pandas(table):
     return pandas.DataFrame(table)
 
 
+COLORS = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f")
+
+
 def svg_plot(table, path):
-    """q1, q2 and their references against t, as an SVG polyline plot."""
+    """q1, q2 and their references against t (an n-joint bag: every joint's angle, which is all
+    it has), as an SVG polyline plot."""
     t = table["t"]
-    series = [
-        ("q1", "#1f77b4", None),
-        ("q1_ref", "#1f77b4", "4 3"),
-        ("q2", "#d62728", None),
-        ("q2_ref", "#d62728", "4 3"),
-    ]
+    if "q1_ref" in table:
+        series = [
+            ("q1", COLORS[0], None),
+            ("q1_ref", COLORS[0], "4 3"),
+            ("q2", COLORS[1], None),
+            ("q2_ref", COLORS[1], "4 3"),
+        ]
+        title = "joint angles and references (rad) vs t (s)"
+    else:
+        joints = sum(1 for c in table if c[:1] == "q" and c[1:].isdigit())
+        series = [(f"q{j}", COLORS[(j - 1) % len(COLORS)], None) for j in range(1, joints + 1)]
+        title = "joint positions (rad or m) vs t (s)"
     # A reference is 0 on ticks whose torque never arrived; plot only ticks that have it.
-    keep = [i for i, p in enumerate(table["torque_present"]) if p == 1] or list(range(len(t)))
+    present = table.get("torque_present")
+    keep = [i for i, p in enumerate(present or []) if p == 1] or list(range(len(t)))
     w, h, pad = 800, 400, 50
     t0, t1 = min(t), max(t) if max(t) > min(t) else min(t) + 1
     ys = [table[s][i] for s, _, _ in series for i in keep]
@@ -188,7 +249,7 @@ def svg_plot(table, path):
     out = [
         f'<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}">',
         f'<rect width="{w}" height="{h}" fill="white"/>',
-        f'<text x="{w / 2}" y="20" text-anchor="middle">joint angles and references (rad) vs t (s)</text>',
+        f'<text x="{w / 2}" y="20" text-anchor="middle">{title}</text>',
         f'<text x="{pad}" y="{h - 15}">{t0:.2f} s</text>',
         f'<text x="{w - pad}" y="{h - 15}" text-anchor="end">{t1:.2f} s</text>',
         f'<text x="5" y="{pad}">{y1:.3f}</text><text x="5" y="{h - pad}">{y0:.3f}</text>',
@@ -215,8 +276,17 @@ def main():
         help="with --compare: the MCAP may hold only the CSV's first ticks (a killed run)",
     )
     a = ap.parse_args()
-    messages, metadata, attachments, complete, schema_of, ros2 = read_mcap(a.mcap)
-    table = to_table(messages, metadata)
+    messages, metadata, attachments, complete, schema_of, ros2, cdr = read_mcap(a.mcap)
+    robot_bag = "csv_columns" not in metadata and bool(cdr["/joint_states"])
+    if robot_bag:
+        table = to_table_v3(cdr)
+    elif "csv_columns" in metadata:
+        table = to_table(messages, metadata)
+    else:
+        sys.exit(
+            f"{a.mcap}: neither a stack recording (no csv_columns metadata) nor an n-joint bag "
+            "(no /joint_states)"
+        )
     topics = {}
     for topic, *_ in messages:
         topics[topic] = topics.get(topic, 0) + 1
@@ -241,7 +311,9 @@ def main():
     )
     problems = check_schemas(messages, schema_of)
     if a.compare:
-        problems += compare(table, read_csv(a.compare), a.prefix)
+        # The bag's t is its header stamp (ns): not the CSV's k·dt to the bit, so not compared.
+        columns = [c for c in table if c != "t"] if robot_bag else None
+        problems += compare(table, read_csv(a.compare), a.prefix, columns)
     if a.svg:
         svg_plot(table, a.svg)
         print(f"figure: {a.svg}")
@@ -253,7 +325,8 @@ def main():
     if problems:
         sys.exit(1)
     if a.compare:
-        print(f"identical: {len(table)} columns x {len(ticks)} ticks equal {a.compare}")
+        compared = len(columns) if columns is not None else len(table)
+        print(f"identical: {compared} columns x {len(ticks)} ticks equal {a.compare}")
 
 
 if __name__ == "__main__":
