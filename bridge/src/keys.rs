@@ -36,6 +36,15 @@ impl Channel {
         Channel::Events,
     ];
 
+    /// The channels a v3 (n-joint) stack's bridge mirrors out by default: it has no fault
+    /// commands on the bus (the n-joint plant takes its faults on its command line).
+    pub const OUT_V3: [Channel; 4] = [
+        Channel::State,
+        Channel::Torque,
+        Channel::Fdi,
+        Channel::Gains,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Channel::State => "state",
@@ -86,6 +95,14 @@ pub fn key(robot: &str, namespace: &str, channel: Channel) -> String {
     format!("{ROOT}/{robot}/{namespace}/{}", channel.name())
 }
 
+/// Last chunk of the key a v3 bridge answers queries on with the arm's description (JSON).
+pub const INFO: &str = "info";
+
+/// `ftc/<robot>/<namespace>/info`: not a sample channel (`parse_key` does not take it).
+pub fn info_key(robot: &str, namespace: &str) -> String {
+    format!("{ROOT}/{robot}/{namespace}/{INFO}")
+}
+
 /// The robot, namespace and channel of a key this stack publishes; None for any other key.
 pub fn parse_key(key: &str) -> Option<(&str, &str, Channel)> {
     let mut it = key.split('/');
@@ -132,6 +149,8 @@ mod tests {
         assert_eq!(parse_key("ftc/a/b/state/x"), None);
         assert_eq!(parse_key("other/a/b/state"), None);
         assert_eq!(parse_key("ftc/a/b/nope"), None);
+        assert_eq!(info_key("arm1", "ns"), "ftc/arm1/ns/info");
+        assert_eq!(parse_key(&info_key("arm1", "ns")), None);
     }
 
     #[test]

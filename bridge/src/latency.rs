@@ -1,12 +1,12 @@
 //! `bridge latency`: how long a state sample takes from its publication in the stack to a Zenoh
 //! subscriber (CLOCK_MONOTONIC at receipt − the sample's `stamp_ns`; both ends on one kernel,
-//! as on loopback or across network namespaces of one machine). Prints one JSON object.
+//! as on loopback or across network namespaces of one machine). Prints one JSON object. Takes
+//! the state of either contract (v2, 200 bytes; v3, 424).
 
 use crate::keys::{self, Channel};
 use crate::mirror;
 use crate::wire;
 use crate::zconfig::{self, Role, ZenohArgs};
-use ipc_types::StateSample;
 use std::time::{Duration, Instant};
 
 #[derive(Debug, Clone, clap::Args)]
@@ -76,9 +76,10 @@ pub fn run(a: &LatencyArgs) -> anyhow::Result<()> {
             continue;
         };
         let now = node::time::monotonic_ns();
-        let s = wire::from_bytes::<StateSample>(&payload)?;
-        lat.push(now.saturating_sub(s.header.stamp_ns));
-        ticks.push(s.header.tick);
+        // Either contract's state: the header is all this needs.
+        let h = wire::state_header(&payload)?;
+        lat.push(now.saturating_sub(h.stamp_ns));
+        ticks.push(h.tick);
     }
     let s = summarize(&mut lat, &ticks)
         .ok_or_else(|| anyhow::anyhow!("no state sample on {key} within {} s", a.timeout))?;

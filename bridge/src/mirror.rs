@@ -8,7 +8,11 @@
 use crate::keys::Channel;
 use crate::wire::{self, Wire};
 use ipc_types::services::Inbox;
-use ipc_types::{FaultCommand, FdiSample, GainsSample, StateSample, TorqueSample};
+use ipc_types::validate_v3::{self, SampleErrorV3};
+use ipc_types::{
+    FaultCommand, FdiSample, FdiSampleV3, GainsSample, GainsSampleV3, StateSample, StateSampleV3,
+    TorqueSample, TorqueSampleV3,
+};
 use node::bus::{self, Bus, Stamped};
 use std::fmt::Debug;
 use std::sync::mpsc;
@@ -22,30 +26,64 @@ pub struct Counts {
     pub refused: u64,
 }
 
+impl std::ops::AddAssign for Counts {
+    fn add_assign(&mut self, o: Counts) {
+        self.passed += o.passed;
+        self.refused += o.refused;
+    }
+}
+
 /// One iceoryx2 subscriber and the Zenoh publisher its samples go to.
 pub trait Out {
-    /// Sends every sample waiting on the subscriber; returns how many.
-    fn drain(&mut self) -> anyhow::Result<u64>;
+    /// Sends every sample waiting on the subscriber that passes its check; returns how many
+    /// went out and how many were refused.
+    fn drain(&mut self) -> anyhow::Result<Counts>;
     fn channel(&self) -> Channel;
 }
+
+/// What every v3 sample must be to leave the bridge: the arm's joint count and the run's rate,
+/// checked with `ipc_types::validate_v3` as the stack's own receivers check them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Expect {
+    pub joints: usize,
+    pub rate_hz: f64,
+}
+
+/// The check a sample passes before it is forwarded (None: forwarded as it is, v2).
+type Check<T> = Option<(fn(&T, Expect) -> Result<(), SampleErrorV3>, Expect)>;
 
 struct OutOf<T: Debug + Wire + iceoryx2::prelude::ZeroCopySend + 'static> {
     channel: Channel,
     sub: bus::Sub<T>,
     publisher: zenoh::pubsub::Publisher<'static>,
+    check: Check<T>,
+    refused: u64,
 }
 
 impl<T: Debug + Wire + iceoryx2::prelude::ZeroCopySend + 'static> Out for OutOf<T> {
-    fn drain(&mut self) -> anyhow::Result<u64> {
-        let mut n = 0;
+    fn drain(&mut self) -> anyhow::Result<Counts> {
+        let mut n = Counts::default();
         while let Ok(Some(s)) = self.sub.receive() {
-            // put copies the 80–200 bytes; a congested link drops (the default congestion
+            if let Some((check, expect)) = self.check {
+                if let Err(e) = check(&s, expect) {
+                    if self.refused == 0 {
+                        eprintln!(
+                            "bridge: refused a {} sample (counted, not forwarded): {e}",
+                            self.channel.name()
+                        );
+                    }
+                    self.refused += 1;
+                    n.refused += 1;
+                    continue;
+                }
+            }
+            // put copies the 80–424 bytes; a congested link drops (the default congestion
             // control of a put), never blocks.
             self.publisher
                 .put(wire::to_bytes::<T>(&s))
                 .wait()
                 .map_err(|e| anyhow::anyhow!("zenoh put on {}: {e}", self.publisher.key_expr()))?;
-            n += 1;
+            n.passed += 1;
         }
         Ok(n)
     }
@@ -55,45 +93,102 @@ impl<T: Debug + Wire + iceoryx2::prelude::ZeroCopySend + 'static> Out for OutOf<
     }
 }
 
-/// Opens the subscriber of `channel` on the bus and its Zenoh publisher on `key`.
+fn boxed<T: Debug + Wire + bus::Sample + iceoryx2::prelude::ZeroCopySend + 'static>(
+    bus: &Bus,
+    channel: Channel,
+    publisher: zenoh::pubsub::Publisher<'static>,
+    check: Check<T>,
+) -> anyhow::Result<Box<dyn Out>> {
+    Ok(Box::new(OutOf::<T> {
+        channel,
+        sub: bus.subscriber(channel.topic())?,
+        publisher,
+        check,
+        refused: 0,
+    }))
+}
+
+fn publisher(
+    session: &zenoh::Session,
+    key: String,
+) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    session
+        .declare_publisher(key.clone())
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot declare the zenoh publisher {key}: {e}"))
+}
+
+/// Opens the subscriber of `channel` on the bus and its Zenoh publisher on `key` (wire
+/// contract v2: the paper's two-joint stack).
 pub fn out(
     bus: &Bus,
     session: &zenoh::Session,
     channel: Channel,
     key: String,
 ) -> anyhow::Result<Box<dyn Out>> {
-    let publisher = session
-        .declare_publisher(key.clone())
-        .wait()
-        .map_err(|e| anyhow::anyhow!("cannot declare the zenoh publisher {key}: {e}"))?;
-    let topic = channel.topic();
-    Ok(match channel {
-        Channel::State => Box::new(OutOf::<StateSample> {
-            channel,
-            sub: bus.subscriber(topic)?,
-            publisher,
-        }),
-        Channel::Torque => Box::new(OutOf::<TorqueSample> {
-            channel,
-            sub: bus.subscriber(topic)?,
-            publisher,
-        }),
-        Channel::Fdi | Channel::FdiIn => Box::new(OutOf::<FdiSample> {
-            channel,
-            sub: bus.subscriber(topic)?,
-            publisher,
-        }),
-        Channel::Gains => Box::new(OutOf::<GainsSample> {
-            channel,
-            sub: bus.subscriber(topic)?,
-            publisher,
-        }),
-        Channel::Events => Box::new(OutOf::<FaultCommand> {
-            channel,
-            sub: bus.subscriber(topic)?,
-            publisher,
-        }),
-    })
+    let p = publisher(session, key)?;
+    match channel {
+        Channel::State => boxed::<StateSample>(bus, channel, p, None),
+        Channel::Torque => boxed::<TorqueSample>(bus, channel, p, None),
+        Channel::Fdi | Channel::FdiIn => boxed::<FdiSample>(bus, channel, p, None),
+        Channel::Gains => boxed::<GainsSample>(bus, channel, p, None),
+        Channel::Events => boxed::<FaultCommand>(bus, channel, p, None),
+    }
+}
+
+/// As [`out`] for the n-joint stack (wire contract v3): every sample is checked against
+/// `expect` before it leaves; one that fails is counted and dropped.
+pub fn out_v3(
+    bus: &Bus,
+    session: &zenoh::Session,
+    channel: Channel,
+    key: String,
+    expect: Expect,
+) -> anyhow::Result<Box<dyn Out>> {
+    match channel {
+        Channel::State => {
+            let check: fn(&StateSampleV3, Expect) -> _ =
+                |s, e| validate_v3::state(s, e.joints, e.rate_hz);
+            boxed(
+                bus,
+                channel,
+                publisher(session, key)?,
+                Some((check, expect)),
+            )
+        }
+        Channel::Torque => {
+            let check: fn(&TorqueSampleV3, Expect) -> _ = |s, e| validate_v3::torque(s, e.joints);
+            boxed(
+                bus,
+                channel,
+                publisher(session, key)?,
+                Some((check, expect)),
+            )
+        }
+        Channel::Fdi => {
+            let check: fn(&FdiSampleV3, Expect) -> _ = |s, e| validate_v3::fdi(s, e.joints);
+            boxed(
+                bus,
+                channel,
+                publisher(session, key)?,
+                Some((check, expect)),
+            )
+        }
+        Channel::Gains => {
+            let check: fn(&GainsSampleV3, Expect) -> _ = |s, e| validate_v3::gains(s, e.joints);
+            boxed(
+                bus,
+                channel,
+                publisher(session, key)?,
+                Some((check, expect)),
+            )
+        }
+        Channel::Events | Channel::FdiIn => anyhow::bail!(
+            "the n-joint stack (wire contract v3) has no '{}' service to mirror: its channels \
+             are state, torque, fdi and gains",
+            channel.name()
+        ),
+    }
 }
 
 /// Longest sleep between two drains when no wake-up comes: gains and fault commands wake no one
@@ -114,7 +209,7 @@ pub fn run_out(
     while !stop() {
         let _ = bus::wait(&listener, DRAIN_EVERY);
         for o in outs.iter_mut() {
-            counts.passed += o.drain()?;
+            counts += o.drain()?;
         }
     }
     Ok(counts)
