@@ -380,7 +380,6 @@ fn robot_run_args(
     for (given, opt) in [
         (a.profile.is_some(), "--profile"),
         (a.wake.is_some(), "--wake"),
-        (a.bridge || !a.bridge_arg.is_empty(), "--bridge"),
         (a.no_mcap, "--no-mcap"),
     ] {
         if given {
@@ -406,6 +405,8 @@ fn robot_run_args(
             out: a.out.clone(),
             no_plots: a.no_plots,
             live: a.live.clone(),
+            // The n-joint bridge (`bridge serve --contract v3`), as `robot run --bridge`.
+            bridge: (a.bridge || !a.bridge_arg.is_empty()).then(|| a.bridge_arg.clone()),
         },
     )
 }

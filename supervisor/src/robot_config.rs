@@ -264,6 +264,8 @@ pub struct Overrides {
     pub no_plots: bool,
     /// `--live ADDR`: the n-joint view (`live --contract v3`).
     pub live: Option<String>,
+    /// `--bridge` with its `--bridge-arg`s: the Zenoh bridge (`bridge serve --contract v3`).
+    pub bridge: Option<Vec<String>>,
 }
 
 /// The n-joint run of `file` (None: the command line alone) with `cli` over it.
@@ -348,6 +350,8 @@ pub fn run_args(file: Option<&RobotFile>, cli: &Overrides) -> anyhow::Result<Run
         fdi_command: None,
         no_plots: cli.no_plots,
         live: cli.live.clone(),
+        bridge: cli.bridge.is_some(),
+        bridge_arg: cli.bridge.clone().unwrap_or_default(),
         swap_at: None,
         swap_model: None,
         swap_command: None,

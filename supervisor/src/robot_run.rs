@@ -78,6 +78,15 @@ pub struct RunArgs {
     /// Serve the run over the Foxglove WebSocket protocol at ADDR (`live --contract v3`).
     #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
     pub live: Option<String>,
+    /// Also run the Zenoh bridge (`bridge serve --contract v3`): the v3 state, torque, fdi and
+    /// gains on `ftc/<robot>/<namespace>/…` (default: listens on tcp/127.0.0.1:7447, multicast
+    /// scouting off).
+    #[arg(long)]
+    pub bridge: bool,
+    /// An argument for the bridge, e.g. --bridge-arg=--robot=arm1 (repeatable; implies
+    /// --bridge).
+    #[arg(long, allow_hyphen_values = true, value_name = "ARG")]
+    pub bridge_arg: Vec<String>,
     /// Swap the fdi at run time: at T s a second `fdi robot` joins the running stack and,
     /// after --swap-warmup, its diagnosis is the one acted on; the first is stopped. Needs
     /// --fdi.
@@ -343,6 +352,14 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         let r = cfg.plant.rate_hz;
         let l = crate::robot_live::spawn(&bus, consumers, addr, names, r, sup_core, &logs)?;
         live.list.push(l);
+    }
+    if a.bridge || !a.bridge_arg.is_empty() {
+        // As the view: after the consumers (and the view), before the plant.
+        let consumers = kids.list.len() + 1 + live.list.len();
+        let names = robot.joints().iter().map(|j| j.name.as_str());
+        let (r, extra) = (cfg.plant.rate_hz, &a.bridge_arg);
+        let b = crate::robot_live::spawn_bridge(&bus, consumers, names, r, sup_core, extra, &logs)?;
+        live.list.push(b);
     }
     kids.list.push(ChildProc::spawn(
         "plant",
