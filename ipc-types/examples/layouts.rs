@@ -214,6 +214,45 @@ fn main() {
             (message, "[u8; 128]", "outcome, UTF-8"),
         ]
     );
+    table!(
+        GuardEventSample,
+        "ftc.GuardEvent.v2",
+        [
+            (header, "Header", "tick = the tick decided on"),
+            (
+                state_stamp_ns,
+                "u64",
+                "stamp of that tick's state, ns (the recording's log time of the decision)"
+            ),
+            (t, "f64", "simulated time of that tick, s"),
+            (joint, "u32", "joint decided about, 1 or 2"),
+            (
+                verdict,
+                "u32",
+                "1 allowed, 2 vetoed, 3 held, 4 reverted, 5 released"
+            ),
+            (
+                reason,
+                "u32",
+                "1 plausible, 2 capped (allowed); 3 no-deficit (vetoed); 4 deficit-stayed, 5 error-grew (reverted); 6 near-limit (held); 7 released (released)"
+            ),
+            (
+                reason_joint,
+                "u32",
+                "error-grew: the joint whose tracking error grew, 1 or 2; 0 otherwise"
+            ),
+            (
+                value,
+                "f64",
+                "the figure behind it: own α̂ (allowed, vetoed), deficit (deficit-stayed), tracking error rad (error-grew), comp held (held), 1 (released); NaN: none"
+            ),
+            (
+                seq,
+                "u64",
+                "decisions made so far, this one included (a gap: one not received)"
+            ),
+        ]
+    );
     v3();
 }
 

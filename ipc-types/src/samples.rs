@@ -268,6 +268,92 @@ impl ControlResponse {
     }
 }
 
+/// Supervisor → viewers, when the FTC safety monitor (`--guard`) decides about a joint: what it
+/// allowed, vetoed, held, reverted or released, and why (docs/FTC.md, "The safety layer").
+/// Published without waking anyone; the live view drains it beside the gains. The same
+/// decision is a `guard_events` entry of report.json and a `guard` event of recording.mcap.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("ftc.GuardEvent.v2")]
+#[repr(C)]
+pub struct GuardEventSample {
+    /// `tick` = the tick the decision was made on.
+    pub header: Header,
+    /// `stamp_ns` of that tick's state: recording.mcap logs the decision at it.
+    pub state_stamp_ns: u64,
+    /// Simulated time of that tick (s).
+    pub t: f64,
+    /// The joint decided about: 1 or 2.
+    pub joint: u32,
+    /// One of [`guard::VERDICTS`]: 1 allowed, 2 vetoed, 3 held, 4 reverted, 5 released.
+    pub verdict: u32,
+    /// One of [`guard::REASONS`], which must go with the verdict ([`guard::reason_fits`]).
+    pub reason: u32,
+    /// With reason error-grew, the joint whose tracking error grew (1 or 2); 0 otherwise.
+    pub reason_joint: u32,
+    /// The figure behind the decision: the supervisor's own α̂ (allowed, vetoed), the deficit
+    /// left (deficit-stayed), the tracking error in rad (error-grew), the compensation held
+    /// (held), 1 (released). NaN when there was no figure (a veto with too little torque to
+    /// estimate α̂).
+    pub value: f64,
+    /// Decisions the monitor made since the supervisor started, this one included: a gap is a
+    /// decision the subscriber did not get.
+    pub seq: u64,
+}
+
+/// The codes of [`GuardEventSample`]'s verdict and reason.
+pub mod guard {
+    pub const ALLOWED: u32 = 1;
+    pub const VETOED: u32 = 2;
+    pub const HELD: u32 = 3;
+    pub const REVERTED: u32 = 4;
+    pub const RELEASED: u32 = 5;
+    /// Every verdict, by code, with its name in report.json and the recording.
+    pub const VERDICTS: [(u32, &str); 5] = [
+        (ALLOWED, "allowed"),
+        (VETOED, "vetoed"),
+        (HELD, "held"),
+        (REVERTED, "reverted"),
+        (RELEASED, "released"),
+    ];
+
+    /// The supervisor's residual shows the deficit (allowed).
+    pub const PLAUSIBLE: u32 = 1;
+    /// Allowed, but clamped to the band, the drive's limit or comp_max.
+    pub const CAPPED: u32 = 2;
+    /// The supervisor's residual shows no deficit on the joint (vetoed).
+    pub const NO_DEFICIT: u32 = 3;
+    /// Compensation did not take its share of the deficit away within verify_s (reverted).
+    pub const DEFICIT_STAYED: u32 = 4;
+    /// A joint's tracking error (`reason_joint`) grew past its bound (reverted).
+    pub const ERROR_GREW: u32 = 5;
+    /// A joint is near a velocity or position limit (held).
+    pub const NEAR_LIMIT: u32 = 6;
+    /// The rule released the joint (released).
+    pub const RULE_RELEASED: u32 = 7;
+    /// Every reason, by code, with its code in report.json.
+    pub const REASONS: [(u32, &str); 7] = [
+        (PLAUSIBLE, "plausible"),
+        (CAPPED, "capped"),
+        (NO_DEFICIT, "no-deficit"),
+        (DEFICIT_STAYED, "deficit-stayed"),
+        (ERROR_GREW, "error-grew"),
+        (NEAR_LIMIT, "near-limit"),
+        (RULE_RELEASED, "released"),
+    ];
+
+    /// Whether a reason goes with a verdict (the monitor gives no other pair).
+    pub fn reason_fits(verdict: u32, reason: u32) -> bool {
+        matches!(
+            (verdict, reason),
+            (ALLOWED, PLAUSIBLE | CAPPED)
+                | (VETOED, NO_DEFICIT)
+                | (HELD, NEAR_LIMIT)
+                | (REVERTED, DEFICIT_STAYED | ERROR_GREW)
+                | (RELEASED, RULE_RELEASED)
+        )
+    }
+}
+
 /// Marker for "no tick" in u64 tick fields.
 pub const NO_TICK: u64 = u64::MAX;
 
@@ -301,6 +387,15 @@ mod tests {
         assert_eq!(offset_of!(FaultCommand, duty), 72);
         assert_eq!(size_of::<ControlRequest>(), 72);
         assert_eq!(size_of::<ControlResponse>(), 176);
+        assert_eq!(size_of::<GuardEventSample>(), 72);
+        assert_eq!(offset_of!(GuardEventSample, state_stamp_ns), 24);
+        assert_eq!(offset_of!(GuardEventSample, t), 32);
+        assert_eq!(offset_of!(GuardEventSample, joint), 40);
+        assert_eq!(offset_of!(GuardEventSample, verdict), 44);
+        assert_eq!(offset_of!(GuardEventSample, reason), 48);
+        assert_eq!(offset_of!(GuardEventSample, reason_joint), 52);
+        assert_eq!(offset_of!(GuardEventSample, value), 56);
+        assert_eq!(offset_of!(GuardEventSample, seq), 64);
     }
 
     #[test]
@@ -310,6 +405,7 @@ mod tests {
             assert_eq!(StateSample::type_name(), "ftc.StateSample.v2");
             assert_eq!(FdiSample::type_name(), "ftc.FdiSample.v2");
             assert_eq!(FaultCommand::type_name(), "ftc.FaultCommand.v2");
+            assert_eq!(GuardEventSample::type_name(), "ftc.GuardEvent.v2");
             // Every name carries the layout version.
             let v = format!(".v{}", crate::LAYOUT_VERSION);
             for name in [
@@ -320,10 +416,32 @@ mod tests {
                 FaultCommand::type_name(),
                 ControlRequest::type_name(),
                 ControlResponse::type_name(),
+                GuardEventSample::type_name(),
             ] {
                 assert!(name.ends_with(&v), "{name}");
             }
         }
+    }
+
+    #[test]
+    fn every_guard_verdict_has_a_reason_and_the_codes_are_distinct() {
+        use guard::*;
+        for (i, (code, _)) in VERDICTS.iter().enumerate() {
+            assert_eq!(*code, i as u32 + 1, "verdict codes are 1..");
+            assert!(
+                REASONS.iter().any(|(r, _)| reason_fits(*code, *r)),
+                "verdict {code} has no reason"
+            );
+        }
+        for (i, (code, _)) in REASONS.iter().enumerate() {
+            assert_eq!(*code, i as u32 + 1, "reason codes are 1..");
+            let verdicts = VERDICTS
+                .iter()
+                .filter(|(v, _)| reason_fits(*v, *code))
+                .count();
+            assert_eq!(verdicts, 1, "reason {code} goes with exactly one verdict");
+        }
+        assert!(!reason_fits(0, 0) && !reason_fits(ALLOWED, NO_DEFICIT));
     }
 
     #[test]

@@ -37,10 +37,12 @@ pub enum Topic {
     Faults,
     ControlRequest,
     ControlResponse,
+    /// The FTC safety monitor's decisions (supervisor → viewers).
+    Guard,
 }
 
 impl Topic {
-    pub const ALL: [Topic; 7] = [
+    pub const ALL: [Topic; 8] = [
         Topic::State,
         Topic::Torque,
         Topic::Fdi,
@@ -48,6 +50,7 @@ impl Topic {
         Topic::Faults,
         Topic::ControlRequest,
         Topic::ControlResponse,
+        Topic::Guard,
     ];
 
     pub fn suffix(self) -> &'static str {
@@ -59,6 +62,7 @@ impl Topic {
             Topic::Faults => "faults",
             Topic::ControlRequest => "control/request",
             Topic::ControlResponse => "control/response",
+            Topic::Guard => "guard",
         }
     }
 
@@ -81,6 +85,9 @@ impl Topic {
             },
             // Fault commands are replayed by the supervisor to a restarted plant, not by history.
             Topic::Faults => PubSubQos { history: 0, ..base },
+            // Decisions are moments, not a state to resume from: a viewer that joins later sees
+            // those from then on, as it does the fault commands.
+            Topic::Guard => PubSubQos { history: 0, ..base },
             Topic::ControlRequest | Topic::ControlResponse => PubSubQos {
                 max_publishers: 8,
                 history: 0,
@@ -162,6 +169,8 @@ mod tests {
     fn names_carry_the_namespace() {
         assert_eq!(Topic::State.service_name("a"), "a/state");
         assert_eq!(Inbox::Plant.service_name("b"), "b/wake/plant");
+        assert_eq!(Topic::Guard.service_name("ftc"), "ftc/guard");
+        assert_eq!(Topic::Guard.qos().history, 0);
         assert_ne!(
             Topic::State.service_name("a"),
             Topic::State.service_name("b")

@@ -2,7 +2,10 @@
 //! non-finite or absurd value, a repeated or out-of-order tick. A rejected sample is counted by the
 //! receiver and never used.
 
-use crate::{FdiSample, GainsSample, Header, StateSample, TorqueSample, LAYOUT_VERSION};
+use crate::{
+    guard, FdiSample, GainsSample, GuardEventSample, Header, StateSample, TorqueSample, JOINTS,
+    LAYOUT_VERSION,
+};
 
 /// Why a sample was refused.
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
@@ -106,6 +109,52 @@ pub fn gains(s: &GainsSample) -> Result<(), SampleError> {
                 limit: 1.0,
             });
         }
+    }
+    Ok(())
+}
+
+/// Plausibility limit of a guard decision's figure (an α̂, a deficit, an error in rad or a
+/// compensation factor: all small numbers).
+pub const MAX_GUARD_VALUE: f64 = 1e6;
+
+/// A decision of the safety monitor: a joint of the arm, a known verdict with a reason that goes
+/// with it (and the joint whose error grew, for that reason only), a finite time and a figure
+/// that is finite or NaN (no figure). Several decisions may share a tick (one per joint), so
+/// receivers order them by `seq`, not by a [`TickOrder`].
+pub fn guard_event(s: &GuardEventSample) -> Result<(), SampleError> {
+    header(&s.header)?;
+    finite("t", &[s.t], 1e9)?;
+    if !(1..=JOINTS as u32).contains(&s.joint) {
+        return Err(SampleError::Invalid {
+            field: "joint",
+            value: s.joint as u64,
+        });
+    }
+    if !guard::VERDICTS.iter().any(|(v, _)| *v == s.verdict) {
+        return Err(SampleError::Invalid {
+            field: "verdict",
+            value: s.verdict as u64,
+        });
+    }
+    if !guard::reason_fits(s.verdict, s.reason) {
+        return Err(SampleError::Invalid {
+            field: "reason",
+            value: s.reason as u64,
+        });
+    }
+    let joint_ok = if s.reason == guard::ERROR_GREW {
+        (1..=JOINTS as u32).contains(&s.reason_joint)
+    } else {
+        s.reason_joint == 0
+    };
+    if !joint_ok {
+        return Err(SampleError::Invalid {
+            field: "reason_joint",
+            value: s.reason_joint as u64,
+        });
+    }
+    if !s.value.is_nan() {
+        finite("value", &[s.value], MAX_GUARD_VALUE)?;
     }
     Ok(())
 }
@@ -422,5 +471,158 @@ mod tests {
             );
             assert!(e.to_string().contains("'comp'"), "{e}");
         }
+    }
+
+    fn a_guard_event() -> GuardEventSample {
+        GuardEventSample {
+            header: Header::new(771, 0),
+            state_stamp_ns: 5,
+            t: 7.71,
+            joint: 1,
+            verdict: guard::ALLOWED,
+            reason: guard::PLAUSIBLE,
+            reason_joint: 0,
+            value: 0.49,
+            seq: 2,
+        }
+    }
+
+    #[test]
+    fn every_verdict_reason_pair_the_monitor_gives_is_accepted_and_no_other() {
+        let base = a_guard_event();
+        assert_eq!(guard_event(&base), Ok(()));
+        for (v, _) in guard::VERDICTS {
+            for r in 0..=guard::REASONS.len() as u32 + 1 {
+                let s = GuardEventSample {
+                    verdict: v,
+                    reason: r,
+                    reason_joint: u32::from(r == guard::ERROR_GREW) * 2,
+                    ..base
+                };
+                let want = if guard::reason_fits(v, r) {
+                    Ok(())
+                } else {
+                    Err(SampleError::Invalid {
+                        field: "reason",
+                        value: r as u64,
+                    })
+                };
+                assert_eq!(guard_event(&s), want, "verdict {v}, reason {r}");
+            }
+        }
+        for v in [0, 6, u32::MAX] {
+            assert_eq!(
+                guard_event(&GuardEventSample { verdict: v, ..base }),
+                Err(SampleError::Invalid {
+                    field: "verdict",
+                    value: v as u64
+                })
+            );
+        }
+        // An all-zero sample (a peer that forgot to fill it) names its first bad field.
+        let zero = GuardEventSample {
+            header: Header::new(0, 0),
+            ..Default::default()
+        };
+        let e = guard_event(&zero).unwrap_err();
+        assert_eq!(
+            e,
+            SampleError::Invalid {
+                field: "joint",
+                value: 0
+            }
+        );
+        assert!(e.to_string().contains("'joint'"), "{e}");
+    }
+
+    #[test]
+    fn a_guard_events_joints_time_and_figure_are_checked() {
+        let base = a_guard_event();
+        for j in [0, 3] {
+            assert_eq!(
+                guard_event(&GuardEventSample { joint: j, ..base }),
+                Err(SampleError::Invalid {
+                    field: "joint",
+                    value: j as u64
+                })
+            );
+        }
+        assert_eq!(guard_event(&GuardEventSample { joint: 2, ..base }), Ok(()));
+        // The joint whose error grew: 1 or 2 with that reason, 0 with any other.
+        let grew = GuardEventSample {
+            verdict: guard::REVERTED,
+            reason: guard::ERROR_GREW,
+            reason_joint: 2,
+            ..base
+        };
+        assert_eq!(guard_event(&grew), Ok(()));
+        for rj in [0, 3] {
+            assert_eq!(
+                guard_event(&GuardEventSample {
+                    reason_joint: rj,
+                    ..grew
+                }),
+                Err(SampleError::Invalid {
+                    field: "reason_joint",
+                    value: rj as u64
+                })
+            );
+        }
+        assert_eq!(
+            guard_event(&GuardEventSample {
+                reason_joint: 1,
+                ..base
+            }),
+            Err(SampleError::Invalid {
+                field: "reason_joint",
+                value: 1
+            })
+        );
+        // NaN is "no figure" (a veto without torque enough to estimate α̂); ±∞ and absurd
+        // figures are refused, the limit itself is not.
+        assert_eq!(
+            guard_event(&GuardEventSample {
+                value: f64::NAN,
+                ..base
+            }),
+            Ok(())
+        );
+        for v in [MAX_GUARD_VALUE, -MAX_GUARD_VALUE] {
+            assert_eq!(guard_event(&GuardEventSample { value: v, ..base }), Ok(()));
+        }
+        for v in [f64::INFINITY, f64::NEG_INFINITY] {
+            assert!(matches!(
+                guard_event(&GuardEventSample { value: v, ..base }),
+                Err(SampleError::NotFinite { field: "value", .. })
+            ));
+        }
+        assert!(matches!(
+            guard_event(&GuardEventSample {
+                value: MAX_GUARD_VALUE * 2.0,
+                ..base
+            }),
+            Err(SampleError::Absurd { field: "value", .. })
+        ));
+        for t in [f64::NAN, f64::INFINITY] {
+            assert!(matches!(
+                guard_event(&GuardEventSample { t, ..base }),
+                Err(SampleError::NotFinite { field: "t", .. })
+            ));
+        }
+        assert!(matches!(
+            guard_event(&GuardEventSample { t: 2e9, ..base }),
+            Err(SampleError::Absurd { field: "t", .. })
+        ));
+        let other = GuardEventSample {
+            header: Header {
+                layout_version: LAYOUT_VERSION + 1,
+                ..base.header
+            },
+            ..base
+        };
+        assert!(matches!(
+            guard_event(&other),
+            Err(SampleError::LayoutVersion { .. })
+        ));
     }
 }

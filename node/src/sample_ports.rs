@@ -66,6 +66,7 @@ samples!(
     ipc_types::FaultCommand,
     ipc_types::ControlRequest,
     ipc_types::ControlResponse,
+    ipc_types::GuardEventSample,
     ipc_types::StateSampleV3,
     ipc_types::TorqueSampleV3,
     ipc_types::GainsSampleV3,
