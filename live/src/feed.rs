@@ -3,8 +3,11 @@
 //! mapped to wall time once at start, as in recording.mcap.
 
 use crate::server::Hub;
+use ftc::guard_log::GuardEvent;
 use ipc_types::services::{Inbox, Topic};
-use ipc_types::{FaultCommand, FdiSample, GainsSample, StateSample, TorqueSample};
+use ipc_types::{
+    FaultCommand, FdiSample, GainsSample, GuardEventSample, StateSample, TorqueSample,
+};
 use node::bus::{self, Bus};
 use report::channels::{self, Bands, EventTracker};
 use std::time::Duration;
@@ -40,6 +43,8 @@ pub fn run(
     let fdi = bus.subscriber::<FdiSample>(Topic::Fdi)?;
     let gains = bus.subscriber::<GainsSample>(Topic::Gains)?;
     let faults = bus.subscriber::<FaultCommand>(Topic::Faults)?;
+    let guard = bus.subscriber::<GuardEventSample>(Topic::Guard)?;
+    let mut guard_count = GuardCount::default();
     let wall = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map(|d| d.as_nanos() as i64)
@@ -100,16 +105,104 @@ pub fn run(
             channels::FAULTS.encode(&c, &mut buf);
             hub.publish(FAULTS, to_wall(c.header.stamp_ns), &buf);
         }
+        // The safety monitor's decisions, at their tick's state's time as in recording.mcap.
+        while let Ok(Some(g)) = guard.receive() {
+            if let Some(e) = guard_count.take(&g) {
+                events.push((e, to_wall(g.state_stamp_ns)));
+            }
+        }
         for (e, at) in events.drain(..) {
             channels::EVENTS.encode(&e, &mut buf);
             hub.publish(EVENTS, at, &buf);
         }
     }
+    eprintln!(
+        "live: {} safety monitor decisions forwarded, {} refused, {} lost",
+        guard_count.forwarded, guard_count.refused, guard_count.lost
+    );
     Ok(())
+}
+
+/// The safety monitor's decisions the view took in (`NS/guard`).
+#[derive(Debug, Default)]
+struct GuardCount {
+    forwarded: u64,
+    /// Refused by the validation (`ipc_types::validate::guard_event`).
+    refused: u64,
+    /// Missing from the sequence between two received decisions.
+    lost: u64,
+    last_seq: u64,
+}
+
+impl GuardCount {
+    /// The `/events` message of a decision, the same as recording.mcap's; None for a sample
+    /// that fails validation.
+    fn take(&mut self, g: &GuardEventSample) -> Option<channels::Event> {
+        let Ok(e) = GuardEvent::from_sample(g) else {
+            self.refused += 1;
+            return None;
+        };
+        if self.last_seq > 0 && g.seq > self.last_seq {
+            self.lost += g.seq - self.last_seq - 1;
+        }
+        self.last_seq = g.seq;
+        self.forwarded += 1;
+        Some(channels::Event {
+            tick: e.tick,
+            t: e.t,
+            kind: channels::EventKind::Guard,
+            joint: e.joint as u64,
+            value: e.value,
+            detail: e.detail(),
+        })
+    }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use ftc::guard_log::{Reason, Verdict};
+
+    /// A decision reaches /events as the recording writes it (supervisor/src/run/finalize.rs):
+    /// kind guard, the joint, the figure, `VERDICT: why`; a sample that fails validation is
+    /// refused and counted, a gap in the sequence is counted as lost.
+    #[test]
+    fn a_decision_becomes_the_recordings_guard_event_and_a_bad_one_is_refused() {
+        let e = GuardEvent {
+            tick: 771,
+            t: 7.71,
+            joint: 1,
+            verdict: Verdict::Allowed,
+            reason: Reason::Plausible,
+            value: 0.4855633356091924,
+        };
+        let mut c = GuardCount::default();
+        let ev = c.take(&e.to_sample(42, 1)).expect("a valid decision");
+        assert_eq!(
+            ev,
+            channels::Event {
+                tick: 771,
+                t: 7.71,
+                kind: channels::EventKind::Guard,
+                joint: 1,
+                value: 0.4855633356091924,
+                detail: "allowed: the supervisor's residual shows the deficit".into(),
+            }
+        );
+        let mut buf = vec![];
+        channels::EVENTS.encode(&ev, &mut buf);
+        let json: serde_json::Value = serde_json::from_slice(&buf).unwrap();
+        assert_eq!(json["kind"], "guard");
+        assert_eq!(json["joint"], 1);
+        let bad = GuardEventSample {
+            joint: 3,
+            ..e.to_sample(42, 2)
+        };
+        assert_eq!(c.take(&bad), None);
+        assert!(c.take(&e.to_sample(43, 5)).is_some());
+        assert_eq!((c.forwarded, c.refused, c.lost), (2, 1, 3));
+    }
+
     /// The ids above are positions in report::channels::all(): pin them.
     #[test]
     fn channel_ids_follow_the_shared_channel_order() {

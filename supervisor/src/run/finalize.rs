@@ -262,7 +262,7 @@ impl Session<'_> {
         }
         let fdi = slot.fdi.active;
         let gains = self.ftc.on_tick(&state, slot.torque.as_ref(), fdi.as_ref());
-        self.guard_events(&state)?;
+        self.guard_events(p, &state)?;
         let faults = &p.faults;
         let mcap = &mut self.mcap;
         let mut mcap_err = None;
@@ -325,12 +325,23 @@ impl Session<'_> {
         Ok(())
     }
 
-    /// The safety monitor's decisions of this tick: into the report, and as events into the
-    /// recording. Rare (a few per fault), so the report's vector may grow here.
-    fn guard_events(&mut self, state: &StateSample) -> anyhow::Result<()> {
+    /// The safety monitor's decisions of this tick: on `NS/guard` for the live view, into the
+    /// report, and as events into the recording. Publishing copies the decision into a slot
+    /// loaned in the slack and wakes no one; the report and the recording are rare work (a few
+    /// decisions per fault), so the report's vector may grow here.
+    fn guard_events(&mut self, p: &Ports, state: &StateSample) -> anyhow::Result<()> {
         let (report, mcap) = (&mut self.report, &mut self.mcap);
+        let (decided, unpublished) = (&mut self.guard_decided, &mut self.guard_unpublished);
         let mut err = None;
         self.ftc.drain_guard_events(|e| {
+            // Numbered whether or not it goes out: a subscriber sees a failed one as a gap.
+            *decided += 1;
+            if p.guard
+                .publish(e.to_sample(state.header.stamp_ns, *decided))
+                .is_err()
+            {
+                *unpublished += 1;
+            }
             let verdict = e.verdict.name().to_string();
             let rec = report::metrics::GuardRecord {
                 tick: e.tick,
@@ -348,7 +359,7 @@ impl Session<'_> {
                     kind: report::channels::EventKind::Guard,
                     joint: e.joint as u64,
                     value: e.value,
-                    detail: format!("{}: {}", rec.verdict, rec.detail),
+                    detail: e.detail(),
                 };
                 if let Err(x) = m.event_at(&ev, state.header.stamp_ns) {
                     err = Some(x);

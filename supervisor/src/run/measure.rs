@@ -230,6 +230,15 @@ impl Session<'_> {
 
     pub(super) fn finish(&mut self) -> Report {
         let mut report = std::mem::take(&mut self.report);
+        if self.guard_unpublished > 0 {
+            eprintln!(
+                "supervisor: warning: {} of the safety monitor's {} decisions could not be \
+                 published on {} (report.json and the recording have them all)",
+                self.guard_unpublished,
+                self.guard_decided,
+                ipc_types::services::Topic::Guard.service_name(&self.opts.namespace)
+            );
+        }
         let m = &self.m;
         report.ticks = self.ticks.next;
         report.deadline_misses = m.last_misses;

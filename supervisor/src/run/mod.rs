@@ -19,8 +19,8 @@ use finalize::Ticks;
 use ftc::FtcSupervisor;
 use ipc_types::services::{Inbox, Topic};
 use ipc_types::{
-    ControlRequest, ControlResponse, FaultCommand, FdiSample, GainsSample, Header, StateSample,
-    TorqueSample, DT,
+    ControlRequest, ControlResponse, FaultCommand, FdiSample, GainsSample, GuardEventSample,
+    Header, StateSample, TorqueSample, DT,
 };
 use launch::{Children, Launcher};
 use measure::{Meters, ProcMeters, StatusLine};
@@ -147,6 +147,9 @@ struct Ports {
     /// Gains wake the plant only in lockstep, where they are its per-tick acknowledgement.
     gains: bus::Outlet<GainsSample>,
     faults: bus::Pub<FaultCommand>,
+    /// The safety monitor's decisions, for viewers: published without a wake-up, from a slot
+    /// loaned in the slack.
+    guard: bus::Outlet<GuardEventSample>,
     ctl_req: bus::Sub<ControlRequest>,
     ctl_resp: bus::Outlet<ControlResponse>,
     inbox: bus::Inboxes,
@@ -166,6 +169,7 @@ impl Ports {
             fdi: bus.subscriber::<FdiSample>(Topic::Fdi)?,
             gains: bus.outlet::<GainsSample>(Topic::Gains, ack)?,
             faults: bus.publisher::<FaultCommand>(Topic::Faults)?,
+            guard: bus.outlet::<GuardEventSample>(Topic::Guard, &[])?,
             ctl_req: bus.subscriber::<ControlRequest>(Topic::ControlRequest)?,
             ctl_resp: bus.outlet::<ControlResponse>(Topic::ControlResponse, &[Inbox::Control])?,
             inbox: bus.listener(Inbox::Supervisor)?,
@@ -190,6 +194,10 @@ struct Session<'o> {
     mcap: Option<McapRecorder>,
     /// Restarts already told on the events channel.
     restarts_recorded: usize,
+    /// The safety monitor's decisions so far (the last one's `seq` on `NS/guard`), and those
+    /// whose publication failed (told once the run ends).
+    guard_decided: u64,
+    guard_unpublished: u64,
     /// The live view, when `--live` asked for it.
     live: Option<ChildProc>,
     ticks: Ticks,
@@ -248,6 +256,8 @@ impl<'o> Session<'o> {
                 None
             },
             restarts_recorded: 0,
+            guard_decided: 0,
+            guard_unpublished: 0,
             live: None,
             ticks: Ticks::new(),
             proc_meters: ProcMeters::new(),
@@ -308,6 +318,12 @@ impl<'o> Session<'o> {
             self.receive(p);
             self.control_requests(p);
             self.finalize(p, overdue_ns)?;
+            if self.ftc.guard().is_some() {
+                // In the slack, not in a tick: a viewer that subscribed since is connected now
+                // (which maps shared memory), and the next decision's slot is loaned.
+                p.guard.update_connections();
+                p.guard.loan_ahead();
+            }
             self.rec.flush()?;
             self.watch_children(bus, p)?;
             self.sample_processes();
