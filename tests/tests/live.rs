@@ -1,7 +1,8 @@
 //! The live view speaks the Foxglove WebSocket protocol: a client written here from the
 //! protocol's description (subprotocol `foxglove.websocket.v1`, JSON text ops, binary
 //! `messageData` frames) connects to a running stack's `live` process, subscribes to the state
-//! channel and receives every tick at the stack's 100 Hz.
+//! channel and receives every tick at the stack's 100 Hz, and the safety monitor's decisions on
+//! the events channel as the run's report has them.
 
 use stack_tests::*;
 use std::net::TcpStream;
@@ -54,15 +55,27 @@ fn text(ws: &mut Ws) -> serde_json::Value {
     }
 }
 
+/// The guarded run of the 100 Hz test: a 50 % loss on joint 1 at 3.5 s, after the monitor's
+/// 3 s of healthy-level warm-up. In lockstep (`--clock lockstep`, this config, 12 s) the
+/// monitor vetoed joint 1 at its isolation (7.51 s: the deficit must hold 0.2 s first) and
+/// allowed it at 7.71 s.
+const GUARDED: &str =
+    "[run.guard]\n[scenario]\nfaults = [{ time = 3.5, joint = 1, alpha = 0.5 }]\n";
+
 #[test]
 #[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
 fn a_foxglove_client_receives_every_state_tick_at_100_hz() {
     let out = out_dir("live");
     let ns = namespace("live");
     let addr = format!("127.0.0.1:{}", free_port());
+    let cfg = config(&out, GUARDED);
     // No fixed end: the stack runs until the client has its window of samples, then the test
     // stops it, so a slow start-up delays the test instead of eating into the window.
-    let sup = spawn_until_stopped(&ns, &out, &["--live", &addr]);
+    let sup = spawn_until_stopped(
+        &ns,
+        &out,
+        &["--live", &addr, "--config", cfg.to_str().unwrap()],
+    );
     let mut ws = connect(&addr, Duration::from_secs(60));
 
     let info = text(&mut ws);
@@ -80,28 +93,56 @@ fn a_foxglove_client_receives_every_state_tick_at_100_hz() {
     assert_eq!(state["encoding"], "json");
     assert_eq!(state["schemaName"], "ftc.StateSample.v2");
     assert_eq!(state["schemaEncoding"], "jsonschema");
-    let sub_id = 42u32;
+    let events = chans.iter().find(|c| c["topic"] == "/events").unwrap();
+    assert_eq!(events["schemaName"], "ftc.Event.v1");
+    let (sub_id, events_id) = (42u32, 43u32);
     let subscribe = serde_json::json!({
         "op": "subscribe",
-        "subscriptions": [{"id": sub_id, "channelId": state["id"]}],
+        "subscriptions": [
+            {"id": sub_id, "channelId": state["id"]},
+            {"id": events_id, "channelId": events["id"]},
+        ],
     });
     ws.send(Message::text(subscribe.to_string())).unwrap();
 
-    // Five seconds of samples, timed from the first one received.
+    // Five seconds of samples, timed from the first one received, and on until the monitor
+    // has allowed the compensation of the faulty joint (about 8 s into the run).
     let mut ticks = vec![];
     let mut stamps = vec![];
+    let mut guard = vec![];
     let mut first: Option<Instant> = None;
     let window = Duration::from_secs(5);
     let mut last = Instant::now();
-    while first.is_none_or(|f| f.elapsed() < window) {
+    let started = Instant::now();
+    let allowed = |g: &[serde_json::Value]| {
+        g.iter().any(|e| {
+            e["joint"] == 1
+                && e["detail"]
+                    .as_str()
+                    .is_some_and(|d| d.starts_with("allowed: "))
+        })
+    };
+    while first.is_none_or(|f| f.elapsed() < window) || !allowed(&guard) {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "no decision of the safety monitor allowing joint 1 reached the client in 60 s; \
+             it received {guard:?}; {}",
+            host_context(&out)
+        );
         let Message::Binary(frame) = ws.read().expect("state samples") else {
             continue;
         };
         assert!(frame.len() > 13 && frame[0] == 0x01, "not messageData");
         let sub = u32::from_le_bytes(frame[1..5].try_into().unwrap());
-        assert_eq!(sub, sub_id);
         let log_time = u64::from_le_bytes(frame[5..13].try_into().unwrap());
         let msg: serde_json::Value = serde_json::from_slice(&frame[13..]).unwrap();
+        if sub == events_id {
+            if msg["kind"] == "guard" {
+                guard.push(msg);
+            }
+            continue;
+        }
+        assert_eq!(sub, sub_id);
         first.get_or_insert_with(Instant::now);
         last = Instant::now();
         ticks.push(msg["header"]["tick"].as_u64().unwrap());
@@ -139,8 +180,42 @@ fn a_foxglove_client_receives_every_state_tick_at_100_hz() {
             host_context(&out)
         );
     }
+
+    // Every decision the client saw is the report's, in order: the same tick, time, joint and
+    // figure (NaN, no figure, is JSON null in both), and `VERDICT: why` in the detail. The
+    // report may have more: the client stopped reading before the run ended.
+    eprintln!("guard events at the client: {guard:?}");
+    let r = report(&out);
+    let decided = r["guard_events"].as_array().unwrap();
+    assert!(
+        guard.len() <= decided.len(),
+        "{} decisions live, {} in the report",
+        guard.len(),
+        decided.len()
+    );
+    for (live, rec) in guard.iter().zip(decided) {
+        let detail = format!(
+            "{}: {}",
+            rec["verdict"].as_str().unwrap(),
+            rec["detail"].as_str().unwrap()
+        );
+        assert_eq!(
+            (&live["tick"], &live["t"], &live["joint"], &live["value"]),
+            (&rec["tick"], &rec["t"], &rec["joint"], &rec["value"]),
+            "live {live} against the report's {rec}"
+        );
+        assert_eq!(live["detail"].as_str(), Some(detail.as_str()), "{live}");
+    }
     let log = std::fs::read_to_string(out.join("logs").join("live.log")).unwrap();
     assert!(log.contains("foxglove.websocket.v1"), "{log}");
+    assert!(
+        log.contains(&format!(
+            "{} safety monitor decisions forwarded, 0 refused, 0 lost",
+            decided.len()
+        )),
+        "the view did not forward each of the {} decisions: {log}",
+        decided.len()
+    );
 }
 
 /// What a client subscribed to every channel received, until the server went away.
