@@ -22,7 +22,8 @@ use fdi::observer::Observer;
 use fdi::Diagnoser;
 use ipc_types::validate::{self, SampleError, TickOrder};
 use ipc_types::{
-    FaultCommand, FdiSample, GainsSample, Header, StateSample, TorqueSample, DT, LAYOUT_VERSION,
+    FaultCommand, FdiSample, GainsSample, GuardEventSample, Header, StateSample, TorqueSample, DT,
+    LAYOUT_VERSION,
 };
 use plant::fault::{FaultError, FaultState};
 use proptest::prelude::*;
@@ -256,6 +257,43 @@ fn gains_sample() -> impl Strategy<Value = GainsSample> {
         })
 }
 
+/// A safety monitor decision: mostly a joint of the arm, a verdict with a reason that goes with
+/// it and the right `reason_joint`, often another pairing, an unknown code or a wrong joint,
+/// a figure around ±1e6 or NaN.
+fn guard_event() -> impl Strategy<Value = GuardEventSample> {
+    const PAIRS: [(u32, u32); 7] = [(1, 1), (1, 2), (2, 3), (3, 6), (4, 4), (4, 5), (5, 7)];
+    let code =
+        |n: u32| prop_oneof![10 => 1u32..=n, 1 => Just(0u32), 1 => Just(n + 1), 1 => any::<u32>()];
+    // None: the reason's own joint (1 or 2 for error-grew, else 0).
+    let reason_joint = prop_oneof![6 => Just(None), 1 => (0u32..=3).prop_map(Some), 1 => any::<u32>().prop_map(Some)];
+    (
+        header(),
+        any::<[u64; 2]>(),
+        around(-1e9, 1e9),
+        prop_oneof![10 => 1u32..=2, 1 => Just(0u32), 1 => Just(3u32), 1 => any::<u32>()],
+        prop_oneof![6 => proptest::sample::select(PAIRS.to_vec()), 1 => (code(5), code(7))],
+        reason_joint,
+        prop_oneof![4 => around(-1e6, 1e6), 1 => Just(f64::NAN)],
+    )
+        .prop_map(
+            |(header, u, t, joint, (verdict, reason), reason_joint, value)| GuardEventSample {
+                header,
+                state_stamp_ns: u[0],
+                t,
+                joint,
+                verdict,
+                reason,
+                reason_joint: reason_joint.unwrap_or(if reason == 5 {
+                    1 + (u[1] % 2) as u32
+                } else {
+                    0
+                }),
+                value,
+                seq: u[1],
+            },
+        )
+}
+
 fn fault_command() -> impl Strategy<Value = FaultCommand> {
     (
         header(),
@@ -354,6 +392,32 @@ fn gains_rules(s: &GainsSample) -> Rules {
         .range("ki", &s.ki, -1e7, 1e7)
         .range("kv", &s.kv, -1e7, 1e7)
         .range("comp", &s.comp, 1.0, 100.0);
+    r
+}
+
+/// A decision as docs/INTERFACES.md ("ftc.GuardEvent.v2") states the rules: the pairs of
+/// verdict (1 allowed, 2 vetoed, 3 held, 4 reverted, 5 released) and reason written out here,
+/// not taken from `ipc_types::guard`.
+fn guard_rules(s: &GuardEventSample) -> Rules {
+    let mut r = Rules::header(&s.header);
+    let pair_ok = matches!(
+        (s.verdict, s.reason),
+        (1, 1 | 2) | (2, 3) | (3, 6) | (4, 4 | 5) | (5, 7)
+    );
+    let reason_joint_ok = if s.reason == 5 {
+        s.reason_joint == 1 || s.reason_joint == 2
+    } else {
+        s.reason_joint == 0
+    };
+    r.range("t", &[s.t], -1e9, 1e9)
+        .rule("joint", s.joint == 1 || s.joint == 2)
+        .rule("verdict", (1..=5).contains(&s.verdict))
+        .rule("reason", pair_ok)
+        .rule("reason_joint", reason_joint_ok)
+        .rule(
+            "value",
+            s.value.is_nan() || (-1e6 <= s.value && s.value <= 1e6),
+        );
     r
 }
 
@@ -545,6 +609,17 @@ fn gains_validation_accepts_exactly_the_in_range_samples() {
 }
 
 #[test]
+fn guard_event_validation_accepts_exactly_the_decisions_the_monitor_can_make() {
+    let (t, checked) = differential(
+        guard_event(),
+        SAMPLE_CASES,
+        |s| validate::guard_event(s).map_err(named),
+        guard_rules,
+    );
+    assert_structure_aware("guard event", &t, &checked);
+}
+
+#[test]
 fn fault_commands_are_scheduled_exactly_when_in_range() {
     let (t, checked) = differential(fault_command(), SAMPLE_CASES, schedule, fault_rules);
     assert_structure_aware("fault command", &t, &checked);
@@ -605,6 +680,8 @@ unsafe impl Pod for FdiSample {}
 unsafe impl Pod for GainsSample {}
 // SAFETY: as above.
 unsafe impl Pod for FaultCommand {}
+// SAFETY: as above.
+unsafe impl Pod for GuardEventSample {}
 
 /// `b` copied over a default `T`, then the header forced to this layout version.
 fn raw<T: Pod>(b: &[u8], header: impl FnOnce(&mut T) -> &mut Header) -> T {
@@ -641,6 +718,11 @@ proptest! {
         let s: GainsSample = raw(&b, |s: &mut GainsSample| &mut s.header);
         let r = validate::gains(&s).map_err(named);
         prop_assert_eq!(r.is_ok(), gains_rules(&s).broken.is_empty(), "{:?}", s);
+        prop_assert_ne!(r, Err("layout_version"));
+
+        let s: GuardEventSample = raw(&b, |s: &mut GuardEventSample| &mut s.header);
+        let r = validate::guard_event(&s).map_err(named);
+        prop_assert_eq!(r.is_ok(), guard_rules(&s).broken.is_empty(), "{:?}", s);
         prop_assert_ne!(r, Err("layout_version"));
 
         let c: FaultCommand = raw(&b, |c: &mut FaultCommand| &mut c.header);
