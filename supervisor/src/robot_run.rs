@@ -714,6 +714,9 @@ pub fn run(a: &RunArgs) -> anyhow::Result<()> {
         a.out.join("recording.mcap").display()
     );
     if interrupted {
+        // exit() runs no destructor: the ports and the node go first, or the node is left
+        // behind in the namespace (iceoryx2 removes it when its last handle drops).
+        drop((state_sub, torque_sub, gains_out, fdi_sub, inbox, bus));
         // As `supervisor run`: an operator's stop is a clean end, told apart by the exit code.
         eprintln!(
             "supervisor: stopped by {} after {} of {ticks} ticks",
