@@ -701,3 +701,7 @@ mod tests {
         assert_eq!(alarm_tick(3.0), Some(300));
     }
 }
+
+#[cfg(test)]
+#[path = "manfis_tests.rs"]
+mod definition_tests;
