@@ -179,6 +179,34 @@ fn a_recorded_panda_run_replayed_through_the_fdi_process_diagnoses_as_the_run_di
     assert_eq!(iso[0]["joint"], 4);
     assert!(got["diagnosis"]["comp_peak"][3].as_f64().unwrap() > 1.5);
 
+    // The README's table script reads the run's bag as a table equal, bit for bit, to the
+    // recording.csv columns the bag carries (q, q̇, the delivered effort and the command of
+    // every tick, every joint).
+    let Some(py) = python_with(
+        "import mcap, rosbags.typesys",
+        "mcap==1.6.0 rosbags==0.11.9",
+        "the n-joint bag read as a table",
+    ) else {
+        return;
+    };
+    let p = std::process::Command::new(&py)
+        .arg(bin_dir().join("../../scripts/mcap_to_table.py"))
+        .arg(&bag)
+        .arg("--compare")
+        .arg(run.join("recording.csv"))
+        .output()
+        .expect("run python");
+    let said = String::from_utf8_lossy(&p.stdout);
+    assert!(
+        p.status.success(),
+        "{said}{}",
+        String::from_utf8_lossy(&p.stderr)
+    );
+    assert!(
+        said.contains("identical: 29 columns x 6000 ticks"),
+        "{said}"
+    );
+
     let Some(py) = python_with(
         "import rosbags.rosbag2",
         "rosbags==0.11.9",
