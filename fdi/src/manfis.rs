@@ -573,7 +573,7 @@ mod tests {
     use crate::anfis::{Bell, Normalizer};
 
     /// A 6-input, 2-MF ANFIS whose every rule outputs the constant `c`.
-    fn constant(c: f64) -> Anfis {
+    pub(super) fn constant(c: f64) -> Anfis {
         let mfs = vec![vec![Bell::new(1.0, 2.0, -1.0), Bell::new(1.0, 2.0, 1.0)]; N_INPUTS];
         let rules = 1 << N_INPUTS;
         let mut theta = vec![0.0; rules * (N_INPUTS + 1)];

@@ -4,19 +4,8 @@
 //! against the mutants `cargo mutants -p fdi -f fdi/src/manfis.rs` found that fdi's own tests
 //! let live (docs/TESTING.md): the closed-loop checks in fdi-lab see them, fdi's did not.
 
+use super::tests::constant;
 use super::*;
-use crate::anfis::{Bell, Normalizer};
-
-/// A 6-input, 2-MF ANFIS whose every rule outputs the constant `c`.
-fn constant(c: f64) -> Anfis {
-    let mfs = vec![vec![Bell::new(1.0, 2.0, -1.0), Bell::new(1.0, 2.0, 1.0)]; N_INPUTS];
-    let rules = 1 << N_INPUTS;
-    let mut theta = vec![0.0; rules * (N_INPUTS + 1)];
-    for r in 0..rules {
-        theta[r * (N_INPUTS + 1) + N_INPUTS] = c;
-    }
-    Anfis::new(Normalizer::identity(N_INPUTS), mfs, theta).unwrap()
-}
 
 /// Every field distinct, so that a swapped or dropped term shows.
 fn signals() -> TickSignals {

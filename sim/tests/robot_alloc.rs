@@ -7,14 +7,14 @@
 use fdi::robot_friction::FrictionAdaptConfig;
 use fdi::robot_observer::RobotObserver;
 use plant::robot_nuisance::{FrictionDrift, TipContact};
-use robot::{Options, Robot, MAX_JOINTS};
+use robot::MAX_JOINTS;
 use sim::robot_calibrate::calibrate_observer;
 use sim::robot_loop::run_robot;
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicU64, Ordering};
 
 mod common;
-use common::{loop_config, PANDA};
+use common::{friction_panda, loop_config, PANDA};
 
 struct Counting;
 
@@ -44,20 +44,6 @@ unsafe impl GlobalAlloc for Counting {
 
 #[global_allocator]
 static GLOBAL: Counting = Counting;
-
-/// The Panda with drive-like friction in its URDF (0.5 N·m Coulomb, 0.1 N·m·s/rad viscous), so
-/// that the drift below moves the residual and the adaptation has something to learn.
-fn friction_panda() -> Robot {
-    let text = robot::shipped::find("panda").unwrap().urdf.replace(
-        r#"damping="0.003" friction="0.0""#,
-        r#"damping="0.1" friction="0.5""#,
-    );
-    let opts = Options {
-        tip: Some("panda_hand_tcp".into()),
-        ..Options::default()
-    };
-    Robot::from_urdf_str(&text, "panda-friction.urdf", &opts).unwrap()
-}
 
 #[test]
 fn the_observer_with_payload_contact_and_friction_adaptation_never_allocates_in_a_tick() {

@@ -5,13 +5,13 @@
 
 use fdi::robot_observer::RobotObserverModel;
 use plant::robot_nuisance::{EncoderSpike, FrictionDrift};
-use robot::{Options, Robot};
+use robot::Robot;
 use sim::robot_calibrate::calibrate_observer;
 use sim::robot_loop::{run_robot, run_robot_probed, DiagnosisRun, RobotLoopConfig};
 use sim::robot_nuisance::{draw_contact, ContactRanges};
 
 mod common;
-use common::{loop_config, robot, Arm, PANDA, UR5};
+use common::{friction_panda, loop_config, robot, Arm, PANDA, UR5};
 
 /// The contact hypothesis's force bound in these tests (N): above the family's 30 N.
 const CONTACT_MAX_N: f64 = 50.0;
@@ -215,23 +215,9 @@ fn real_losses_are_not_taken_for_contacts() {
     assert!(changed.is_empty(), "{changed:?}");
 }
 
-/// The Panda with friction a real drive has to an order of magnitude (0.5 N·m Coulomb, 0.1
-/// N·m·s/rad viscous on every joint, in its URDF: the shipped file's 0.003 N·m·s/rad and no
-/// Coulomb friction would make any drift invisible), the diagnosis's model and bands fitted on
-/// that arm. Held-out healthy runs (seeds 7–16), friction drifting smoothly by `change` over
-/// the 12 s run: the runs that alarm, pinned.
-fn friction_panda() -> Robot {
-    let text = robot::shipped::find("panda").unwrap().urdf.replace(
-        r#"damping="0.003" friction="0.0""#,
-        r#"damping="0.1" friction="0.5""#,
-    );
-    let opts = Options {
-        tip: Some("panda_hand_tcp".into()),
-        ..Options::default()
-    };
-    Robot::from_urdf_str(&text, "panda-friction.urdf", &opts).unwrap()
-}
-
+/// On `common::friction_panda`, the diagnosis's model and bands fitted on that arm. Held-out
+/// healthy runs (seeds 7–16), friction drifting smoothly by `change` over the 12 s run: the runs
+/// that alarm, pinned.
 #[test]
 fn friction_drift_of_30_percent_leaves_the_bands_and_10_percent_does_not() {
     let arm = &PANDA;

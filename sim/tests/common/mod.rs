@@ -97,3 +97,18 @@ pub fn faults(fault: Option<(usize, f64)>, start_s: f64) -> Vec<JointFault> {
         .into_iter()
         .collect()
 }
+
+/// The Panda with friction a real drive has to an order of magnitude (0.5 N·m Coulomb, 0.1
+/// N·m·s/rad viscous on every joint, in its URDF): the shipped file's 0.003 N·m·s/rad and no
+/// Coulomb friction would make any friction drift invisible.
+pub fn friction_panda() -> Robot {
+    let text = robot::shipped::find("panda").unwrap().urdf.replace(
+        r#"damping="0.003" friction="0.0""#,
+        r#"damping="0.1" friction="0.5""#,
+    );
+    let opts = Options {
+        tip: Some("panda_hand_tcp".into()),
+        ..Options::default()
+    };
+    Robot::from_urdf_str(&text, "panda-friction.urdf", &opts).unwrap()
+}
