@@ -155,6 +155,14 @@ fn the_v3_bridge_forwards_no_sample_that_fails_validation() {
     let torque = bus
         .outlet::<TorqueSampleV3>(Topic::Torque, &[Inbox::Supervisor])
         .unwrap();
+    // The bridge first: a state sent before it subscribes reaches it through the service's
+    // history of one, so the first refusal it names would be whichever bad sample came last
+    // (a fresh-clone CI run saw the version-2 one named instead of the NaN).
+    let t = Duration::from_secs(30);
+    node::startup::wait_for_subscribers::<StateSampleV3>(&bus, Topic::State, 1, t, || Ok(()))
+        .unwrap();
+    node::startup::wait_for_subscribers::<TorqueSampleV3>(&bus, Topic::Torque, 1, t, || Ok(()))
+        .unwrap();
     let good = |tick: u64| {
         let mut s = StateSampleV3 {
             header: header_v3(tick),
