@@ -9,7 +9,7 @@ use plant::robot_plant::JointFault;
 use sim::robot_calibrate::calibrate_observer;
 use sim::robot_loop::{run_robot, RobotLoopConfig, RobotRun};
 
-mod common;
+use crate::common;
 use common::{loop_config, robot, Arm, PANDA, UR5};
 
 const DURATION_S: f64 = 12.0;

@@ -13,7 +13,7 @@ use robot::{Options, Robot};
 use sim::robot_calibrate::calibrate_observer;
 use sim::robot_loop::{run_robot_probed, DiagnosisRun};
 
-mod common;
+use crate::common;
 use common::{loop_config, Arm, PANDA, UR5};
 
 /// The shipped arm with 0.5 N·m Coulomb and 0.1 N·m·s/rad viscous friction on every joint.

@@ -6,7 +6,7 @@ use ftc::robot_comp::{RobotCompConfig, RobotGuardConfig};
 use plant::robot_plant::TipPayload;
 use sim::robot_loop::{run_robot, RobotRun};
 
-mod common;
+use crate::common;
 use common::{loop_config, robot, Arm, PANDA, UR5};
 
 /// rule: None = no comp; Some(false) raw comp; Some(true) guarded.

@@ -9,7 +9,7 @@ use plant::robot_plant::{JointFault, RobotPlantConfig};
 use robot::{Options, Robot};
 use sim::robot_loop::{run_robot, RobotLoopConfig};
 
-mod common;
+use crate::common;
 use common::PANDA;
 
 const PANDA_HOME: &[f64] = PANDA.home;

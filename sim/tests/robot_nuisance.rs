@@ -10,7 +10,7 @@ use sim::robot_calibrate::calibrate_observer;
 use sim::robot_loop::{run_robot, run_robot_probed, DiagnosisRun, RobotLoopConfig};
 use sim::robot_nuisance::{draw_contact, ContactRanges};
 
-mod common;
+use crate::common;
 use common::{friction_panda, loop_config, robot, Arm, PANDA, UR5};
 
 /// The contact hypothesis's force bound in these tests (N): above the family's 30 N.

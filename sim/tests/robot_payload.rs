@@ -9,7 +9,7 @@ use ftc::robot_comp::RobotCompConfig;
 use plant::robot_plant::{JointFault, TipPayload};
 use sim::robot_loop::{run_robot, DiagnosisRun, RobotLoopConfig};
 
-mod common;
+use crate::common;
 use common::{loop_config, robot, Arm, PANDA, UR5};
 
 /// 20 % of the maker's rated payload: Panda 0.6 of 3 kg, UR5 1.0 of 5 kg.

@@ -11,7 +11,7 @@ use sim::robot_calibrate::calibrate_observer_on;
 use sim::robot_loop::{run_robot, DiagnosisRun, RobotLoopConfig};
 use sim::robot_population::{draw, Instance};
 
-mod common;
+use crate::common;
 use common::{loop_config, Arm, PANDA, UR5};
 
 const SPREAD: f64 = 0.10;

@@ -55,6 +55,19 @@ fn column(out: &std::path::Path, name: &str) -> Vec<f64> {
         .collect()
 }
 
+/// Which of ticks 0..n have no row in recording.csv: where in the run a lost state fell (one
+/// fresh-clone CI run saw 2999 of 3000 beside host stalls, and could not say which).
+fn missing_ticks(out: &std::path::Path, n: u64) -> String {
+    let have: std::collections::BTreeSet<u64> =
+        column(out, "tick").into_iter().map(|t| t as u64).collect();
+    let gone: Vec<u64> = (0..n).filter(|k| !have.contains(k)).collect();
+    format!(
+        "{} ticks without a row: {:?}",
+        gone.len(),
+        &gone[..gone.len().min(20)]
+    )
+}
+
 /// The processes run the step functions of the in-process loop: in lockstep every joint's
 /// every sample, the tracking figures and the peak torques are those of `run_robot`, to the bit.
 #[test]
@@ -265,7 +278,14 @@ fn a_realtime_panda_at_1_khz_loses_no_tick_tracks_and_compensates() {
     assert!(o.status.success(), "{}; {}", stderr(&o), host_context(&out));
     let r = report(&out);
     assert_eq!(r["clock"], "realtime");
-    assert_eq!(r["ticks_seen"], 3000, "{}", host_context(&out));
+    assert_eq!(
+        r["ticks_seen"],
+        3000,
+        "{}; {}; {}",
+        missing_ticks(&out, 3000),
+        stderr(&o),
+        host_context(&out)
+    );
     assert_eq!(r["torques_seen"], 3000, "{}", host_context(&out));
     assert_eq!(
         r["diagnosis"]["fdi_samples_seen"],
