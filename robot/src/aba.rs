@@ -22,8 +22,9 @@ impl Robot {
         self.check_len("tau", tau, n);
         self.check_len("qdd", qdd, n);
         let mut v_prev = Motion::ZERO;
+        self.placements(ws, q);
         for i in 0..n {
-            let x = self.placement(i, q[i]);
+            let x = ws.x[i];
             let s = self.subspace(i);
             let vj = Motion {
                 w: s.w * qd[i],
@@ -31,7 +32,6 @@ impl Robot {
             };
             let v = x.apply_motion(&v_prev) + vj;
             let inertia = &self.bodies[i].inertia;
-            ws.x[i] = x;
             ws.c[i] = v.cross_motion(&vj);
             ws.ia[i] = ArtInertia::from_rigid(inertia);
             ws.pa[i] = v.cross_force(&inertia.mul_motion(&v));

@@ -55,8 +55,8 @@ impl Robot {
         let n = self.dof();
         self.check_len("q", q, n);
         self.check_len("M", m, n * n);
+        self.placements(ws, q);
         for i in 0..n {
-            ws.x[i] = self.placement(i, q[i]);
             ws.ic[i] = self.bodies[i].inertia;
         }
         for i in (1..n).rev() {

@@ -140,6 +140,9 @@ pub struct Robot {
     gravity: V3,
     bodies: Vec<Body>,
     tip_offset: Iso,
+    /// A fingerprint of the bodies' joint frames and axes: what a workspace's cached
+    /// placements were computed for (the payload variants change inertia only and share it).
+    kinematics: u64,
 }
 
 /// Scratch space for the dynamics of any robot of up to [`MAX_JOINTS`] joints. Create one per
@@ -147,6 +150,11 @@ pub struct Robot {
 #[derive(Debug, Clone)]
 pub struct Workspace {
     x: [Xform; MAX_JOINTS],
+    // The q (bits) and robot `x` holds the placements of: the plant's q̈ takes h, g and the
+    // ABA at one q, the observer M and h, and each pass's placements cost a sin_cos and a 3×3
+    // product per joint (a quarter of a Panda loop's time, `perf`). 0: none yet.
+    x_q: [u64; MAX_JOINTS],
+    x_of: u64,
     c: [Motion; MAX_JOINTS],
     f: [Force; MAX_JOINTS],
     ic: [Inertia; MAX_JOINTS],
@@ -161,6 +169,8 @@ impl Default for Workspace {
     fn default() -> Self {
         Self {
             x: [Xform::IDENTITY; MAX_JOINTS],
+            x_q: [0; MAX_JOINTS],
+            x_of: 0,
             c: [Motion::ZERO; MAX_JOINTS],
             f: [Force::ZERO; MAX_JOINTS],
             ic: [Inertia::ZERO; MAX_JOINTS],
@@ -180,6 +190,26 @@ impl Workspace {
 }
 
 const ZEROS: [f64; MAX_JOINTS] = [0.0; MAX_JOINTS];
+
+/// FNV-1a over the joint count and each body's joint frame, axis and type: never 0 (a fresh
+/// workspace's "no placements").
+fn kinematics_fingerprint(bodies: &[Body]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |v: u64| {
+        for b in v.to_le_bytes() {
+            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    eat(bodies.len() as u64);
+    for b in bodies {
+        let t = &b.tree;
+        for v in t.rot.iter().chain(t.pos.iter()).chain(b.axis.iter()) {
+            eat(v.to_bits());
+        }
+        eat(u64::from(b.prismatic));
+    }
+    h | 1
+}
 
 impl Robot {
     /// Loads `path` (a URDF file).
@@ -214,6 +244,7 @@ impl Robot {
             joints: c.joints,
             links: c.links,
             gravity: V3::from(opts.gravity),
+            kinematics: kinematics_fingerprint(&c.bodies),
             bodies: c.bodies,
             tip_offset: c.tip_offset,
         };
@@ -308,6 +339,23 @@ impl Robot {
 
     /// Joint placement of body `i` at q (parent → child).
     #[inline]
+    /// Fills `ws.x[..n]` with every joint's placement at q, unless it holds them already for
+    /// this q (bit for bit) and these kinematics: the cached values are the same bits the
+    /// computation gives.
+    fn placements(&self, ws: &mut Workspace, q: &[f64]) {
+        let n = self.dof();
+        let cached =
+            ws.x_of == self.kinematics && ws.x_q[..n].iter().zip(q).all(|(b, q)| *b == q.to_bits());
+        if cached {
+            return;
+        }
+        for (i, &qi) in q.iter().enumerate().take(n) {
+            ws.x[i] = self.placement(i, qi);
+            ws.x_q[i] = qi.to_bits();
+        }
+        ws.x_of = self.kinematics;
+    }
+
     fn placement(&self, i: usize, q: f64) -> Xform {
         let b = &self.bodies[i];
         if b.prismatic {

@@ -26,8 +26,9 @@ impl Robot {
             w: V3::zeros(),
             v: -self.gravity,
         };
+        self.placements(ws, q);
         for i in 0..n {
-            let x = self.placement(i, q[i]);
+            let x = ws.x[i];
             let s = self.subspace(i);
             let vj = Motion {
                 w: s.w * qd[i],
@@ -43,7 +44,6 @@ impl Robot {
             let inertia = &self.bodies[i].inertia;
             let mut f = inertia.mul_motion(&a);
             f += v.cross_force(&inertia.mul_motion(&v));
-            ws.x[i] = x;
             ws.f[i] = f;
             v_prev = v;
             a_prev = a;

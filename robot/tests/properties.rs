@@ -202,3 +202,69 @@ fn continuous_joint_dynamics_are_two_pi_periodic() {
         }
     }
 }
+
+/// One dynamics call on a workspace: the bits it computed.
+type Call<'a> = dyn Fn(&mut Workspace) -> Vec<u64> + 'a;
+
+/// One workspace for every call, robot and pose gives the bits a fresh workspace gives: the
+/// placements it keeps between calls at one q are never those of another q or of another
+/// robot's kinematics (the same q on another arm, a payload variant that shares them).
+#[test]
+fn a_shared_workspace_gives_the_bits_of_a_fresh_one() {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(5);
+    let mut arms = robots();
+    let loaded = arms[1].with_tip_payload(2.0, [0.0, 0.0, 0.05]).unwrap();
+    arms.push(loaded);
+    let mut ws = Workspace::new();
+    let (mut q, mut qd, mut tau) = state(&arms[0], &mut rng);
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    for step in 0..4000 {
+        let r = &arms[rng.random_range(0..arms.len())];
+        let n = r.dof();
+        // Mostly a new pose, often the last one again (on this or another arm), and now and
+        // then the last one with a single joint moved by one ulp.
+        match rng.random_range(0..4) {
+            0 | 1 => (q, qd, tau) = state(r, &mut rng),
+            2 => {}
+            _ => {
+                let j = rng.random_range(0..n);
+                q[j] = f64::from_bits(q[j].to_bits() + 1);
+            }
+        }
+        let calls: [&Call; 5] = [
+            &|ws| {
+                let mut out = [0.0; MAX_JOINTS];
+                r.inverse_dynamics(ws, &q[..n], &qd[..n], &tau[..n], &mut out[..n]);
+                bits(&out[..n])
+            },
+            &|ws| {
+                let mut out = [0.0; MAX_JOINTS];
+                r.bias(ws, &q[..n], &qd[..n], &mut out[..n]);
+                bits(&out[..n])
+            },
+            &|ws| {
+                let mut out = [0.0; MAX_JOINTS];
+                r.gravity_torque(ws, &q[..n], &mut out[..n]);
+                bits(&out[..n])
+            },
+            &|ws| {
+                let mut out = [0.0; MAX_JOINTS];
+                r.forward_dynamics(ws, &q[..n], &qd[..n], &tau[..n], &mut out[..n]);
+                bits(&out[..n])
+            },
+            &|ws| {
+                let mut m = [0.0; MAX_JOINTS * MAX_JOINTS];
+                r.mass_matrix(ws, &q[..n], &mut m[..n * n]);
+                bits(&m[..n * n])
+            },
+        ];
+        for (c, call) in calls.iter().enumerate() {
+            assert_eq!(
+                call(&mut ws),
+                call(&mut Workspace::new()),
+                "step {step}, {}, call {c}",
+                r.name()
+            );
+        }
+    }
+}
