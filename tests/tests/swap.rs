@@ -254,6 +254,7 @@ fn a_joining_fdi_is_connected_between_ticks_not_inside_one() {
         let joined = monotonic_ns();
         let state = bus.subscriber::<StateSample>(Topic::State).unwrap();
         let torque = bus.subscriber::<TorqueSample>(Topic::Torque).unwrap();
+        let made = monotonic_ns();
         announcer.announce();
         let (mut s_first, mut t_first) = (None, None);
         while monotonic_ns() < joined + 30_000_000 && (s_first.is_none() || t_first.is_none()) {
@@ -276,8 +277,9 @@ fn a_joining_fdi_is_connected_between_ticks_not_inside_one() {
         let ok = deadline_k < joined && tk == k && s_at < next_deadline && t_at < next_deadline;
         late += usize::from(!ok);
         report.push(format!(
-            "round {round}: joined {:.2} ms after deadline k = {k}; state k at +{:.2} ms, torque {tk} at +{:.2} ms",
+            "round {round}: joined {:.2} ms after deadline k = {k}, subscribers made in {:.2} ms; state k at +{:.2} ms, torque {tk} at +{:.2} ms",
             (joined as f64 - deadline_k as f64) / 1e6,
+            (made - joined) as f64 / 1e6,
             (s_at as f64 - deadline_k as f64) / 1e6,
             (t_at as f64 - deadline_k as f64) / 1e6,
         ));
