@@ -337,8 +337,6 @@ impl Robot {
         );
     }
 
-    /// Joint placement of body `i` at q (parent → child).
-    #[inline]
     /// Fills `ws.x[..n]` with every joint's placement at q, unless it holds them already for
     /// this q (bit for bit) and these kinematics: the cached values are the same bits the
     /// computation gives.
@@ -356,6 +354,8 @@ impl Robot {
         ws.x_of = self.kinematics;
     }
 
+    /// Joint placement of body `i` at q (parent → child).
+    #[inline]
     fn placement(&self, i: usize, q: f64) -> Xform {
         let b = &self.bodies[i];
         if b.prismatic {
