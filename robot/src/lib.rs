@@ -191,24 +191,20 @@ impl Workspace {
 
 const ZEROS: [f64; MAX_JOINTS] = [0.0; MAX_JOINTS];
 
-/// FNV-1a over the joint count and each body's joint frame, axis and type: never 0 (a fresh
-/// workspace's "no placements").
+/// A hash of the joint count and each body's joint frame, axis and type: never 0 (a fresh
+/// workspace's "no placements"). It only has to agree within one process.
 fn kinematics_fingerprint(bodies: &[Body]) -> u64 {
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    let mut eat = |v: u64| {
-        for b in v.to_le_bytes() {
-            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
-        }
-    };
-    eat(bodies.len() as u64);
+    use std::hash::{Hash, Hasher};
+    let mut h = std::hash::DefaultHasher::new();
+    bodies.len().hash(&mut h);
     for b in bodies {
         let t = &b.tree;
         for v in t.rot.iter().chain(t.pos.iter()).chain(b.axis.iter()) {
-            eat(v.to_bits());
+            v.to_bits().hash(&mut h);
         }
-        eat(u64::from(b.prismatic));
+        b.prismatic.hash(&mut h);
     }
-    h | 1
+    h.finish() | 1
 }
 
 impl Robot {
