@@ -68,6 +68,32 @@ fn missing_ticks(out: &std::path::Path, n: u64) -> String {
     )
 }
 
+/// The stale states the controller skipped, from the summary its log ends with.
+fn controller_skipped(out: &std::path::Path) -> u64 {
+    let log = std::fs::read_to_string(out.join("logs").join("controller.log")).unwrap();
+    let line = log
+        .lines()
+        .rev()
+        .find(|l| l.contains("skipped stale states"))
+        .unwrap_or_else(|| panic!("no controller summary in {log:?}"));
+    let words: Vec<&str> = line.split([' ', ',']).filter(|w| !w.is_empty()).collect();
+    let at = words.iter().position(|&w| w == "skipped").unwrap();
+    words[at - 1].parse().unwrap()
+}
+
+/// The first row and length of the longest run of rows whose safety mode is not normal (0).
+fn longest_off_normal(mode: &[f64]) -> (usize, usize) {
+    let (mut best, mut k) = ((0, 0), 0);
+    while k < mode.len() {
+        let len = mode[k..].iter().take_while(|&&m| m != 0.0).count();
+        if len > best.1 {
+            best = (k, len);
+        }
+        k += len.max(1);
+    }
+    best
+}
+
 /// The processes run the step functions of the in-process loop: in lockstep every joint's
 /// every sample, the tracking figures and the peak torques are those of `run_robot`, to the bit.
 #[test]
@@ -286,7 +312,18 @@ fn a_realtime_panda_at_1_khz_loses_no_tick_tracks_and_compensates() {
         stderr(&o),
         host_context(&out)
     );
-    assert_eq!(r["torques_seen"], 3000, "{}", host_context(&out));
+    // The controller answers the newest state it finds: after a host stall it skips the stale
+    // ones, and the plant holds through each of those ticks (a deadline miss). So every tick is
+    // answered or knowingly skipped, and every skip is a miss the plant counted.
+    let skipped = controller_skipped(&out);
+    let misses = r["deadline_misses"].as_u64().unwrap();
+    assert_eq!(
+        r["torques_seen"].as_u64().unwrap() + skipped,
+        3000,
+        "{skipped} skipped; {}",
+        host_context(&out)
+    );
+    assert!(skipped <= misses, "{skipped} skipped, {misses} misses");
     assert_eq!(
         r["diagnosis"]["fdi_samples_seen"],
         3000,
@@ -296,7 +333,6 @@ fn a_realtime_panda_at_1_khz_loses_no_tick_tracks_and_compensates() {
     // A miss is a torque later than half a tick (500 µs); measured: 0–9 in 20 000 ticks, round
     // trip p99 32–151 µs (scripts/contract-cost). 1 % of the ticks leaves room for a host that stalls, not for a broken
     // wake-up.
-    let misses = r["deadline_misses"].as_u64().unwrap();
     assert!(misses <= 30, "{misses} misses; {}", host_context(&out));
     // In process the same run tracks within 4e-4 rad on every joint before the fault (the
     // lockstep tests above pin the equality); 2e-3 rad is the in-process tests' bound
@@ -318,11 +354,15 @@ fn a_realtime_panda_at_1_khz_loses_no_tick_tracks_and_compensates() {
         host_context(&out)
     );
     // The diagnosis of tick k reaches the supervisor 90–330 µs (p99, measured) after state k:
-    // within a period, so its compensation acts from k + 1 as in lockstep.
-    let fdi = r["state_to_fdi_us"]["p99"].as_f64().unwrap();
+    // within a period, so its compensation acts from k + 1 as in lockstep. A host stall of
+    // X ms on the fdi's core delays X diagnoses, so a few stalls in 3 s move the p99 past a
+    // period (seen: 1.45 ms with five 6 ms stalls injected): the median (measured ~110 µs) must
+    // stay within half a period, which an fdi waking one tick late breaks, and the p99 within
+    // 5 periods, which an fdi waking on its idle timeout (200 ms) breaks.
+    let fdi = &r["state_to_fdi_us"];
     assert!(
-        fdi < 1000.0,
-        "state → fdi p99 {fdi} µs; {}",
+        fdi["p50"].as_f64().unwrap() < 500.0 && fdi["p99"].as_f64().unwrap() < 5000.0,
+        "state → fdi {fdi} µs; {}",
         host_context(&out)
     );
     let iso = &r["diagnosis"]["isolations"];
@@ -469,13 +509,37 @@ fn a_stalled_controller_gets_the_hold_then_the_brake_and_the_arm_recovers() {
     assert!(o.status.success(), "{}; {}", stderr(&o), host_context(&out));
     let r = report(&out);
     assert_eq!(r["ticks_seen"], 4000);
-    // Measured: held 51 ticks (50 ms and one late torque after the resume), braked 451.
+    // The stall is the longest stretch of ticks off the normal mode: the policy holds for
+    // exactly 50 of them (50 ms) and brakes through the rest. Measured on a quiet host: 51 ticks
+    // held in all (one late torque after the resume), 451 braked. A host that stalls adds held
+    // ticks elsewhere, each a deadline miss; 1 % of the ticks is the 1 kHz test's bound.
+    let mode = column(&out, "safety_mode");
+    let (start, len) = longest_off_normal(&mode);
+    let held_in_stall = mode[start..start + len]
+        .iter()
+        .take_while(|&&m| m == 1.0)
+        .count();
+    assert_eq!(held_in_stall, 50, "the stall from row {start}: {len} ticks");
+    assert!(
+        mode[start + 50..start + len].iter().all(|&m| m == 2.0),
+        "the stall from row {start} does not brake to its end"
+    );
+    assert!(
+        (300..=3000).contains(&(len - 50)),
+        "braked {} ticks",
+        len - 50
+    );
     let (hold, brake) = (
         r["ticks_holding"].as_u64().unwrap(),
         r["ticks_braking"].as_u64().unwrap(),
     );
-    assert!((50..=60).contains(&hold), "held {hold} ticks");
-    assert!((300..=3000).contains(&brake), "braked {brake} ticks");
+    assert_eq!(brake as usize, len - 50, "brakes outside the stall");
+    let misses = r["deadline_misses"].as_u64().unwrap();
+    assert!(
+        hold + brake <= misses,
+        "{hold} held, {brake} braked, {misses} misses"
+    );
+    assert!(hold - 50 <= 40, "held {hold} ticks; {}", host_context(&out));
     // The last second, 1.5 s after the resume: measured |q_d − q| ≤ 7.1e-3 rad on every joint.
     let t = column(&out, "t");
     for j in 1..=7 {
