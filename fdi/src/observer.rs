@@ -161,6 +161,12 @@ impl Observer {
     }
 }
 
+/// How far `r` lies outside its band `(lo, hi)`, in band widths (0 inside): the joints' bands
+/// differ in width, and isolation compares them on one scale.
+fn band_excess(r: f64, (lo, hi): (f64, f64)) -> f64 {
+    (r - hi).max(lo - r).max(0.0) / (hi - lo)
+}
+
 impl Diagnoser for Observer {
     // Over 80 lines on purpose: one tick in stage order (momentum residual, state residuals,
     // detection, isolation window, α̂, clearing), each stage reading the one before; split up,
@@ -190,17 +196,7 @@ impl Diagnoser for Observer {
         out.valid = 1;
 
         let m = &self.model;
-        let outside = |j: usize| {
-            let (lo, hi) = m.momentum[j];
-            let r = self.r[j];
-            if r > hi {
-                (r - hi) / (hi - lo)
-            } else if r < lo {
-                (lo - r) / (hi - lo)
-            } else {
-                0.0
-            }
-        };
+        let outside = |j: usize| band_excess(self.r[j], m.momentum[j]);
         let momentum_alarm = outside(0) > 0.0 || outside(1) > 0.0;
         if self.detector.alarm_tick.is_none()
             && s.t + 1e-9 >= ARM_AFTER_S
@@ -467,6 +463,128 @@ mod tests {
             .iter()
             .all(|f| f.alarm == 1 && f.isolated_joint == 0));
         assert_eq!(out.last().unwrap().alpha_hat, [0.0; 2]);
+    }
+
+    #[test]
+    fn the_band_excess_is_the_distance_outside_in_band_widths() {
+        let band = (-1.5, 0.5);
+        assert_eq!(band_excess(1.0, band), 0.25);
+        assert_eq!(band_excess(-2.5, band), 0.5);
+        for inside in [-1.5, -0.3, 0.5] {
+            assert_eq!(band_excess(inside, band), 0.0);
+        }
+        let open = (f64::NEG_INFINITY, f64::INFINITY);
+        assert_eq!(band_excess(1e300, open), 0.0);
+    }
+
+    /// The one-step prediction is the nominal model over one tick under the torque of the tick
+    /// before: on an arm that moves exactly as that model says, every state residual is zero to
+    /// the bit (a held arm would not show a wrong step length).
+    #[test]
+    fn an_arm_moving_as_the_nominal_model_gives_zero_state_residuals() {
+        let arm = ArmParams::default();
+        let tau = Vector2::new(4.0, -1.5);
+        let (mut q, mut qd) = (Vector2::new(Q[0], Q[1]), Vector2::new(0.3, -0.2));
+        let mut o = Observer::new(ObserverModel::uncalibrated(), 0);
+        for k in 0..50u64 {
+            let s = StateSample {
+                header: Header::new(k, 0),
+                t: k as f64 * DT,
+                q: [q[0], q[1]],
+                qd: [qd[0], qd[1]],
+                ..Default::default()
+            };
+            let prev = TorqueSample {
+                header: Header::new(k.wrapping_sub(1), 0),
+                tau: [tau[0], tau[1]],
+                ..Default::default()
+            };
+            let f = o.step(&s, &prev);
+            if k > 0 {
+                assert_eq!(
+                    (f.valid, f.r_q, f.r_qd, f.r_q_dot),
+                    (1, [0.0; 2], [0.0; 2], [0.0; 2])
+                );
+            }
+            for _ in 0..10 {
+                (q, qd) = arm::rk4::step(0.0, DT / 10.0, q, qd, |_, q, qd| {
+                    arm.forward(q, qd, &tau, &[1.0; 3])
+                });
+            }
+        }
+        assert!((q[0] - Q[0]).abs() > 0.1, "the arm did not move: {q:?}");
+    }
+
+    /// A loss present from the start raises the alarm at the arming tick itself
+    /// (t = ARM_AFTER_S), and the isolation comes exactly one window later.
+    #[test]
+    fn the_alarm_comes_at_the_arming_tick_and_the_isolation_one_window_later() {
+        let m = model();
+        let mut o = Observer::new(m, 0);
+        let arm = (ARM_AFTER_S / DT).round() as usize;
+        let window = (m.isolation_window_s / DT).round() as usize;
+        let out = run(&mut o, 0, (arm + window + 5) as u64, [0.5, 0.0]);
+        assert_eq!(out.iter().position(|f| f.alarm == 1), Some(arm));
+        let iso = out.iter().position(|f| f.isolated_joint != 0);
+        assert_eq!(iso, Some(arm + window));
+        assert_eq!(out[arm + window].isolated_joint, 1);
+    }
+
+    /// A state-residual alarm the momentum does not confirm looks again over a whole new
+    /// window: a loss the momentum sees later is isolated at the end of the window it falls
+    /// in, not at once.
+    #[test]
+    fn an_unconfirmed_alarm_looks_again_one_whole_window_at_a_time() {
+        let mut m = model();
+        m.residuals.r_qd = [(-1e-6, 1e-6); 2];
+        let mut o = Observer::new(m, 0);
+        // A loss of 0.2 N·m on joint 1: inside the momentum band (±0.5), outside r_qd's.
+        let x = 0.2 / lost(0.5, 0).abs();
+        let small = x / (1.0 + x);
+        let arm = (ARM_AFTER_S / DT).round() as usize;
+        let window = (m.isolation_window_s / DT).round() as usize;
+        let change = arm + window + window / 2;
+        let mut out = run(&mut o, 0, change as u64, [small, 0.0]);
+        out.extend(run(
+            &mut o,
+            change as u64,
+            (arm + 4 * window) as u64,
+            [0.5, 0.0],
+        ));
+        assert_eq!(out.iter().position(|f| f.alarm == 1), Some(arm));
+        assert!(out[..change].iter().all(|f| f.isolated_joint == 0));
+        let iso = out.iter().position(|f| f.isolated_joint != 0);
+        assert_eq!(iso, Some(arm + 2 * window));
+    }
+
+    /// α̂ forgets with the model's time constant: 1 s after the loss grows from 30 % to 50 %
+    /// (ten time constants of 0.1 s), the old loss no longer shows.
+    #[test]
+    fn alpha_hat_forgets_an_old_loss_with_the_models_time_constant() {
+        let m = ObserverModel {
+            alpha_tau_s: 0.1,
+            ..model()
+        };
+        let mut o = Observer::new(m, 0);
+        let before = run(&mut o, 0, 200, [0.3, 0.0]).pop().unwrap();
+        assert_eq!(before.isolated_joint, 1);
+        assert!((before.alpha_hat[0] - 0.3).abs() < 1e-3, "{before:?}");
+        let after = run(&mut o, 200, 300, [0.5, 0.0]).pop().unwrap();
+        assert!((after.alpha_hat[0] - 0.5).abs() < 1e-3, "{after:?}");
+    }
+
+    /// Calibration starts from the first sample's values, not from zero: bands of residuals of
+    /// one sign do not reach zero.
+    #[test]
+    fn calibration_bands_of_one_signed_residuals_do_not_reach_zero() {
+        let mut c = ObserverCalibration::default();
+        for f_hat in [[-0.2, 0.1], [-0.4, 0.3]] {
+            c.add(&FdiSample {
+                f_hat,
+                ..Default::default()
+            });
+        }
+        assert_eq!(c.model(0.0).momentum, [(0.2, 0.4), (-0.3, -0.1)]);
     }
 
     #[test]
