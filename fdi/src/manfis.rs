@@ -705,3 +705,7 @@ mod tests {
 #[cfg(test)]
 #[path = "manfis_tests.rs"]
 mod definition_tests;
+
+#[cfg(test)]
+#[path = "manfis_step_tests.rs"]
+mod step_tests;
