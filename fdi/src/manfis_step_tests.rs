@@ -116,6 +116,38 @@ fn the_isolated_joint_is_the_one_on_or_the_one_further_above_its_threshold() {
     assert_eq!(isolated([2.0, 2.0], [1.0, 1.0]), 1, "a tie");
 }
 
+/// An output outside its approximator's guarded domain is not trusted: not "on", so nothing is
+/// isolated, and no α̂.
+#[test]
+fn an_output_outside_the_guarded_domain_isolates_nothing() {
+    let mut m = scripted([2.0, 2.0], [1.0, 1.0]);
+    for a in &mut m.approximators {
+        a.guard = Some(0.0);
+        a.domain = [[(10.0, 11.0); N_INPUTS]; 2];
+    }
+    let mut d = ManfisDiagnoser::new(&m, Variant::Paper, 0);
+    let out = run(&mut d, 0, 50, [4.0, 1.0]);
+    assert!(out[1..]
+        .iter()
+        .all(|(f, raw)| f.alarm == 1 && raw[0] != 0.0));
+    assert!(out
+        .iter()
+        .all(|(f, _)| f.isolated_joint == 0 && f.f_hat == [0.0; 2] && f.alpha_hat == [0.0; 2]));
+}
+
+/// "On" is strictly above the threshold: an output exactly at it is off.
+#[test]
+fn an_output_exactly_at_its_threshold_is_off() {
+    let m = scripted([2.0, 0.0], [1.0, 1.0]);
+    let mut d = ManfisDiagnoser::new(&m, Variant::Paper, 0);
+    let at = run(&mut d, 0, 2, [4.0, 1.0])[1].1[0];
+    let m = scripted([2.0, 0.0], [at, 1.0]);
+    let mut d = ManfisDiagnoser::new(&m, Variant::Paper, 0);
+    let out = run(&mut d, 0, 2, [4.0, 1.0]);
+    assert_eq!(out[1].1[0], at, "the same output on the same inputs");
+    assert_eq!((out[1].0.isolated_joint, out[1].0.f_hat), (0, [0.0; 2]));
+}
+
 /// α̂ = Σ f̂τ / Σ τ² with forgetting of the model's time constant: 0.5 under a steady torque,
 /// the new ratio 1 s (ten time constants) after the torque changes, clamped to 0.95, and none
 /// for the joint not isolated.
