@@ -662,44 +662,6 @@ mod tests {
             "{e}"
         );
     }
-
-    #[test]
-    fn armed_from_zero_the_first_residual_outside_its_band_raises_the_alarm() {
-        let file =
-            crate::model_file::ModelFile::from_bytes(crate::methods::DEFAULT_MODEL, "default")
-                .unwrap();
-        let mut m = file.manfis;
-        // Raw estimators that say q̂ = 0, q̂̇ = 0: a state at q = (0.3, −0.2) is 0.3 rad off.
-        for e in &mut m.estimators {
-            e.output = e.output.raw();
-            e.anfis = constant(0.0);
-        }
-        m.thresholds = Thresholds {
-            r_q: [(-1e-9, 1e-9); 2],
-            r_qd: [(-1e-9, 1e-9); 2],
-            r_q_dot: [(-1e9, 1e9); 2],
-        };
-        let mut alarm_tick = |arm: f64| {
-            m.arm_after_s = arm;
-            let mut d = ManfisDiagnoser::new(&m, Variant::Paper, 0);
-            let mut torque = TorqueSample::default();
-            for k in 0..400u64 {
-                let mut s = StateSample::default();
-                s.header.tick = k;
-                s.t = k as f64 * DT;
-                s.q = [0.3, -0.2];
-                let out = d.step(&s, &torque);
-                torque.header.tick = k;
-                if out.alarm == 1 {
-                    return Some(out.detection_tick);
-                }
-            }
-            None
-        };
-        // Tick 0 has no previous sample, so tick 1 is the first with residuals.
-        assert_eq!(alarm_tick(0.0), Some(1));
-        assert_eq!(alarm_tick(3.0), Some(300));
-    }
 }
 
 #[cfg(test)]

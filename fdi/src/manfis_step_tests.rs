@@ -75,6 +75,21 @@ fn first(out: &[(FdiSample, [f64; 2])], p: impl Fn(&(FdiSample, [f64; 2])) -> bo
     out.iter().position(p).expect("never")
 }
 
+/// Armed from `arm_after_s`: the first residual outside its band at or after it raises the
+/// alarm (tick 0 has no previous state, so tick 1 is the first with residuals).
+#[test]
+fn armed_from_zero_the_first_residual_outside_its_band_raises_the_alarm() {
+    let alarm_tick = |arm: f64| {
+        let mut m = scripted([0.0; 2], [1.0; 2]);
+        m.arm_after_s = arm;
+        let mut d = ManfisDiagnoser::new(&m, Variant::Paper, 0);
+        let out = run(&mut d, 0, 400, [4.0, 1.0]);
+        out.iter().position(|(f, _)| f.alarm == 1)
+    };
+    assert_eq!(alarm_tick(0.0), Some(1));
+    assert_eq!(alarm_tick(3.0), Some(300));
+}
+
 /// The paper's chain with its times shortened: the alarm at tick 1 (tick 0 has no previous
 /// state), the approximators from the alarm plus the activation delay, f̂ and the isolation from
 /// then plus the continuity filter, each to the tick.
