@@ -1,11 +1,13 @@
 //! `bridge monitor`: a live status line per robot from the Zenoh keys alone (what
-//! `supervisor monitor --zenoh` runs).
+//! `supervisor monitor --zenoh` runs), for a two-joint (v2) or n-joint (v3) robot alike.
 
 use crate::keys::{self, Channel};
 use crate::mirror;
 use crate::wire;
 use crate::zconfig::{self, Role, ZenohArgs};
-use ipc_types::{FdiSample, StateSample};
+use ipc_types::samples_v3::MAX_JOINTS;
+use ipc_types::validate_v3;
+use ipc_types::{FdiSample, FdiSampleV3, StateSample, StateSampleV3};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::time::{Duration, Instant};
@@ -22,11 +24,26 @@ pub struct MonitorArgs {
     pub duration: Option<f64>,
 }
 
+/// A state of either wire contract: the two-joint stack's (v2) or an n-joint arm's (v3).
+// One per robot, overwritten in place: boxing the v3 one would allocate at the tick rate.
+#[allow(clippy::large_enum_variant)]
+#[derive(Debug)]
+enum State {
+    V2(StateSample),
+    V3(StateSampleV3),
+}
+
+#[derive(Debug)]
+enum Fdi {
+    V2(FdiSample),
+    V3(FdiSampleV3),
+}
+
 /// What one robot's stack last said.
 #[derive(Debug, Default)]
 struct View {
-    state: Option<StateSample>,
-    fdi: Option<FdiSample>,
+    state: Option<State>,
+    fdi: Option<Fdi>,
     /// State samples since the last line.
     states_in_window: u64,
     last_heard: Option<Instant>,
@@ -43,7 +60,8 @@ pub struct Board {
 const SILENT: Duration = Duration::from_secs(1);
 
 impl Board {
-    /// Takes in one payload; false if it is not a state or fdi sample of this stack's layout.
+    /// Takes in one payload; false if it is not a state or fdi sample of either contract, or is
+    /// a v3 one that fails validation.
     pub fn take(&mut self, key: &str, payload: &[u8], now: Instant) -> bool {
         let Some((robot, ns, ch)) = keys::parse_key(key) else {
             return false;
@@ -53,21 +71,21 @@ impl Board {
             .entry((robot.to_string(), ns.to_string()))
             .or_default();
         match ch {
-            Channel::State => match wire::from_bytes::<StateSample>(payload) {
-                Ok(s) => {
+            Channel::State => match decode_state(payload) {
+                Some(s) => {
                     v.state = Some(s);
                     v.states_in_window += 1;
                     v.last_heard = Some(now);
                     true
                 }
-                Err(_) => false,
+                None => false,
             },
-            Channel::Fdi => match wire::from_bytes::<FdiSample>(payload) {
-                Ok(f) => {
+            Channel::Fdi => match decode_fdi(payload) {
+                Some(f) => {
                     v.fdi = Some(f);
                     true
                 }
-                Err(_) => false,
+                None => false,
             },
             _ => false,
         }
@@ -95,26 +113,84 @@ impl Board {
     }
 }
 
+// The contract is told by the payload's size, as `wire::state_header` tells it; `from_bytes`
+// then refuses a payload of that size whose layout_version is the other contract's.
+fn decode_state(b: &[u8]) -> Option<State> {
+    if b.len() == std::mem::size_of::<StateSampleV3>() {
+        let s = wire::from_bytes::<StateSampleV3>(b).ok()?;
+        // The monitor knows no arm of its own: the sample's joint count and rate stand in for
+        // the --joint-names and --rate a v3 `bridge serve` checks against, so a NaN, an
+        // out-of-range n or a non-zero unused entry is refused as the bridge refuses it.
+        let rate_ok = s.rate_hz.is_finite() && s.rate_hz > 0.0;
+        (rate_ok && validate_v3::state(&s, s.joints as usize, s.rate_hz).is_ok())
+            .then_some(State::V3(s))
+    } else {
+        wire::from_bytes::<StateSample>(b).ok().map(State::V2)
+    }
+}
+
+fn decode_fdi(b: &[u8]) -> Option<Fdi> {
+    if b.len() == std::mem::size_of::<FdiSampleV3>() {
+        let f = wire::from_bytes::<FdiSampleV3>(b).ok()?;
+        validate_v3::fdi(&f, f.joints as usize)
+            .is_ok()
+            .then_some(Fdi::V3(f))
+    } else {
+        wire::from_bytes::<FdiSample>(b).ok().map(Fdi::V2)
+    }
+}
+
+/// `a,b,…` at three decimals: α̂ of each joint in use.
+fn joint_list(v: &[f64]) -> String {
+    v.iter()
+        .map(|x| format!("{x:.3}"))
+        .collect::<Vec<_>>()
+        .join(",")
+}
+
+fn isolated(j: u32) -> String {
+    match j {
+        0 => "-".to_string(),
+        j => j.to_string(),
+    }
+}
+
 fn line(robot: &str, ns: &str, v: &View, rate: f64, now: Instant) -> String {
     let mut out = format!("robot {robot} ns {ns}:");
     match &v.state {
-        Some(s) => {
+        Some(State::V2(s)) => {
             out += &format!(
                 " tick {} t {:.2} s rate {rate:.1} Hz misses {} safety {}",
                 s.header.tick, s.t, s.deadline_misses, s.safety_mode
             )
         }
+        Some(State::V3(s)) => {
+            out += &format!(
+                " tick {} t {:.3} s rate {rate:.1} Hz misses {} safety {} joints {}",
+                s.header.tick, s.t, s.deadline_misses, s.safety_mode, s.joints
+            )
+        }
         None => out += " no state yet",
     }
     match &v.fdi {
-        Some(f) => {
-            let iso = match f.isolated_joint {
-                0 => "-".to_string(),
-                j => j.to_string(),
-            };
+        Some(Fdi::V2(f)) => {
             out += &format!(
-                " alarm {} isolated {iso} alpha_hat {:.3},{:.3} fdi_tick {}",
-                f.alarm, f.alpha_hat[0], f.alpha_hat[1], f.header.tick
+                " alarm {} isolated {} alpha_hat {} fdi_tick {}",
+                f.alarm,
+                isolated(f.isolated_joint),
+                joint_list(&f.alpha_hat),
+                f.header.tick
+            );
+        }
+        Some(Fdi::V3(f)) => {
+            // Validation bounded joints to 1..=MAX_JOINTS.
+            let n = (f.joints as usize).min(MAX_JOINTS);
+            out += &format!(
+                " alarm {} isolated {} alpha_hat {} fdi_tick {}",
+                f.alarm,
+                isolated(f.isolated_joint),
+                joint_list(&f.alpha_hat[..n]),
+                f.header.tick
             );
         }
         None => out += " no fdi yet",
@@ -185,6 +261,7 @@ pub fn run(a: &MonitorArgs) -> anyhow::Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use ipc_types::samples_v3::header_v3;
     use ipc_types::Header;
 
     #[test]
@@ -232,5 +309,116 @@ mod tests {
         let later = b.lines(t0 + Duration::from_millis(2500));
         assert!(later[0].contains("rate 0.0 Hz"), "{}", later[0]);
         assert!(later[0].contains("SILENT 2.5 s"), "{}", later[0]);
+    }
+
+    fn panda_state(tick: u64) -> StateSampleV3 {
+        let mut s = StateSampleV3 {
+            header: header_v3(tick),
+            t: tick as f64 / 1000.0,
+            rate_hz: 1000.0,
+            joints: 7,
+            deadline_misses: 1,
+            ..Default::default()
+        };
+        s.q[..7].copy_from_slice(&[0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785]);
+        s
+    }
+
+    fn panda_fdi(tick: u64) -> FdiSampleV3 {
+        let mut f = FdiSampleV3 {
+            header: header_v3(tick),
+            joints: 7,
+            alarm: 1,
+            isolated_joint: 3,
+            alarm_s: 1.1,
+            payload_change_s: -1.0,
+            ..Default::default()
+        };
+        f.alpha_hat[2] = 0.312;
+        f.alpha_fit[2] = 0.97;
+        f
+    }
+
+    #[test]
+    fn a_seven_joint_arm_shows_every_joints_alpha_hat() {
+        let mut b = Board::default();
+        let t0 = Instant::now();
+        b.lines(t0);
+        for k in 735..=1234 {
+            assert!(b.take(
+                "ftc/panda/ftc-robot/state",
+                wire::to_bytes(&panda_state(k)),
+                t0
+            ));
+        }
+        assert!(b.take(
+            "ftc/panda/ftc-robot/fdi",
+            wire::to_bytes(&panda_fdi(1234)),
+            t0
+        ));
+        assert_eq!(
+            b.lines(t0 + Duration::from_millis(500)),
+            [
+                "robot panda ns ftc-robot: tick 1234 t 1.234 s rate 1000.0 Hz misses 1 safety 0 \
+              joints 7 alarm 1 isolated 3 alpha_hat \
+              0.000,0.000,0.312,0.000,0.000,0.000,0.000 fdi_tick 1234"
+            ]
+        );
+    }
+
+    #[test]
+    fn a_v3_sample_of_the_wrong_size_or_failing_validation_is_not_taken() {
+        let mut b = Board::default();
+        let t0 = Instant::now();
+        let key = "ftc/panda/ftc-robot/state";
+        let good = panda_state(5);
+        assert!(!b.take(key, &wire::to_bytes(&good)[..423], t0));
+        let mut nan = good;
+        nan.q[2] = f64::NAN;
+        let (mut none, mut nine, mut unused, mut v2) = (good, good, good, good);
+        none.joints = 0;
+        nine.joints = 9;
+        unused.q[7] = 0.1; // beyond the 7 joints in use
+        v2.header.layout_version = 2;
+        for s in [nan, none, nine, unused, v2] {
+            assert!(!b.take(key, wire::to_bytes(&s), t0), "{s:?}");
+        }
+        let fkey = "ftc/panda/ftc-robot/fdi";
+        let mut f = panda_fdi(5);
+        assert!(!b.take(fkey, &wire::to_bytes(&f)[..271], t0));
+        f.joints = 9;
+        assert!(!b.take(fkey, wire::to_bytes(&f), t0));
+        f.joints = 2; // isolated joint 3 of a 2-joint arm
+        assert!(!b.take(fkey, wire::to_bytes(&f), t0));
+        assert_eq!(
+            b.lines(t0),
+            ["robot panda ns ftc-robot: no state yet no fdi yet"]
+        );
+    }
+
+    #[test]
+    fn a_v2_and_a_v3_robot_share_a_board_a_line_each() {
+        let mut b = Board::default();
+        let t0 = Instant::now();
+        b.lines(t0);
+        let v2 = StateSample {
+            header: Header::new(7, 0),
+            ..Default::default()
+        };
+        assert!(b.take("ftc/arm1/ftc/state", wire::to_bytes(&v2), t0));
+        assert!(b.take(
+            "ftc/panda/ftc-robot/state",
+            wire::to_bytes(&panda_state(9)),
+            t0
+        ));
+        let lines = b.lines(t0 + Duration::from_secs(1));
+        assert_eq!(
+            lines,
+            [
+                "robot arm1 ns ftc: tick 7 t 0.00 s rate 1.0 Hz misses 0 safety 0 no fdi yet",
+                "robot panda ns ftc-robot: tick 9 t 0.009 s rate 1.0 Hz misses 1 safety 0 \
+                 joints 7 no fdi yet"
+            ]
+        );
     }
 }

@@ -1,12 +1,14 @@
 //! The n-joint stack over Zenoh (wire contract v3): the bridge's v3 keys read by the Python
-//! client from the documented offsets, and a v3 bridge that forwards no invalid sample.
+//! client from the documented offsets and by the remote monitor, and a v3 bridge that forwards
+//! no invalid sample.
 
 use super::*;
 
 /// The n-joint stack over Zenoh (wire contract v3): `supervisor robot run --robot panda --bridge`
 /// at 1 kHz, read by `scripts/zenoh_state.py --contract v3`, which takes the joint names from the
 /// bridge's info key and decodes each 424-byte state from the documented offsets alone; every
-/// sample it printed is the recording's row of its tick, all seven positions bit for bit. The
+/// sample it printed is the recording's row of its tick, all seven positions bit for bit; and by
+/// `bridge monitor`, whose line for the robot shows its seven joints ticking at about 1 kHz. The
 /// run has no fixed end: it is stopped once the recording holds the newest tick the client read.
 #[test]
 #[ignore = "realtime: scripts/test runs it alone, after the CPU-bound tests"]
@@ -50,6 +52,34 @@ fn a_python_zenoh_client_decodes_the_panda_joints_of_a_v3_run() {
     eprintln!("FIGURE v3 state → zenoh subscriber on loopback, 1 kHz Panda: {lat}");
     assert_eq!(lat["count"], 1000);
     assert_eq!(lat["gaps"], 0, "state samples lost on the way: {lat}");
+    // The remote monitor on the same run. 2.5 s: its loop ends at --duration before the line
+    // due then, so 2 s would print a single line, and the first window starts before the
+    // subscription reaches the bridge.
+    let mon = Command::new(bin("bridge"))
+        .args(["monitor", "--connect", &ep, "--robot", "pyarm"])
+        .args(["--duration", "2.5"])
+        .stdin(Stdio::null())
+        .output()
+        .unwrap();
+    let mon_text = text(&mon);
+    eprintln!("bridge monitor:\n{mon_text}");
+    assert!(mon.status.success(), "bridge monitor: {mon_text}");
+    let prefix = format!("robot pyarm ns {ns}:");
+    let mon_lines: Vec<&str> = mon_text
+        .lines()
+        .filter(|l| l.starts_with(&prefix))
+        .collect();
+    let last = *mon_lines.last().unwrap_or_else(|| panic!("{mon_text}"));
+    let w: Vec<&str> = last.split_whitespace().collect();
+    let at = |k: &str| match w.iter().position(|x| *x == k) {
+        Some(i) => w[i + 1],
+        None => panic!("no {k}: {last}"),
+    };
+    assert!(at("tick").parse::<u64>().unwrap() > 0, "{last}");
+    assert_eq!(at("joints"), "7", "{last}");
+    // 1 kHz on a noisy clock: the bound is loose, a monitor that decoded no v3 state shows none.
+    let rate: f64 = at("rate").parse().unwrap();
+    assert!((500.0..=1500.0).contains(&rate), "{last}");
     let bridge = wait_until(
         "the bridge among the supervisor's children",
         &out,
