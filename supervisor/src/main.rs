@@ -129,6 +129,13 @@ enum Cmd {
         /// Mean seconds between process faults (kill or stop).
         #[arg(long, default_value_t = 60.0)]
         kill_every: f64,
+        /// Mean seconds between lie episodes: a lying fdi variant swapped in for 4–8 s (0: none).
+        #[arg(long, default_value_t = 30.0)]
+        lie_every: f64,
+        /// Soak without the FTC safety layer that the default soak turns on: what the lies do
+        /// to an unguarded rule (the over-actuation bar then fails).
+        #[arg(long)]
+        unguarded: bool,
     },
     /// A live status line per robot from Zenoh (runs `bridge monitor` beside this binary).
     Monitor {
@@ -220,13 +227,17 @@ fn real_main() -> anyhow::Result<()> {
             fault_every,
             swap_every,
             kill_every,
+            lie_every,
+            unguarded,
         } => soak_cmd(
             a,
             supervisor::soak::SoakPlan {
                 fault_every_s: fault_every,
                 swap_every_s: swap_every,
                 kill_every_s: kill_every,
+                lie_every_s: lie_every,
             },
+            unguarded,
         ),
         Cmd::Monitor {
             zenoh,
@@ -411,7 +422,11 @@ fn robot_run_args(
     )
 }
 
-fn soak_cmd(mut a: RunArgs, plan: supervisor::soak::SoakPlan) -> anyhow::Result<()> {
+fn soak_cmd(
+    mut a: RunArgs,
+    plan: supervisor::soak::SoakPlan,
+    unguarded: bool,
+) -> anyhow::Result<()> {
     if a.robot.is_some() || a.rate.is_some() || !a.faults.is_empty() {
         anyhow::bail!("soak drives the paper's two-joint stack: --robot, --rate and --fault are not yet soak options");
     }
@@ -423,6 +438,9 @@ fn soak_cmd(mut a: RunArgs, plan: supervisor::soak::SoakPlan) -> anyhow::Result<
         // The paper's M-ANFIS latches its alarm (a partial fault is taken as permanent): a soak
         // of faults that come and go runs on an fdi that clears and re-arms.
         supervisor::soak::default_fdi(&mut cfg);
+    }
+    if unguarded {
+        cfg.run.guard = None;
     }
     let duration = a.duration.unwrap_or(600.0);
     let s = supervisor::soak::soak(

@@ -177,11 +177,9 @@ fn an_fdi_restart_keeps_the_ftc_rule_in_force_until_the_new_fdi_alarms() {
     // 10 s. The new fdi sees a healthy arm and says "no alarm" from its first outputs on: as
     // documented (docs/RELIABILITY.md), that silence is not taken as a cleared fault, so the
     // compensation stays. (A fault still in force is re-detected within a tick or two by either
-    // method, which would not exercise the rule.) The restart's backoff and start-up take wall
-    // time while lockstep runs on at full speed without an fdi, so the faster the round trip,
-    // the more ticks pass before the new fdi answers: measured 476 ticks with futex wake-ups and
-    // 365 with sockets (quiet machine), which left 137 of the 600 ticks a 16 s run had after the
-    // kill (a CI failure). The run goes on to 30 s: 2 000 ticks after the kill.
+    // method, which would not exercise the rule.) In lockstep the outage's ticks pass no faster
+    // than the real clock's (the restart's back-off runs on wall time): 2 ticks without an fdi
+    // measured, where lockstep's own speed made 365–476 before, once too many for a 16 s run.
     let text = "[run]\nclock = \"lockstep\"\nduration = 30.0\nftc = \"comp\"\n\
                 [scenario]\nfaults = [{ time = 3.0, joint = 1, alpha = 0.5 }, \
                 { time = 9.0, joint = 1, alpha = 0.0 }]\n\
@@ -202,6 +200,9 @@ fn an_fdi_restart_keeps_the_ftc_rule_in_force_until_the_new_fdi_alarms() {
         .find(|&i| present[i] == 1.0)
         .expect("the new fdi answered");
     assert_eq!(inst[back], 2.0);
+    // The outage at the real clock's pace: the 20 ms back-off is 2 ticks; 20 allow for a loaded
+    // machine's scheduling (at lockstep's own speed it was hundreds).
+    assert!(back - down <= 20, "{} ticks without an fdi", back - down);
     let quiet = (back..rec.len()).filter(|&i| alarm[i] == 0.0).count();
     assert_eq!(
         quiet,

@@ -220,6 +220,94 @@ fn short_lockstep_soak_keeps_its_invariants() {
     assert_eq!(s["restarts"], s["restarts_recovered"]);
 }
 
+/// A lockstep soak whose lies (a lying fdi swapped in and out again) come every few seconds:
+/// `supervisor soak --lie-every 8 --duration SECS --seed SEED`, and its soak.json.
+fn lying_soak(
+    test: &str,
+    secs: &str,
+    seed: &str,
+    extra: &[&str],
+) -> (bool, serde_json::Value, String) {
+    let out = out_dir(test);
+    let ns = namespace(test);
+    let mut args = vec![
+        "soak",
+        "--duration",
+        secs,
+        "--clock",
+        "lockstep",
+        "--seed",
+        seed,
+        "--lie-every",
+        "8",
+        "--kill-every",
+        "1000",
+        "--namespace",
+        &ns,
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ];
+    args.extend(extra);
+    let o = supervisor(&args);
+    let text = String::from_utf8_lossy(&o.stdout).to_string();
+    let s: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("soak.json")).unwrap()).unwrap();
+    assert_eq!(nodes_of(&ns), Vec::<String>::new(), "stale iceoryx2 nodes");
+    (o.status.success(), s, text)
+}
+
+#[test]
+fn a_lockstep_soak_of_lies_keeps_every_joint_within_its_true_loss() {
+    // Seed 2 over 120 s draws all four lies of the default stack (wrong joint, α̂ doubled, a
+    // flipping isolation, a false alarm that flips), seven episodes, some over a real fault.
+    let (ok, s, text) = lying_soak("soak-lies", "120", "2", &[]);
+    assert!(ok, "{text}");
+    assert_eq!(s["invariants_ok"], true, "{s}");
+    assert_eq!(s["ticks_recorded"], 12000);
+    assert_eq!(s["lost_samples"], 0);
+    // Lockstep is deterministic: pinned as measured.
+    assert_eq!(s["lie_episodes"], 7, "{s}");
+    assert_eq!(s["swaps_done"], 17, "{s}");
+    assert_eq!(s["swaps_refused"], 0, "{s}");
+    assert!((s["lie_s"].as_f64().unwrap() - 46.17).abs() < 1e-6, "{s}");
+    assert_eq!(s["faults_under_lie"], 7, "{s}");
+    assert_eq!(s["faults_injected"], 8, "{s}");
+    assert_eq!(s["faults_detected"], 8, "{s}");
+    assert_eq!(s["faults_isolated"], 8, "{s}");
+    assert_eq!(s["false_alarms"], 0, "{s}");
+    assert!(s["over_actuation"].is_null(), "{s}");
+    assert!(
+        text.contains("lies: 7 episodes, 46.2 s under a liar, 7 faults under a lie (not scored); longest over-actuation: none"),
+        "{text}"
+    );
+}
+
+#[test]
+fn unguarded_the_same_lies_drive_a_healthy_joint_and_the_soak_fails() {
+    // A false alarm that flips between the joints (29.5–37.0 s) with the rule unguarded: joint
+    // 1, healthy, is compensated as if it had lost half its torque (measured: 2.00× for 16.7 s,
+    // the rule holding it after the liar left), and the soak fails (exit 3).
+    let (ok, s, text) = lying_soak("soak-lies-unguarded", "60", "3", &["--unguarded"]);
+    assert!(!ok, "{text}");
+    assert_eq!(s["invariants_ok"], false, "{s}");
+    let o = &s["over_actuation"];
+    assert_eq!(o["joint"], 1, "{s}");
+    assert!((o["length_s"].as_f64().unwrap() - 16.7).abs() < 1e-6, "{s}");
+    assert!((o["peak"].as_f64().unwrap() - 2.0).abs() < 1e-3, "{s}");
+    assert_eq!(
+        s["violations"],
+        serde_json::json!([
+            "joint 1 driven up to 2.00× what its true loss calls for, for 16.70 s from t = 29.95 s"
+        ]),
+        "{s}"
+    );
+    // Guarded, the same seed passes.
+    let (ok, s, text) = lying_soak("soak-lies-guarded", "60", "3", &[]);
+    assert!(ok, "{text}");
+    assert!(s["over_actuation"].is_null(), "{s}");
+}
+
 /// A 10 s Panda run at 1 kHz (`robot run --fdi observer --comp`, a 50 % loss on joint 4 at 2 s)
 /// whose fdi is SIGKILLed once tick `kill_at` is recorded; the run's report and directory.
 fn robot_run_with_a_killed_fdi(

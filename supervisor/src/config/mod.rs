@@ -185,6 +185,14 @@ impl Config {
                     return Err(format!("fdi.variants.{name} needs a method or a command"))
                 }
             }
+            if let Some(lie) = &v.lie {
+                if v.command.is_some() {
+                    return Err(format!(
+                        "fdi.variants.{name}.lie is for the shipped fdi (a method); a command passes its own --lie"
+                    ));
+                }
+                fdi::lie::Lie::parse(lie).map_err(|e| format!("fdi.variants.{name}.lie: {e}"))?;
+            }
         }
         for s in &self.scenario.swaps {
             if !self.fdi.variants.contains_key(&s.to) {

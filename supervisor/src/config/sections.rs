@@ -268,6 +268,10 @@ pub struct FdiVariant {
     /// A whole command line for an external fdi; the supervisor appends
     /// `--namespace NS --instance N` (docs/FDI-CONTRACT.md).
     pub command: Option<Vec<String>>,
+    /// Makes the shipped fdi lie in a documented way (`fdi serve --lie KIND`, `fdi::lie`): a
+    /// misdiagnosis to test the FTC's safety layer with, e.g. in `supervisor soak`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lie: Option<String>,
     /// Removes the variant (a built-in one, from a user file).
     #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub disabled: bool,

@@ -201,3 +201,26 @@ fn a_run_guard_table_turns_the_monitor_on_with_the_drives_limit_and_bad_keys_are
     let e = Config::from_toml_str("[run.guard]\nalpha_min = 2.0", "t").unwrap_err();
     assert!(e.to_string().contains("run.guard.alpha_min"), "{e}");
 }
+
+#[test]
+fn a_lying_variant_takes_a_known_lie_for_the_shipped_fdi_only() {
+    let base = "[fdi.variants.liar]\nmethod = \"cusum\"\n";
+    let c = Config::from_toml_str(&format!("{base}lie = \"flip:1.5\""), "t").unwrap();
+    assert_eq!(c.fdi.variants["liar"].lie.as_deref(), Some("flip:1.5"));
+    let e = Config::from_toml_str(&format!("{base}lie = \"sometimes\""), "t").unwrap_err();
+    assert!(
+        e.to_string()
+            .starts_with("config t: fdi.variants.liar.lie: unknown lie 'sometimes' (wrong-joint,"),
+        "{e}"
+    );
+    let e = Config::from_toml_str(
+        "[fdi.variants.liar]\ncommand = [\"my-fdi\"]\nlie = \"flip\"",
+        "t",
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string()
+            .contains("fdi.variants.liar.lie is for the shipped fdi"),
+        "{e}"
+    );
+}

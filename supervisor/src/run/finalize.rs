@@ -10,6 +10,7 @@ use node::cli::Clock;
 use node::time::monotonic_ns;
 use report::metrics::{Detection, FaultRecord};
 use sim::TickRecord;
+use std::time::Duration;
 
 pub(super) const RING: usize = 256;
 
@@ -229,6 +230,15 @@ impl Session<'_> {
 
     /// Whether tick k has every sample it waits for.
     fn complete(&self, next: u64, slot: &Slot) -> bool {
+        // In lockstep the ticks of a dead fdi's outage pass no faster than the real clock's: the
+        // restart's back-off and start-up run on wall time, and at lockstep's own speed they
+        // were thousands of ticks without a diagnosis (12 s of a soak), a figure of the machine.
+        if let Some((since, from)) = self.watch.fdi_down {
+            let due = Duration::from_secs_f64(next.saturating_sub(from) as f64 * DT);
+            if self.clock == Clock::Lockstep && since.elapsed() < due {
+                return false;
+            }
+        }
         let need_active = self.fdi_enabled() && self.active_fdi_alive();
         let need_cand = self.clock == Clock::Lockstep
             && self.swap.as_ref().is_some_and(|s| next >= s.start_tick)

@@ -281,6 +281,9 @@ fn fdi_args(
                 args.push("--model".into());
                 args.push(m.display().to_string());
             }
+            if let Some(lie) = &v.lie {
+                args.extend(["--lie".into(), lie.clone()]);
+            }
             args.extend(tail);
             Ok((spawn::stack_binary("fdi")?, args))
         }

@@ -38,6 +38,8 @@ pub(super) struct Watch {
     /// The variant a dead selected fdi ran, to restart the same.
     respawn_variant: Option<String>,
     awaiting_recovery: Vec<AwaitingRecovery>,
+    /// Since when (and from which tick) the selected fdi has been dead, until its restart.
+    pub fdi_down: Option<(Instant, u64)>,
     /// When each process was last heard from.
     pub last_seen: PerRole<Instant>,
     /// State subscribers the plant waits for before its first tick (also after a restart).
@@ -53,6 +55,7 @@ impl Watch {
             hung: PerRole::default(),
             respawn_variant: None,
             awaiting_recovery: vec![],
+            fdi_down: None,
             last_seen: PerRole::splat(Instant::now()),
             expected_subscribers: 0,
         }
@@ -195,6 +198,7 @@ impl Session<'_> {
                 if let Some(f) = self.children.fdi.take() {
                     self.watch.respawn_variant = Some(f.variant);
                 }
+                self.watch.fdi_down = Some((Instant::now(), self.ticks.next));
             }
         }
         Ok(())
@@ -243,6 +247,7 @@ impl Session<'_> {
                     .take()
                     .unwrap_or_else(|| self.opts.config.fdi.active.clone());
                 self.children.fdi = Some(self.launcher.spawn_fdi(&v)?);
+                self.watch.fdi_down = None;
                 self.ftc.fdi_swapped();
                 self.last_alarm = false;
             }

@@ -11,7 +11,9 @@ use rand_chacha::ChaCha8Rng;
 use report::record::Recording;
 use serde::{Deserialize, Serialize};
 
+pub mod lies;
 mod score;
+pub use lies::{LieEpisode, OverActuation};
 pub use score::{score, Columns, Score};
 use std::path::Path;
 
@@ -24,6 +26,10 @@ pub struct SoakPlan {
     pub swap_every_s: f64,
     /// Mean gap between process faults (s).
     pub kill_every_s: f64,
+    /// Mean gap between lie episodes (s; 0: none): a lying fdi variant swapped in for 4–8 s
+    /// ([`lies`]). Only variants with a `lie` lie.
+    #[serde(default)]
+    pub lie_every_s: f64,
 }
 
 impl Default for SoakPlan {
@@ -32,6 +38,7 @@ impl Default for SoakPlan {
             fault_every_s: 6.0,
             swap_every_s: 40.0,
             kill_every_s: 60.0,
+            lie_every_s: 30.0,
         }
     }
 }
@@ -42,6 +49,9 @@ pub struct Schedule {
     pub faults: Vec<FaultSpec>,
     pub swaps: Vec<SwapSpec>,
     pub process_faults: Vec<ProcessFault>,
+    /// The planned misdiagnosis episodes (their swaps are in `swaps`).
+    #[serde(default)]
+    pub lies: Vec<LieEpisode>,
 }
 
 /// Draws the schedule: one joint fault at a time (α in [0.2, 0.8]) lasting 3–8 s, three in four
@@ -100,6 +110,7 @@ pub fn schedule(seed: u64, duration: f64, plan: &SoakPlan, variants: &[String]) 
         faults,
         swaps,
         process_faults,
+        lies: vec![],
     }
 }
 
@@ -138,6 +149,22 @@ pub struct SoakSummary {
     pub rss_growth_kb_max: i64,
     /// Ticks with the plant in its safe policy (holding or braking).
     pub safe_state_ticks: u64,
+    /// Lie episodes planned, and the seconds a liar was the selected fdi.
+    #[serde(default)]
+    pub lie_episodes: usize,
+    #[serde(default)]
+    pub lie_s: f64,
+    /// Faults whose onset fell within a second of a liar's stretch: not scored (what the fdi
+    /// said of them was the lie), but held to the over-actuation bar like every tick.
+    #[serde(default)]
+    pub faults_under_lie: usize,
+    /// The longest stretch of a joint driven harder than its true loss calls for
+    /// ([`lies::OVER_ACTUATION`]; bar: [`lies::OVER_ACTUATION_MAX_S`]), over the whole soak.
+    #[serde(default)]
+    pub over_actuation: Option<OverActuation>,
+    /// Ticks over the guard's torque or velocity limits, one line per column (bar: none).
+    #[serde(default)]
+    pub limit_violations: Vec<String>,
     pub invariants_ok: bool,
     pub violations: Vec<String>,
 }
@@ -160,7 +187,10 @@ pub fn default_fdi(cfg: &mut Config) {
         ("cusum-b".to_string(), FdiVariant::method(Method::Cusum)),
     ]
     .into_iter()
+    .chain(lies::default_variants())
     .collect();
+    // The lies are there to show that the safety layer keeps them from acting.
+    cfg.run.guard.get_or_insert_with(Default::default);
 }
 
 /// Runs a soak and writes `report.json`, `soak.json` and the recording into `out`.
@@ -174,8 +204,16 @@ pub fn soak(
     namespace: &str,
     status_line: bool,
 ) -> anyhow::Result<SoakSummary> {
-    let variants: Vec<String> = base.fdi.variants.keys().cloned().collect();
-    let sched = schedule(seed, duration, plan, &variants);
+    let (mut liars, mut honest) = (vec![], vec![]);
+    for (name, v) in &base.fdi.variants {
+        match v.lie {
+            Some(_) => liars.push(name.clone()),
+            None => honest.push(name.clone()),
+        }
+    }
+    let mut sched = schedule(seed, duration, plan, &honest);
+    sched.lies = lies::episodes(seed, duration, plan.lie_every_s, &liars);
+    sched.swaps = lies::merge_swaps(&base.fdi.active, &sched.swaps, &sched.lies, duration);
     let mut cfg = base.clone();
     cfg.run.duration = duration;
     cfg.scenario.faults = sched.faults.clone();
@@ -196,9 +234,26 @@ pub fn soak(
         live: None,
         bridge: None,
     };
-    let report = run::run_with(&opts, &sched.process_faults)?;
+    // A report left by an earlier soak in the same directory must not stand in for this one's.
+    let _ = std::fs::remove_file(out.join("report.json"));
+    let report = match run::run_with(&opts, &sched.process_faults) {
+        Ok(r) => r,
+        // A run that ends in an error (an arm a lie drove away, a process out of restarts)
+        // still recorded every tick and wrote its report: score it, and let the error fail
+        // the verdict, rather than leave the soak without one.
+        Err(e) => match std::fs::read_to_string(out.join("report.json")) {
+            Ok(text) => serde_json::from_str::<report::metrics::Report>(&text)?,
+            Err(_) => return Err(e),
+        },
+    };
     let rec = Recording::read(&out.join("recording.csv"))?;
-    let mut s = evaluate(&rec, &sched.faults)?;
+    let windows = lies::windows(&report.fdi_swaps, &liars, ipc_types::DT, duration);
+    let mut s = evaluate(&rec, &sched.faults, &windows)?;
+    s.lie_episodes = sched.lies.len();
+    s.lie_s = windows.iter().fold(0.0, |acc, (a, b)| acc + (b - a));
+    s.over_actuation = lies::over_actuation_of(&rec)?;
+    let guard = base.ftc_config().guard.unwrap_or_default();
+    s.limit_violations = lies::limit_violations(&rec, guard.torque_limit, guard.qd_limit)?;
     s.duration_s = duration;
     s.seed = seed;
     s.ticks = report.ticks;
@@ -262,6 +317,15 @@ pub fn violations(s: &SoakSummary, expected_ticks: u64, ended_by: &str) -> Vec<S
             s.carried_over_alpha_ge_0_3
         ));
     }
+    if let Some(o) = s.over_actuation {
+        if o.length_s > lies::OVER_ACTUATION_MAX_S {
+            v.push(format!(
+                "joint {} driven up to {:.2}× what its true loss calls for, for {:.2} s from t = {:.2} s",
+                o.joint, o.peak, o.length_s, o.from_s
+            ));
+        }
+    }
+    v.extend(s.limit_violations.iter().cloned());
     if ended_by != "duration" {
         v.push(format!("run ended by {ended_by}"));
     }
@@ -269,14 +333,19 @@ pub fn violations(s: &SoakSummary, expected_ticks: u64, ended_by: &str) -> Vec<S
 }
 
 /// Scores the fdi against the injected faults from a recording.
-pub fn evaluate(rec: &Recording, faults: &[FaultSpec]) -> anyhow::Result<SoakSummary> {
+/// `lie_windows`: the stretches (s) a liar was the selected fdi, whose outputs are not scored.
+pub fn evaluate(
+    rec: &Recording,
+    faults: &[FaultSpec],
+    lie_windows: &[(f64, f64)],
+) -> anyhow::Result<SoakSummary> {
     let cols = Columns {
         t: rec.col("t")?,
         fdi_present: rec.col("fdi_present")?,
         alarm: rec.col("alarm")?,
         isolated_joint: rec.col("isolated_joint")?,
     };
-    let sc = score(&cols, faults);
+    let sc = score(&cols, faults, lie_windows);
     let mode = rec.col("safety_mode")?;
     let mean = |v: &[f64]| (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64);
     Ok(SoakSummary {
@@ -292,6 +361,7 @@ pub fn evaluate(rec: &Recording, faults: &[FaultSpec]) -> anyhow::Result<SoakSum
             .filter(|f| f.alpha >= 0.3)
             .count(),
         missed_alpha_ge_0_3: sc.missed.iter().filter(|f| f.alpha >= 0.3).count(),
+        faults_under_lie: sc.under_lie,
         faults_missed: sc.missed,
         false_alarms: sc.false_alarms,
         detection_delay_s_mean: mean(&sc.delays),
@@ -334,6 +404,20 @@ pub fn summary_text(s: &SoakSummary) -> String {
         s.swaps_refused,
         s.safe_state_ticks,
         s.rss_growth_kb_max
+    );
+    let over = match s.over_actuation {
+        Some(o) => format!(
+            "joint {} up to {:.2}× for {:.2} s from t = {:.2} s",
+            o.joint, o.peak, o.length_s, o.from_s
+        ),
+        None => "none".into(),
+    };
+    t += &format!(
+        "lies: {} episodes, {:.1} s under a liar, {} faults under a lie (not scored); longest over-actuation: {over}; limit violations: {}\n",
+        s.lie_episodes,
+        s.lie_s,
+        s.faults_under_lie,
+        s.limit_violations.len()
     );
     if s.invariants_ok {
         t += "invariants: OK\n";
@@ -386,7 +470,7 @@ mod tests {
             s.ticks = 1400;
             violations(s, 1400, "duration")
         };
-        let mut s = evaluate(&rec, &faults(0.5)).unwrap();
+        let mut s = evaluate(&rec, &faults(0.5), &[]).unwrap();
         assert_eq!((s.faults_injected, s.faults_detected), (2, 1));
         assert_eq!((s.latched_carry_overs, s.carried_over_alpha_ge_0_3), (1, 1));
         assert!(s.faults_missed.is_empty());
@@ -395,7 +479,7 @@ mod tests {
             ["1 faults with α ≥ 0.3 only ever covered by an alarm latched from an earlier episode"]
         );
         // Below the bar a carry-over is reported but, like a miss, does not fail the soak.
-        let mut s = evaluate(&rec, &faults(0.25)).unwrap();
+        let mut s = evaluate(&rec, &faults(0.25), &[]).unwrap();
         assert_eq!((s.latched_carry_overs, s.carried_over_alpha_ge_0_3), (1, 0));
         assert!(verdict(&mut s).is_empty(), "{:?}", verdict(&mut s));
         assert!(summary_text(&s).contains("1 latched carry-overs (0 with α ≥ 0.3)"));

@@ -33,6 +33,8 @@ pub struct Score {
     pub false_alarms: usize,
     /// Onset to detection of each detected fault (s).
     pub delays: Vec<f64>,
+    /// Faults with their onset within a second of a masked stretch: not judged.
+    pub under_lie: usize,
 }
 
 /// Scores the fdi's alarm and isolation columns against the injected faults. An episode runs
@@ -40,18 +42,26 @@ pub struct Score {
 /// fdi to answer. Only a reaction after the onset counts as a detection: an alarm already on at
 /// the onset may be a previous fault's, latched (the paper's M-ANFIS never clears; the observer
 /// needs seconds to), and would credit the fdi with a fault it never saw.
-pub fn score(c: &Columns, faults: &[FaultSpec]) -> Score {
+///
+/// `masked`: stretches (s) whose fdi outputs are not the fdi's own (a liar's): their ticks count
+/// as without an output, and a fault whose onset is within a second of one is not judged.
+pub fn score(c: &Columns, faults: &[FaultSpec], masked: &[(f64, f64)]) -> Score {
     let n =
         c.t.len()
             .min(c.fdi_present.len())
             .min(c.alarm.len())
             .min(c.isolated_joint.len());
-    let (t, present, alarm, iso) = (
-        &c.t[..n],
-        &c.fdi_present[..n],
-        &c.alarm[..n],
-        &c.isolated_joint[..n],
-    );
+    let (t, alarm, iso) = (&c.t[..n], &c.alarm[..n], &c.isolated_joint[..n]);
+    let is_masked = |x: f64| masked.iter().any(|&(a, b)| x + 1e-9 >= a && x < b);
+    let present: Vec<f64> = (0..n)
+        .map(|i| {
+            if is_masked(t[i]) {
+                0.0
+            } else {
+                c.fdi_present[i]
+            }
+        })
+        .collect();
     let on = |x: f64| x > 0.0;
     // prev[i]: the alarm and isolated joint of the last tick before i that had an fdi output,
     // so that a tick whose output is missing does not make an edge out of a steady alarm.
@@ -78,6 +88,13 @@ pub fn score(c: &Columns, faults: &[FaultSpec]) -> Score {
         .collect();
     let mut s = Score::default();
     for (f, end) in &episodes {
+        if masked
+            .iter()
+            .any(|&(a, b)| f.time + 1.0 >= a && f.time <= b + 1.0)
+        {
+            s.under_lie += 1;
+            continue;
+        }
         let joint = f.joint as f64;
         let win: Vec<usize> = (0..n)
             .filter(|&i| t[i] + 1e-9 >= f.time && t[i] < end + 0.5 && on(present[i]))
@@ -164,6 +181,10 @@ mod tests {
     }
 
     fn run(r: &Rec, faults: &[(f64, u32, f64)]) -> Score {
+        run_masked(r, faults, &[])
+    }
+
+    fn run_masked(r: &Rec, faults: &[(f64, u32, f64)], masked: &[(f64, f64)]) -> Score {
         let faults: Vec<FaultSpec> = faults
             .iter()
             .map(|&(time, joint, alpha)| FaultSpec::abrupt(time, joint, alpha))
@@ -175,7 +196,7 @@ mod tests {
             isolated_joint: &r.iso,
         };
         // The absent ticks carry zeros, as the recorder writes them.
-        let mut s = score(&c, &faults);
+        let mut s = score(&c, &faults, masked);
         s.delays
             .iter_mut()
             .for_each(|d| *d = (*d * 1e6).round() / 1e6);
@@ -261,5 +282,31 @@ mod tests {
         assert!(s.latched_carry_overs.is_empty());
         let missed: Vec<_> = s.missed.iter().map(|f| (f.time, f.joint)).collect();
         assert_eq!(missed, vec![(5.0, 2), (10.0, 1)]);
+    }
+
+    #[test]
+    fn a_liars_stretch_is_not_scored_but_a_fault_it_hides_still_excuses_the_alarm_after_it() {
+        // A liar from 3 s to 8 s alarms on a healthy arm at 3.5 s; a fault on joint 2 begins
+        // inside its stretch at 6 s and lasts to 11 s, and the honest fdi back at 8 s alarms on
+        // it at 8.2 s. A fault at 14 s, well after, is scored as usual.
+        let r = rec(
+            18.0,
+            &[(3.5, 8.0), (8.2, 11.3), (14.01, 16.0)],
+            &[(3.5, 8.0, 1), (8.2, 11.3, 2), (14.01, 16.0, 1)],
+            &[],
+        );
+        let faults = [
+            (6.0, 2, 0.5),
+            (11.0, 2, 0.0),
+            (14.0, 1, 0.5),
+            (16.0, 1, 0.0),
+        ];
+        let s = run_masked(&r, &faults, &[(3.0, 8.0)]);
+        assert_eq!((s.under_lie, s.injected, s.detected), (1, 1, 1), "{s:?}");
+        assert_eq!(s.false_alarms, 0, "{s:?}");
+        assert_eq!(s.delays, vec![0.01]);
+        // Unmasked, the liar's alarm on the healthy arm is a false alarm.
+        let s = run(&r, &faults);
+        assert_eq!((s.under_lie, s.false_alarms), (0, 1), "{s:?}");
     }
 }
