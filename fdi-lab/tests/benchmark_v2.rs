@@ -2,8 +2,9 @@
 //! docs/FDI.md state, recomputed on the default test split with the committed model. The FTC
 //! runs are left out: the diagnosis figures come from the runs without FTC.
 
-use fdi_lab::bench_v2::{evaluate_v2, EvalV2Config, EvalV2Report};
+use fdi_lab::bench_v2::{evaluate_v2, evaluate_v2_models, EvalV2Config, EvalV2Report};
 use fdi_lab::protocol_v2::DEFAULT_SEED;
+use std::sync::OnceLock;
 
 fn run(profile: &str) -> EvalV2Report {
     let mut cfg = EvalV2Config::standard(DEFAULT_SEED, profile);
@@ -54,10 +55,35 @@ fn v2_ideal_plant_figures_hold() {
     assert!((d("cusum") - 0.08).abs() < 0.0101, "{}", d("cusum"));
 }
 
+/// The realistic plant's test split with the built-in model and with `realistic.fdim`, on one
+/// set of runs (without an FTC rule the runs do not depend on the diagnosis; the plant is most
+/// of their cost): the two tests below share it, whichever asks first computing it.
+fn realistic_with_both_models() -> &'static [EvalV2Report] {
+    static BOTH: OnceLock<Vec<EvalV2Report>> = OnceLock::new();
+    BOTH.get_or_init(|| {
+        let mut cfg = EvalV2Config::standard(DEFAULT_SEED, "realistic");
+        cfg.rules = vec![];
+        let default = fdi::methods::load_model(None).unwrap();
+        let retrained = fdi::model_file::ModelFile::from_bytes(
+            include_bytes!("../../fdi/models/realistic.fdim"),
+            "realistic.fdim",
+        )
+        .unwrap();
+        evaluate_v2_models(
+            &cfg,
+            &[
+                (&default, "built-in default"),
+                (&retrained, "fdi/models/realistic.fdim"),
+            ],
+        )
+        .unwrap()
+    })
+}
+
 #[test]
-#[ignore = "slow: the protocol-v2 figures on the realistic plant (about 2 min on 2 cores)"]
+#[ignore = "slow: the protocol-v2 figures on the realistic plant (about 2 min on 2 cores, shared with the next test)"]
 fn v2_realistic_plant_defeats_every_shipped_method() {
-    let r = run("realistic");
+    let r = &realistic_with_both_models()[0];
     for m in ["manfis", "manfis-paper", "observer", "cusum"] {
         let s = &r.methods[m];
         eprintln!(
@@ -65,7 +91,7 @@ fn v2_realistic_plant_defeats_every_shipped_method() {
             s.healthy_runs_with_alarm,
             r.healthy_runs,
             s.far_per_hour,
-            iso(&r, m),
+            iso(r, m),
             s.min_detectable_alpha
         );
         // Documented: every healthy run alarms (75 per hour), the cusum's included.
@@ -75,10 +101,10 @@ fn v2_realistic_plant_defeats_every_shipped_method() {
             // Measured 2026-12-18: 353.7 alarms/h (it re-arms, so a run alarms again and again),
             // and it still names the faulty joint in 10 of the 96
             // abrupt α ≥ 0.2 cases (exact: lockstep is deterministic).
-            assert_eq!(iso(&r, m), (10, 96), "{m}");
+            assert_eq!(iso(r, m), (10, 96), "{m}");
         } else {
             // Nothing is isolated.
-            assert_eq!(iso(&r, m).0, 0, "{m}");
+            assert_eq!(iso(r, m).0, 0, "{m}");
             assert_eq!(s.min_detectable_alpha, None, "{m}");
         }
     }
@@ -87,16 +113,9 @@ fn v2_realistic_plant_defeats_every_shipped_method() {
 /// `fdi eval --protocol v2 --profile realistic --model fdi/models/realistic.fdim`
 /// (docs/FDI.md, "Retrained on the realistic plant"; docs/results/eval-v2-realistic-retrained.txt).
 #[test]
-#[ignore = "slow: the retrained model's protocol-v2 figures on the realistic plant (about 3 min on 2 cores)"]
+#[ignore = "slow: the retrained model's protocol-v2 figures on the realistic plant (shared with the test before)"]
 fn v2_realistic_plant_with_the_retrained_model() {
-    let mut cfg = EvalV2Config::standard(DEFAULT_SEED, "realistic");
-    cfg.rules = vec![];
-    let model = fdi::model_file::ModelFile::from_bytes(
-        include_bytes!("../../fdi/models/realistic.fdim"),
-        "realistic.fdim",
-    )
-    .unwrap();
-    let r = evaluate_v2(&cfg, &model, "fdi/models/realistic.fdim").unwrap();
+    let r = &realistic_with_both_models()[1];
     // (method, false alarms in 10 h, min detectable α, isolated of 96 abrupt α ≥ 0.2, median
     // abrupt isolation delay (s)), as documented. The counts are exact in lockstep simulation and
     // pinned exactly; ±10 % on the delay.
@@ -109,7 +128,7 @@ fn v2_realistic_plant_with_the_retrained_model() {
         let s = &r.methods[m];
         assert_eq!(s.false_alarms, fa, "{m}");
         assert_eq!(s.min_detectable_alpha, Some(min_alpha), "{m}");
-        let (k, n) = iso(&r, m);
+        let (k, n) = iso(r, m);
         assert_eq!(n, 96, "{m}");
         assert_eq!(k, isolated, "{m}: {k}/{n}, documented {isolated}");
         let d = s.families["abrupt"].isolation_delay_s.p50;

@@ -61,9 +61,23 @@ pub fn evaluate_v2(
     model: &ModelFile,
     model_name: &str,
 ) -> Result<EvalV2Report, String> {
+    let mut r = evaluate_v2_models(cfg, &[(model, model_name)])?;
+    Ok(r.remove(0))
+}
+
+/// [`evaluate_v2`] for several model files on one set of runs: the plant runs without an FTC
+/// rule do not depend on the diagnosis, so every model's methods ride along the same run (the
+/// plant is most of a run's cost), and each model's report is the one it gets alone.
+pub fn evaluate_v2_models(
+    cfg: &EvalV2Config,
+    models: &[(&ModelFile, &str)],
+) -> Result<Vec<EvalV2Report>, String> {
     let start = std::time::Instant::now();
     if cfg.methods.is_empty() {
         return Err("no method to evaluate".into());
+    }
+    if models.is_empty() {
+        return Err("no model to evaluate".into());
     }
     let mut protocol = ProtocolV2::new(cfg.seed, &cfg.profile).map_err(|e| e.to_string())?;
     protocol.ftc_ramp_s = cfg.ftc_ramp_s;
@@ -81,14 +95,17 @@ pub fn evaluate_v2(
     #[derive(Clone, Copy)]
     enum Job {
         Shared(usize),
-        Ftc(usize, FtcRule, usize),
+        /// Model, method, rule, case.
+        Ftc(usize, usize, FtcRule, usize),
     }
     let mut jobs: Vec<Job> = (0..cases.len()).map(Job::Shared).collect();
     for (i, c) in cases.iter().enumerate() {
         if c.family == Some(Family::Abrupt) {
-            for m in 0..cfg.methods.len() {
-                for &r in &rules {
-                    jobs.push(Job::Ftc(m, r, i));
+            for k in 0..models.len() {
+                for m in 0..cfg.methods.len() {
+                    for &r in &rules {
+                        jobs.push(Job::Ftc(k, m, r, i));
+                    }
                 }
             }
         }
@@ -105,18 +122,18 @@ pub fn evaluate_v2(
         |_, job| match *job {
             Job::Shared(i) => {
                 let c = &cases[i];
-                let mut diags: Vec<Box<dyn Diagnoser + Send>> = cfg
-                    .methods
+                // Model-major: the traces of model k are methods.len() long from k·methods.len().
+                let mut diags: Vec<Box<dyn Diagnoser + Send>> = models
                     .iter()
-                    .map(|&m| diagnoser(m, model, 0))
+                    .flat_map(|(model, _)| cfg.methods.iter().map(|&m| diagnoser(m, model, 0)))
                     .collect();
                 let lc = protocol.loop_config(c, FtcRule::None);
                 let (t, rms) = ride_along(&lc, &mut diags, tracking_from(c));
                 Done::Shared(t, rms)
             }
-            Job::Ftc(m, r, i) => {
+            Job::Ftc(k, m, r, i) => {
                 let c = &cases[i];
-                let mut d = diagnoser(cfg.methods[m], model, 0);
+                let mut d = diagnoser(cfg.methods[m], models[k].0, 0);
                 let lc = protocol.loop_config(c, r);
                 Done::Ftc(in_loop(&lc, d.as_mut(), tracking_from(c)).1)
             }
@@ -126,7 +143,7 @@ pub fn evaluate_v2(
     pb.finish_and_clear();
 
     let names: Vec<&'static str> = cfg.methods.iter().map(|m| m.name()).collect();
-    let mut records: Vec<CaseRecord> = cases
+    let blank: Vec<CaseRecord> = cases
         .iter()
         .map(|c| CaseRecord {
             case: c.clone(),
@@ -140,31 +157,33 @@ pub fn evaluate_v2(
             saturated_ftc: BTreeMap::new(),
         })
         .collect();
+    let mut records: Vec<Vec<CaseRecord>> = vec![blank; models.len()];
     for (job, d) in jobs.iter().zip(done) {
         match (*job, d) {
             (Job::Shared(i), Done::Shared(traces, rms)) => {
-                let rec = &mut records[i];
-                rec.rms_none = rms.rms;
-                rec.peak_none = rms.peak;
-                rec.saturated_none = rms.saturated;
-                for (name, t) in names.iter().zip(traces) {
-                    rec.outcomes.insert(*name, judge(&rec.case.faults, &t));
-                    rec.traces.insert(*name, t);
+                let mut traces = traces.into_iter();
+                for model_records in records.iter_mut() {
+                    let rec = &mut model_records[i];
+                    rec.rms_none = rms.rms;
+                    rec.peak_none = rms.peak;
+                    rec.saturated_none = rms.saturated;
+                    for (name, t) in names.iter().zip(traces.by_ref().take(names.len())) {
+                        rec.outcomes.insert(*name, judge(&rec.case.faults, &t));
+                        rec.traces.insert(*name, t);
+                    }
                 }
             }
-            (Job::Ftc(m, r, i), Done::Ftc(rms)) => {
-                records[i]
-                    .rms_ftc
+            (Job::Ftc(k, m, r, i), Done::Ftc(rms)) => {
+                let rec = &mut records[k][i];
+                rec.rms_ftc
                     .entry(names[m])
                     .or_default()
                     .insert(r.name(), rms.rms);
-                records[i]
-                    .peak_ftc
+                rec.peak_ftc
                     .entry(names[m])
                     .or_default()
                     .insert(r.name(), rms.peak);
-                records[i]
-                    .saturated_ftc
+                rec.saturated_ftc
                     .entry(names[m])
                     .or_default()
                     .insert(r.name(), rms.saturated);
@@ -173,20 +192,6 @@ pub fn evaluate_v2(
         }
     }
 
-    let mut methods = BTreeMap::new();
-    for &name in &names {
-        methods.insert(
-            name,
-            summarize_method(name, &records, &rules, cfg.plan.healthy_hours()),
-        );
-    }
-    let healthy_rms = mean(
-        &records
-            .iter()
-            .filter(|r| r.case.family.is_none())
-            .map(|r| r.rms_none)
-            .collect::<Vec<_>>(),
-    );
     let mut by_family = BTreeMap::new();
     for f in Family::ALL {
         by_family.insert(
@@ -194,28 +199,49 @@ pub fn evaluate_v2(
             cases.iter().filter(|c| c.family == Some(f)).count(),
         );
     }
-    Ok(EvalV2Report {
-        protocol: "v2",
-        profile: cfg.profile.clone(),
-        seed: cfg.seed,
-        split: cfg.split.name(),
-        model: model_name.to_string(),
-        model_seed: model.meta.seed,
-        model_protocol: model.meta.protocol.clone(),
-        gains: cfg.gains_name,
-        healthy_runs: cfg.plan.healthy_runs,
-        healthy_hours: cfg.plan.healthy_hours(),
-        run_s: crate::protocol_v2::DURATION,
-        alpha_bins: ALPHA_BINS.iter().map(|&(a, b)| [a, b]).collect(),
-        cases_by_family: by_family,
-        healthy_tracking_rms_rad: healthy_rms,
-        first: methods[names[0]].clone(),
-        method_order: names,
-        methods,
-        threads: cfg.threads,
-        wall_time_s: start.elapsed().as_secs_f64(),
-        cases: records,
-    })
+    let wall_time_s = start.elapsed().as_secs_f64();
+    Ok(models
+        .iter()
+        .zip(records)
+        .map(|((model, model_name), records)| {
+            let mut methods = BTreeMap::new();
+            for &name in &names {
+                methods.insert(
+                    name,
+                    summarize_method(name, &records, &rules, cfg.plan.healthy_hours()),
+                );
+            }
+            let healthy_rms = mean(
+                &records
+                    .iter()
+                    .filter(|r| r.case.family.is_none())
+                    .map(|r| r.rms_none)
+                    .collect::<Vec<_>>(),
+            );
+            EvalV2Report {
+                protocol: "v2",
+                profile: cfg.profile.clone(),
+                seed: cfg.seed,
+                split: cfg.split.name(),
+                model: model_name.to_string(),
+                model_seed: model.meta.seed,
+                model_protocol: model.meta.protocol.clone(),
+                gains: cfg.gains_name,
+                healthy_runs: cfg.plan.healthy_runs,
+                healthy_hours: cfg.plan.healthy_hours(),
+                run_s: crate::protocol_v2::DURATION,
+                alpha_bins: ALPHA_BINS.iter().map(|&(a, b)| [a, b]).collect(),
+                cases_by_family: by_family.clone(),
+                healthy_tracking_rms_rad: healthy_rms,
+                first: methods[names[0]].clone(),
+                method_order: names.clone(),
+                methods,
+                threads: cfg.threads,
+                wall_time_s,
+                cases: records,
+            }
+        })
+        .collect())
 }
 
 pub(super) fn summarize_method(

@@ -53,7 +53,7 @@ pub use curve::{
     alpha_at, detection_curve, family_summary, min_detectable_alpha, Ci95, CurvePoint,
     FamilySummary, EARLY_ALPHA,
 };
-pub use evaluate::{evaluate_v2, EvalV2Config};
+pub use evaluate::{evaluate_v2, evaluate_v2_models, EvalV2Config};
 pub use render::render_v2;
 pub use report::{CaseRecord, EvalV2Report, MethodV2, RuleV2};
 pub use runs::Tracked;

@@ -607,3 +607,41 @@ fn a_small_evaluation_writes_the_listed_keys_for_every_method() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn several_models_on_one_set_of_runs_report_what_each_reports_alone() {
+    // Two model files whose M-ANFIS and cusum differ: a mixed-up trace or FTC run would show.
+    let default = ModelFile::from_bytes(fdi::methods::DEFAULT_MODEL, "default").unwrap();
+    let realistic = ModelFile::from_bytes(
+        include_bytes!("../../../fdi/models/realistic.fdim"),
+        "realistic.fdim",
+    )
+    .unwrap();
+    let mut cfg = EvalV2Config::standard(DEFAULT_SEED, "realistic");
+    cfg.plan = SplitPlan {
+        healthy_runs: 1,
+        cases_per_bin: [1, 0, 0, 1],
+    };
+    cfg.methods = vec![Method::Manfis, Method::Cusum];
+    cfg.rules = vec![FtcRule::Comp];
+    let json = |r: &EvalV2Report| {
+        let mut v = serde_json::to_value(r).unwrap();
+        v.as_object_mut().unwrap().remove("wall_time_s");
+        v
+    };
+    let both =
+        evaluate_v2_models(&cfg, &[(&default, "default"), (&realistic, "realistic")]).unwrap();
+    assert_eq!(both.len(), 2);
+    let alone = [
+        evaluate_v2(&cfg, &default, "default").unwrap(),
+        evaluate_v2(&cfg, &realistic, "realistic").unwrap(),
+    ];
+    assert_ne!(
+        json(&alone[0]),
+        json(&alone[1]),
+        "the two models must differ"
+    );
+    for (b, a) in both.iter().zip(&alone) {
+        assert_eq!(json(b), json(a), "{}", a.model);
+    }
+}
