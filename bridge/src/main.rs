@@ -39,3 +39,12 @@ fn main() {
         std::process::exit(1);
     }
 }
+
+#[cfg(test)]
+mod cli_tests {
+    #[test]
+    fn no_two_arguments_share_a_name() {
+        let c = <super::Cli as clap::CommandFactory>::command();
+        assert_eq!(node::cli::clashes(&c), Vec::<String>::new());
+    }
+}

@@ -60,3 +60,12 @@ fn forward_to_lab(args: &[String]) -> Result<()> {
     let err = std::process::Command::new(&lab).args(args).exec();
     Err(err).with_context(|| format!("cannot run {}", lab.display()))
 }
+
+#[cfg(test)]
+mod cli_tests {
+    #[test]
+    fn no_two_arguments_share_a_name() {
+        let c = <super::Cli as clap::CommandFactory>::command();
+        assert_eq!(node::cli::clashes(&c), Vec::<String>::new());
+    }
+}

@@ -89,3 +89,80 @@ pub fn parse_nonneg_pair(s: &str) -> Result<[f64; 2], String> {
     }
     Ok(v)
 }
+
+/// The argument clashes clap's own debug assertions would panic on at start-up, checked in any
+/// build: those assertions are compiled out of a release binary, where two arguments sharing an
+/// id or a `--long` name parse without an error and one of them silently never gets its value
+/// (the suite runs in release). Every command and subcommand, recursively; one line per clash.
+pub fn clashes(cmd: &clap::Command) -> Vec<String> {
+    let mut out = vec![];
+    let mut ids = std::collections::BTreeMap::<&str, usize>::new();
+    let mut longs = std::collections::BTreeMap::<&str, usize>::new();
+    let mut shorts = std::collections::BTreeMap::<char, usize>::new();
+    for a in cmd.get_arguments() {
+        *ids.entry(a.get_id().as_str()).or_default() += 1;
+        for l in a
+            .get_long()
+            .into_iter()
+            .chain(a.get_all_aliases().into_iter().flatten())
+        {
+            *longs.entry(l).or_default() += 1;
+        }
+        if let Some(s) = a.get_short() {
+            *shorts.entry(s).or_default() += 1;
+        }
+    }
+    let name = cmd.get_name();
+    out.extend(
+        ids.iter()
+            .filter(|(_, n)| **n > 1)
+            .map(|(id, n)| format!("{name}: argument id '{id}' used {n} times")),
+    );
+    out.extend(
+        longs
+            .iter()
+            .filter(|(_, n)| **n > 1)
+            .map(|(l, n)| format!("{name}: --{l} defined {n} times")),
+    );
+    out.extend(
+        shorts
+            .iter()
+            .filter(|(_, n)| **n > 1)
+            .map(|(s, n)| format!("{name}: -{s} defined {n} times")),
+    );
+    for sub in cmd.get_subcommands() {
+        out.extend(clashes(sub));
+    }
+    out
+}
+
+#[cfg(test)]
+mod clash_tests {
+    #[test]
+    fn two_arguments_of_one_name_are_a_clash_in_a_release_build_too() {
+        #[derive(clap::Args)]
+        struct Inner {
+            #[arg(long)]
+            payload: Option<String>,
+        }
+        #[derive(clap::Parser)]
+        struct Outer {
+            #[command(flatten)]
+            inner: Inner,
+            #[arg(long)]
+            payload: Option<String>,
+            #[arg(long)]
+            other: bool,
+        }
+        let got = super::clashes(&<Outer as clap::CommandFactory>::command());
+        assert!(
+            got.iter().any(|l| l.contains("'payload' used 2 times")),
+            "{got:?}"
+        );
+        assert!(
+            got.iter().any(|l| l.contains("--payload defined 2 times")),
+            "{got:?}"
+        );
+        assert_eq!(got.len(), 2, "{got:?}");
+    }
+}

@@ -39,9 +39,6 @@ pub struct SimArgs {
     /// Write the fitted diagnosis model to FILE (JSON: robot, URDF CRC-32, rate, bands).
     #[arg(long, value_name = "FILE")]
     pub save_model: Option<std::path::PathBuf>,
-    /// The arm picks up a point mass of KG at its tip at time T (s): no fault, other dynamics.
-    #[arg(long, value_name = "KG@T", allow_hyphen_values = true)]
-    pub payload: Option<String>,
     /// Instances of the arm: every body's mass and inertia scaled by its own factor in
     /// [1 − S, 1 + S]. With S > 0 the bands are fitted on --calibration-runs train instances
     /// (seeds 100, 101, …) instead of the URDF's arm.
