@@ -460,11 +460,4 @@ fn scale_only(o: &BenchOpts) -> Result<()> {
     scale::run_scale(&ctx)
 }
 
-#[cfg(test)]
-mod cli_tests {
-    #[test]
-    fn no_two_arguments_share_a_name() {
-        let c = <super::cli::Cli as clap::CommandFactory>::command();
-        assert_eq!(node::cli::clashes(&c), Vec::<String>::new());
-    }
-}
+node::no_clashing_arguments!(cli::Cli);

@@ -61,11 +61,4 @@ fn forward_to_lab(args: &[String]) -> Result<()> {
     Err(err).with_context(|| format!("cannot run {}", lab.display()))
 }
 
-#[cfg(test)]
-mod cli_tests {
-    #[test]
-    fn no_two_arguments_share_a_name() {
-        let c = <super::Cli as clap::CommandFactory>::command();
-        assert_eq!(node::cli::clashes(&c), Vec::<String>::new());
-    }
-}
+node::no_clashing_arguments!(Cli);

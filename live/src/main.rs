@@ -170,11 +170,4 @@ fn real_main() -> anyhow::Result<()> {
     result
 }
 
-#[cfg(test)]
-mod cli_tests {
-    #[test]
-    fn no_two_arguments_share_a_name() {
-        let c = <super::Args as clap::CommandFactory>::command();
-        assert_eq!(node::cli::clashes(&c), Vec::<String>::new());
-    }
-}
+node::no_clashing_arguments!(Args);

@@ -136,6 +136,20 @@ pub fn clashes(cmd: &clap::Command) -> Vec<String> {
     out
 }
 
+/// A binary's test that its command line has no [`clashes`]: `node::no_clashing_arguments!(Cli);`
+/// at the end of its main.rs, with the type that derives `clap::Parser`.
+#[macro_export]
+macro_rules! no_clashing_arguments {
+    ($cli:ty) => {
+        #[cfg(test)]
+        #[test]
+        fn no_two_arguments_share_a_name() {
+            let c = <$cli as clap::CommandFactory>::command();
+            assert_eq!($crate::cli::clashes(&c), Vec::<String>::new());
+        }
+    };
+}
+
 #[cfg(test)]
 mod clash_tests {
     #[test]
