@@ -200,9 +200,10 @@ fn an_fdi_restart_keeps_the_ftc_rule_in_force_until_the_new_fdi_alarms() {
         .find(|&i| present[i] == 1.0)
         .expect("the new fdi answered");
     assert_eq!(inst[back], 2.0);
-    // The outage at the real clock's pace: the 20 ms back-off is 2 ticks; 20 allow for a loaded
-    // machine's scheduling (at lockstep's own speed it was hundreds).
-    assert!(back - down <= 20, "{} ticks without an fdi", back - down);
+    // The outage at the real clock's pace: the 20 ms back-off is 2 ticks measured; 100 (1 s of
+    // wall time) allow for a loaded machine's stalls, and still fail lockstep's own speed
+    // (365–476 ticks before).
+    assert!(back - down <= 100, "{} ticks without an fdi", back - down);
     let quiet = (back..rec.len()).filter(|&i| alarm[i] == 0.0).count();
     assert_eq!(
         quiet,

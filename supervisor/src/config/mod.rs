@@ -225,16 +225,20 @@ impl Config {
         f.guard = self.run.guard.map(|mut g| {
             // Unless configured, the monitor plans within the drive's limit of the plant.
             if g.torque_limit == [0.0; 2] {
-                g.torque_limit = self
-                    .plant
-                    .profile
-                    .profile(self.plant.profile_seed)
-                    .actuator
-                    .torque_limit;
+                g.torque_limit = self.drive_torque_limit();
             }
             g
         });
         f
+    }
+
+    /// The plant's drive limit per joint (N·m; 0: none), from its profile.
+    pub fn drive_torque_limit(&self) -> [f64; 2] {
+        self.plant
+            .profile
+            .profile(self.plant.profile_seed)
+            .actuator
+            .torque_limit
     }
 
     /// The preset with the per-joint overrides.

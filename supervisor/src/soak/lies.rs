@@ -240,8 +240,11 @@ pub fn limit_violations(
 
 /// One column against its limit (0: none).
 fn over_limit(col: &str, x: &[f64], limit: f64, unit: &str) -> Option<String> {
+    if limit <= 0.0 {
+        return None;
+    }
     let over = x.iter().filter(|x| x.abs() > limit).count();
-    (limit > 0.0 && over > 0).then(|| {
+    (over > 0).then(|| {
         let peak = x.iter().map(|x| x.abs()).fold(0.0, f64::max);
         format!("{col} over its limit {limit} {unit} in {over} ticks (peak {peak:.3})")
     })

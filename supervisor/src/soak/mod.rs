@@ -252,8 +252,12 @@ pub fn soak(
     s.lie_episodes = sched.lies.len();
     s.lie_s = windows.iter().fold(0.0, |acc, (a, b)| acc + (b - a));
     s.over_actuation = lies::over_actuation_of(&rec)?;
-    let guard = base.ftc_config().guard.unwrap_or_default();
-    s.limit_violations = lies::limit_violations(&rec, guard.torque_limit, guard.qd_limit)?;
+    // The drive's limit binds with or without the guard (an unguarded soak is judged by it
+    // too); velocity limits exist only in the guard's config.
+    let guard = base.ftc_config().guard;
+    let torque_limit = guard.map_or(base.drive_torque_limit(), |g| g.torque_limit);
+    let qd_limit = guard.map_or([0.0; 2], |g| g.qd_limit);
+    s.limit_violations = lies::limit_violations(&rec, torque_limit, qd_limit)?;
     s.duration_s = duration;
     s.seed = seed;
     s.ticks = report.ticks;
